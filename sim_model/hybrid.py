@@ -1,0 +1,282 @@
+"""The hybrid simulator: continuous swing phases joined by heel-strike impacts.
+
+A step runs from one heel strike to the next. It ends in a heel strike when the
+swing foot reaches the ground ahead of the stance foot; any other ending is a
+failure with a reason (``FAILURES``). At a heel strike the impact map of eq. 10
+is applied, the legs are relabelled (the swing leg becomes leg 1), and the
+trajectory clock restarts (the paper's walking-cycle resetting).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from sim_model.dynamics import (
+    I_WABS,
+    I_WNET,
+    N_Q,
+    N_Y,
+    impact,
+    impact_jacobian,
+    kinetic_energy,
+    mechanical_energy,
+    relabel,
+)
+from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANCE_REVERSED
+from sim_model.integrators import fast, reference
+from sim_model.params import WalkerParams
+
+Integrator = Literal["fast", "reference"]
+INTEGRATORS = {"fast": fast.integrate_step, "reference": reference.integrate_step}
+
+#: Every way a step can fail, with what it means.
+FAILURES = {
+    "scuff": "the swing foot touched the ground behind the stance foot (or at lift-off)",
+    "fall_backward": "the stance leg stopped and rocked back before the step was over",
+    "fall_forward": "the stance leg passed theta_fall before the swing foot landed",
+    "hip_too_low": "the hip dropped below hip_min",
+    "step_timeout": "no heel strike within step_timeout",
+    "no_liftoff": "after the impact the trailing foot would have to move into the ground",
+    "integrator": "the integrator's step size collapsed",
+}
+
+RTOL = 1e-9
+ATOL = 1e-11
+
+
+@dataclass(frozen=True)
+class GaitState:
+    """The state just after a heel strike (legs relabelled): the Poincare section.
+
+    Both feet are on the ground, so theta_2 follows from the others, and both
+    telescopic rates are zero (eq. 12). Six numbers define it.
+    """
+
+    theta_1_rad: float
+    """New stance leg angle (negative: its foot is ahead of the hip)."""
+    l_1_m: float
+    """New stance leg length at impact."""
+    l_2_m: float
+    """New swing leg (trailing) length."""
+    dtheta_1_rad_s: float
+    dtheta_2_rad_s: float
+    tau0_s: float
+    """How long the new stance leg has followed eq. 13 (its last swing's duration)."""
+
+    def to_vector(self) -> np.ndarray:
+        return np.array(
+            [
+                self.theta_1_rad,
+                self.l_1_m,
+                self.l_2_m,
+                self.dtheta_1_rad_s,
+                self.dtheta_2_rad_s,
+                self.tau0_s,
+            ]
+        )
+
+    @staticmethod
+    def from_vector(v) -> GaitState:
+        return GaitState(*(float(x) for x in v))
+
+    def theta_2_rad(self, params: WalkerParams) -> float:
+        """Trailing leg angle from double support: both arc centres at height R."""
+        c = (params.l_3_m + self.l_1_m) * math.cos(self.theta_1_rad) / (params.l_3_m + self.l_2_m)
+        return math.acos(min(1.0, max(-1.0, c)))
+
+    def full_state(self, params: WalkerParams, x0_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """q and qdot (eq. 1 coordinates) with the stance contact point at x0."""
+        l3, R = params.l_3_m, params.R_m
+        th1, th2 = self.theta_1_rad, self.theta_2_rad(params)
+        r1, r2 = l3 + self.l_1_m, l3 + self.l_2_m
+        x1 = x0_m + R * th1
+        hip_x = x1 + r1 * math.sin(th1)
+        hip_z = R + r1 * math.cos(th1)
+        q = np.array(
+            [
+                x1,
+                R,
+                th1,
+                self.l_1_m,
+                hip_x - r2 * math.sin(th2),
+                hip_z - r2 * math.cos(th2),
+                th2,
+                self.l_2_m,
+            ]
+        )
+        w1, w2 = self.dtheta_1_rad_s, self.dtheta_2_rad_s
+        vx1 = R * w1
+        vhx = vx1 + r1 * math.cos(th1) * w1
+        vhz = -r1 * math.sin(th1) * w1
+        qd = np.array(
+            [
+                vx1,
+                0.0,
+                w1,
+                0.0,
+                vhx - r2 * math.cos(th2) * w2,
+                vhz + r2 * math.sin(th2) * w2,
+                w2,
+                0.0,
+            ]
+        )
+        return q, qd
+
+    @staticmethod
+    def from_full_state(q: np.ndarray, qd: np.ndarray, tau0_s: float) -> GaitState:
+        return GaitState(q[2], q[3], q[7], qd[2], qd[6], tau0_s)
+
+
+@dataclass
+class StepRecord:
+    """One step, from one heel strike to the next, with its impact."""
+
+    index: int
+    t_start_s: float
+    period_s: float
+    step_length_m: float
+    """How far the contact point advanced: from the stance foot's contact at the
+    start of the step to the swing foot's at heel strike (rolling included)."""
+    speed_m_s: float
+    q_minus: np.ndarray
+    qd_minus: np.ndarray
+    qd_plus: np.ndarray
+    """Post-impact velocities, before relabelling."""
+    impact_loss_j: float
+    """Kinetic energy lost in the heel strike (eq. 10)."""
+    work_net_j: float
+    """Actuators' net work over the step: integral of u . l'."""
+    work_abs_j: float
+    """Actuators' absolute work: integral of |u1 l1'| + |u2 l2'|."""
+    peak_force_n: float
+    energy_start_j: float
+    """Mechanical energy at the start of the step."""
+    energy_end_j: float
+    """Mechanical energy just before the heel strike."""
+    nfev: int
+    start: GaitState
+    """The Poincare-section state the step started from."""
+
+
+@dataclass
+class SimResult:
+    params: WalkerParams
+    steps: list[StepRecord] = field(default_factory=list)
+    failure: str | None = None
+    """None when every requested step was walked; else a key of FAILURES."""
+    failure_time_s: float | None = None
+    final: GaitState | None = None
+    """Poincare state after the last heel strike (None after a failure)."""
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.steps)
+
+    @property
+    def heel_strike_times_s(self) -> np.ndarray:
+        return np.array([s.t_start_s + s.period_s for s in self.steps])
+
+
+def step(
+    params: WalkerParams,
+    start: GaitState,
+    integrator: Integrator = "fast",
+    rtol: float = RTOL,
+    atol: float = ATOL,
+    p: np.ndarray | None = None,
+) -> tuple[str | None, float, np.ndarray, int, float]:
+    """Integrate one swing phase. Returns (failure or None, t_end, y_end, nfev, peak force)."""
+    if p is None:
+        p = params.to_array(tau0_s=start.tau0_s, l_hold_m=start.l_1_m)
+    q, qd = start.full_state(params)
+    y0 = np.zeros(N_Y)
+    y0[:N_Q] = q
+    y0[N_Q : 2 * N_Q] = qd
+    status, t, y, nfev, _, peak = INTEGRATORS[integrator](
+        0.0, y0, p, params.step_timeout_s, rtol, atol
+    )
+    if status == EV_FOOT_DOWN:
+        # heel strike only if the swing foot lands ahead of the stance foot
+        failure = None if y[4] > y[0] else "scuff"
+    else:
+        failure = {
+            EV_STANCE_REVERSED: "fall_backward",
+            EV_FALL_FORWARD: "fall_forward",
+            EV_HIP_LOW: "hip_too_low",
+            fast.STATUS_TIME_UP: "step_timeout",
+            fast.STATUS_STEP_TOO_SMALL: "integrator",
+        }[status]
+    return failure, t, y, nfev, peak
+
+
+def heel_strike(q: np.ndarray, qd_minus: np.ndarray, p: np.ndarray):
+    """Impact (eq. 10) and relabelling. Returns (qd_plus before relabel, q', qd')."""
+    qd_plus = impact(q, qd_minus, p)
+    return qd_plus, relabel(q), relabel(qd_plus)
+
+
+def simulate(
+    params: WalkerParams,
+    start: GaitState,
+    n_steps: int,
+    integrator: Integrator = "fast",
+    rtol: float = RTOL,
+    atol: float = ATOL,
+) -> SimResult:
+    """Walk up to ``n_steps`` steps from ``start``; stop at the first failure."""
+    result = SimResult(params=params)
+    state = start
+    t0 = 0.0
+    for k in range(n_steps):
+        p = params.to_array(tau0_s=state.tau0_s, l_hold_m=state.l_1_m)
+        failure, t, y, nfev, peak = step(params, state, integrator, rtol, atol, p)
+        if failure is not None:
+            result.failure = failure
+            result.failure_time_s = t0 + t
+            return result
+        q = y[:N_Q].copy()
+        qd_minus = y[N_Q : 2 * N_Q].copy()
+        qd_plus, q_new, qd_new = heel_strike(q, qd_minus, p)
+        if qd_plus[1] < -1e-9:
+            # the old stance foot would be pushed into the ground: no single support
+            result.failure = "no_liftoff"
+            result.failure_time_s = t0 + t
+            return result
+        ke_minus = kinetic_energy(q, qd_minus, p)
+        ke_plus = kinetic_energy(q, qd_plus, p)
+        q0, qd0 = state.full_state(params)
+        length = q[4] - q0[0]  # contact point is directly below the arc centre
+        result.steps.append(
+            StepRecord(
+                index=k,
+                t_start_s=t0,
+                period_s=t,
+                step_length_m=length,
+                speed_m_s=length / t,
+                q_minus=q,
+                qd_minus=qd_minus,
+                qd_plus=qd_plus,
+                impact_loss_j=ke_minus - ke_plus,
+                work_net_j=y[I_WNET],
+                work_abs_j=y[I_WABS],
+                peak_force_n=peak,
+                energy_start_j=mechanical_energy(q0, qd0, p),
+                energy_end_j=mechanical_energy(q, qd_minus, p),
+                nfev=nfev,
+                start=state,
+            )
+        )
+        tau0 = t if params.stance_rule == "finish" else 0.0
+        state = GaitState.from_full_state(q_new, qd_new, tau0)
+        t0 += t
+    result.final = state
+    return result
+
+
+def impact_residual(q: np.ndarray, qd_plus: np.ndarray, params: WalkerParams) -> np.ndarray:
+    """J_I(q) qdot+ (eq. 9): zero after a correct impact."""
+    return impact_jacobian(q, params.to_array()) @ qd_plus

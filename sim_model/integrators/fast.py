@@ -1,0 +1,211 @@
+"""The fast path: one whole step integrated in compiled code.
+
+A numba port of scipy's DOP853 (same coefficients, error norm, step-size
+control and 7th-order dense output), driving the walker's right-hand side
+directly, with event location by bisection on the dense output. Because it is
+the same method as the reference path, the two agree to the tolerance, not
+merely to the physics. It is specialised to ``sim_model.dynamics.rhs`` (numba
+cannot cache a function that takes another function as an argument).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate._ivp import dop853_coefficients as _c
+
+from sim_model._jit import jit
+from sim_model.dynamics import rhs
+from sim_model.events import N_EVENTS, step_events
+
+_NS = _c.N_STAGES  # 12
+_A = np.ascontiguousarray(_c.A)
+_B = np.ascontiguousarray(_c.B)
+_C = np.ascontiguousarray(_c.C)
+_E3 = np.ascontiguousarray(_c.E3)
+_E5 = np.ascontiguousarray(_c.E5)
+_D = np.ascontiguousarray(_c.D)
+_SAFETY = 0.9
+_MIN_FACTOR = 0.2
+_MAX_FACTOR = 10.0
+_ERR_EXP = -1.0 / 8.0
+
+#: Outcomes of ``integrate_step`` besides an event index.
+STATUS_TIME_UP = -1
+STATUS_STEP_TOO_SMALL = -2
+
+
+@jit
+def _norm(v):
+    return math.sqrt(np.sum(v * v) / v.size)
+
+
+@jit
+def _initial_step(t0, y0, f0, p, t_bound, rtol, atol, fev):
+    """scipy's select_initial_step (Hairer, Norsett, Wanner II.4)."""
+    scale = atol + np.abs(y0) * rtol
+    d0 = _norm(y0 / scale)
+    d1 = _norm(f0 / scale)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, t_bound - t0)
+    f1 = np.empty_like(y0)
+    rhs(t0 + h0, y0 + h0 * f0, p, f1)
+    fev[0] += 1
+    d2 = _norm((f1 - f0) / scale) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    return min(100.0 * h0, h1, t_bound - t0)
+
+
+@jit
+def _dense_coefficients(t_old, y_old, y_new, f_new, h, K, p, fev):
+    """The 7 rows F of scipy's Dop853DenseOutput (three extra stages)."""
+    n = y_old.size
+    ys = np.empty(n)
+    for s in range(_NS + 1, _c.N_STAGES_EXTENDED):
+        _stage_point(y_old, h, K, s, ys)
+        rhs(t_old + _C[s] * h, ys, p, K[s])
+        fev[0] += 1
+    F = np.empty((7, n))
+    for i in range(n):
+        delta_y = y_new[i] - y_old[i]
+        F[0, i] = delta_y
+        F[1, i] = h * K[0, i] - delta_y
+        F[2, i] = 2.0 * delta_y - h * (f_new[i] + K[0, i])
+        for r in range(4):
+            acc = 0.0
+            for j in range(_c.N_STAGES_EXTENDED):
+                acc += _D[r, j] * K[j, i]
+            F[3 + r, i] = h * acc
+    return F
+
+
+@jit
+def _stage_point(y, h, K, s, out):
+    """out = y + h * sum_j A[s, j] K[j] (the argument of stage s)."""
+    for i in range(y.size):
+        acc = 0.0
+        for j in range(s):
+            acc += _A[s, j] * K[j, i]
+        out[i] = y[i] + h * acc
+
+
+@jit
+def _dense_eval(F, t_old, h, y_old, t):
+    x = (t - t_old) / h
+    y = np.zeros(y_old.size)
+    for i in range(7):
+        y += F[6 - i]
+        if i % 2 == 0:
+            y *= x
+        else:
+            y *= 1.0 - x
+    return y + y_old
+
+
+@jit
+def integrate_step(t0, y0, p, t_bound, rtol, atol):
+    """Integrate from (t0, y0) until the first event or ``t_bound``.
+
+    Returns (status, t, y, nfev, n_accepted, peak_abs_u): ``status`` is the index
+    of the event that ended the integration (see ``sim_model.events``), or
+    STATUS_TIME_UP / STATUS_STEP_TOO_SMALL. Events fire when their function goes
+    from >= 0 to <= 0 across an accepted step (scipy's rule for direction -1).
+    """
+    n = y0.size
+    K = np.zeros((_c.N_STAGES_EXTENDED, n))
+    fev = np.zeros(1, dtype=np.int64)
+    t = t0
+    y = y0.copy()
+    u = rhs(t, y, p, K[0])
+    fev[0] += 1
+    peak = max(abs(u[0]), abs(u[1]))
+    h = _initial_step(t, y, K[0], p, t_bound, rtol, atol, fev)
+    g_old = np.empty(N_EVENTS)
+    g_new = np.empty(N_EVENTS)
+    step_events(t, y, p, g_old)
+    n_acc = 0
+    rejected = False
+    y_new = np.empty(n)
+    f_new = np.empty(n)
+    ys = np.empty(n)
+    while True:
+        h_min = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        if h < h_min:
+            return STATUS_STEP_TOO_SMALL, t, y, fev[0], n_acc, peak
+        if t + h > t_bound:
+            h = t_bound - t
+        # --- one Runge-Kutta step (scipy rk_step) ---
+        for s in range(1, _NS):
+            _stage_point(y, h, K, s, ys)
+            rhs(t + _C[s] * h, ys, p, K[s])
+        fev[0] += _NS - 1
+        for i in range(n):
+            acc = 0.0
+            for j in range(_NS):
+                acc += _B[j] * K[j, i]
+            y_new[i] = y[i] + h * acc
+        t_new = t + h
+        u = rhs(t_new, y_new, p, f_new)
+        fev[0] += 1
+        K[_NS] = f_new
+        # --- error norm (scipy DOP853._estimate_error_norm) ---
+        e5 = 0.0
+        e3 = 0.0
+        for i in range(n):
+            scale = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+            a5 = 0.0
+            a3 = 0.0
+            for j in range(_NS + 1):
+                a5 += _E5[j] * K[j, i]
+                a3 += _E3[j] * K[j, i]
+            e5 += (a5 / scale) ** 2
+            e3 += (a3 / scale) ** 2
+        if e5 == 0.0 and e3 == 0.0:
+            err = 0.0
+        else:
+            err = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+        if err >= 1.0:
+            h *= max(_MIN_FACTOR, _SAFETY * err**_ERR_EXP)
+            rejected = True
+            continue
+        factor = _MAX_FACTOR if err == 0.0 else min(_MAX_FACTOR, _SAFETY * err**_ERR_EXP)
+        if rejected:
+            factor = min(1.0, factor)
+        rejected = False
+        n_acc += 1
+        # --- events on the accepted step ---
+        step_events(t_new, y_new, p, g_new)
+        first = -1
+        t_first = t_new
+        F = np.empty((0, 0))
+        for k in range(N_EVENTS):
+            if g_old[k] >= 0.0 and g_new[k] <= 0.0:
+                if F.shape[0] == 0:
+                    F = _dense_coefficients(t, y, y_new, f_new, h, K, p, fev)
+                lo = t
+                hi = t_new
+                g = np.empty(N_EVENTS)
+                while hi - lo > 4e-16 * max(1.0, abs(hi)):
+                    mid = 0.5 * (lo + hi)
+                    step_events(mid, _dense_eval(F, t, h, y, mid), p, g)
+                    if g[k] <= 0.0:
+                        hi = mid
+                    else:
+                        lo = mid
+                if hi < t_first or first < 0:
+                    first = k
+                    t_first = hi
+        if first >= 0:
+            return first, t_first, _dense_eval(F, t, h, y, t_first), fev[0], n_acc, peak
+        peak = max(peak, abs(u[0]), abs(u[1]))
+        t = t_new
+        y[:] = y_new
+        K[0] = f_new
+        g_old[:] = g_new
+        if t >= t_bound:
+            return STATUS_TIME_UP, t, y, fev[0], n_acc, peak
+        h *= factor

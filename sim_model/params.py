@@ -1,0 +1,242 @@
+"""Walker parameters: the paper's Table I, with units in every field name.
+
+The paper's figures of the model are lost, so the geometry is the reconstruction
+of MODEL-NOTES.md (see the README, "Model geometry"). Every length is measured
+along a leg's axis, whose unit vector is e(theta) = (sin theta, cos theta):
+
+- the foot is a semicircle of radius ``R_m`` centred at (x_i, z_i) (the paper's q_i);
+- the hip is at (x_i, z_i) + (l_3 + l_2) e, where l_2 is the telescopic length;
+- m_1 (outer leg, moves with the hip) sits l_4 below the hip;
+- m_2 (telescopic part and foot) sits l_5 above the arc centre;
+- the hip mass m_H is at the hip (half of it carried by each leg);
+- the counterweight m_c hangs on a rigid arm of length l_6 from the hip, at
+  theta_c from the leg axis's upward extension, positive forward:
+  hip + l_6 e(theta + theta_c).
+
+Angles are measured from the upward vertical, positive when the hip is ahead
+(+x, the walking direction) of the foot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+STANCE_RULES = ("finish", "hold")
+
+
+@dataclass(frozen=True)
+class WalkerParams:
+    """Mechanics, controller and failure thresholds of one walker condition."""
+
+    # --- masses (Table I) ---
+    m_1_kg: float = 5.60
+    """m_i1: outer leg, fixed to the hip side of the telescopic joint."""
+    m_2_kg: float = 1.55
+    """m_i2: telescopic part and foot."""
+    m_H_kg: float = 0.56
+    """m_H: hip mass (counted once for the robot)."""
+    m_l_kg: float = 0.0
+    """m_l: extra leg mass, placed with m_1 (Table IV: 0 to 3.5 kg)."""
+    m_c_kg: float = 0.0
+    """m_c: one counterweight (each leg carries one)."""
+    # --- lengths (Table I) ---
+    l_1_m: float = 0.56
+    """l_i1: outer leg length (drawing only; no mass depends on it)."""
+    l_2max_m: float = 0.42
+    """l_i2max: full telescopic length, held by the stance leg."""
+    l_3_m: float = 0.10
+    """l_i3: from the foot-arc centre to the telescopic joint's zero."""
+    l_4_m: float = 0.30
+    """l_i4: m_1 below the hip."""
+    l_5_m: float = 0.03
+    """l_i5: m_2 above the foot-arc centre."""
+    l_6_m: float = 0.17
+    """l_i6: counterweight arm length from the hip."""
+    theta_c_rad: float = 1.18
+    """theta_c: counterweight arm angle from the upward leg axis, positive forward."""
+    R_m: float = 0.50
+    """R: radius of the semicircular feet."""
+    g_m_s2: float = 9.81
+    # --- rod inertias about each body's own mass point (not in the paper) ---
+    I_1_kg_m2: float = 0.0
+    I_2_kg_m2: float = 0.0
+    # --- controller (eqs. 13-20) ---
+    A_m: float = 0.08
+    """A: swing-leg shortening amplitude of eq. 13."""
+    T_set_s: float = 0.55
+    """T_set: duration of the eq. 13 swing trajectory."""
+    K_P_1_s2: float = 3600.0
+    """K_P: proportional gain of eq. 20 (same for both legs)."""
+    K_D_1_s: float = 120.0
+    """K_D: derivative gain of eq. 20 (critically damped with K_P)."""
+    u_max_N: float = math.inf
+    """Actuator force limit; the paper's controller has none."""
+    stance_rule: str = "finish"
+    """What the new stance leg does after a heel strike that comes before T_set:
+    ``finish`` keeps following eq. 13 on the clock it started as swing leg (so it
+    completes its extension); ``hold`` holds the length it had at impact."""
+    stroke_m: float = 0.12
+    """Telescopic stroke below l_2max (Table IV: 0.3 m +0 -0.12); setpoints are clamped to it."""
+    # --- failure thresholds of the hybrid simulator ---
+    theta_fall_rad: float = 1.0
+    """Stance leg angle beyond which the walker has fallen forward."""
+    hip_min_m: float = 0.70
+    """Hip height below which the walker has collapsed."""
+    step_timeout_s: float = 1.5
+    """A step that lasts longer than this has failed (the walker stalled)."""
+
+    def __post_init__(self) -> None:
+        if self.stance_rule not in STANCE_RULES:
+            raise ValueError(
+                f"stance_rule {self.stance_rule!r} is not one of {', '.join(STANCE_RULES)}"
+            )
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Whole robot: two legs, the hip mass and two counterweights."""
+        return 2.0 * (self.m_1_kg + self.m_l_kg + self.m_2_kg + self.m_c_kg) + self.m_H_kg
+
+    @property
+    def l_2min_m(self) -> float:
+        return self.l_2max_m - self.stroke_m
+
+    def replace(self, **changes: float | str) -> WalkerParams:
+        """A copy with fields changed; paper symbols (``m_c``, ``l_6``, ``T_set``) work too."""
+        return dataclasses.replace(self, **{resolve_name(k): v for k, v in changes.items()})
+
+    def to_array(self, tau0_s: float = 1e9, l_hold_m: float = 0.0) -> np.ndarray:
+        """Pack into the float array the compiled dynamics read (indices P_*)."""
+        a = np.zeros(N_P)
+        a[P_M1] = self.m_1_kg + self.m_l_kg
+        a[P_M2] = self.m_2_kg
+        a[P_MH] = self.m_H_kg
+        a[P_MC] = self.m_c_kg
+        a[P_L3] = self.l_3_m
+        a[P_L4] = self.l_4_m
+        a[P_L5] = self.l_5_m
+        a[P_L6] = self.l_6_m
+        a[P_THC] = self.theta_c_rad
+        a[P_R] = self.R_m
+        a[P_G] = self.g_m_s2
+        a[P_I1] = self.I_1_kg_m2
+        a[P_I2] = self.I_2_kg_m2
+        a[P_LMAX] = self.l_2max_m
+        a[P_A] = self.A_m
+        a[P_T] = self.T_set_s
+        a[P_KP] = self.K_P_1_s2
+        a[P_KD] = self.K_D_1_s
+        a[P_UMAX] = self.u_max_N if math.isfinite(self.u_max_N) else 1e300
+        a[P_HOLD] = 1.0 if self.stance_rule == "hold" else 0.0
+        a[P_TAU0] = tau0_s
+        a[P_LHOLD] = l_hold_m
+        a[P_THFALL] = self.theta_fall_rad
+        a[P_HIPMIN] = self.hip_min_m
+        return a
+
+
+# Indices into the packed parameter array.
+(
+    P_M1,
+    P_M2,
+    P_MH,
+    P_MC,
+    P_L3,
+    P_L4,
+    P_L5,
+    P_L6,
+    P_THC,
+    P_R,
+    P_G,
+    P_I1,
+    P_I2,
+    P_LMAX,
+    P_A,
+    P_T,
+    P_KP,
+    P_KD,
+    P_UMAX,
+    P_HOLD,
+    P_TAU0,
+    P_LHOLD,
+    P_THFALL,
+    P_HIPMIN,
+) = range(24)
+N_P = 24
+
+#: The paper's symbols, as users type them, mapped to the dataclass fields.
+SYMBOLS: dict[str, str] = {
+    "m_i1": "m_1_kg",
+    "m_1": "m_1_kg",
+    "m_i2": "m_2_kg",
+    "m_2": "m_2_kg",
+    "m_H": "m_H_kg",
+    "m_h": "m_H_kg",
+    "m_l": "m_l_kg",
+    "m_c": "m_c_kg",
+    "l_i1": "l_1_m",
+    "l_1": "l_1_m",
+    "l_i2max": "l_2max_m",
+    "l_2max": "l_2max_m",
+    "l_i3": "l_3_m",
+    "l_3": "l_3_m",
+    "l_i4": "l_4_m",
+    "l_4": "l_4_m",
+    "l_i5": "l_5_m",
+    "l_5": "l_5_m",
+    "l_i6": "l_6_m",
+    "l_6": "l_6_m",
+    "theta_c": "theta_c_rad",
+    "R": "R_m",
+    "g": "g_m_s2",
+    "A": "A_m",
+    "T_set": "T_set_s",
+    "K_P": "K_P_1_s2",
+    "K_D": "K_D_1_s",
+    "u_max": "u_max_N",
+    "I_1": "I_1_kg_m2",
+    "I_2": "I_2_kg_m2",
+}
+
+FIELDS = {f.name: f for f in dataclasses.fields(WalkerParams)}
+
+
+def resolve_name(name: str) -> str:
+    """Field name for a paper symbol or a field name; KeyError with the choices otherwise."""
+    if name in FIELDS:
+        return name
+    if name in SYMBOLS:
+        return SYMBOLS[name]
+    raise KeyError(
+        f"unknown walker parameter {name!r}; use a paper symbol ({', '.join(sorted(SYMBOLS))}) "
+        f"or a field name ({', '.join(FIELDS)})"
+    )
+
+
+def parse_value(name: str, text: str) -> float | str:
+    """Convert a command-line value for field ``name`` to its type."""
+    field = FIELDS[resolve_name(name)]
+    if field.type == "str":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{name}={text!r} is not a number") from None
+
+
+#: Model 1: the previous walker, without counterweights.
+MODEL1 = WalkerParams(m_c_kg=0.0)
+#: Model 2: Table I, with counterweights.
+MODEL2 = WalkerParams(m_c_kg=0.05, l_6_m=0.17, theta_c_rad=1.18)
+
+PRESETS: dict[str, WalkerParams] = {"model1": MODEL1, "model2": MODEL2}
+
+
+def preset(name: str) -> WalkerParams:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise KeyError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from None

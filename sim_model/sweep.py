@@ -1,0 +1,144 @@
+"""Parameter sweeps of the limit cycle: the paper's Figs. 5-8.
+
+For each counterweight mass the gait branch is followed by continuation from
+Model 1: the mass is ramped in with a zero-length arm (where it only adds to
+the hip), then the arm is lengthened step by step, each fixed point seeding the
+next Newton solve. A point where the branch is lost is recorded with its
+failure reason, and the branch is not followed further (heavier or longer
+counterweights "end the gait", as the paper says).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_model.gait import LimitCycle, NoGaitError, find_limit_cycle
+from sim_model.params import MODEL1, WalkerParams
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    m_c_kg: float
+    l_6_m: float
+    theta_c_rad: float
+    walks: bool
+    failure: str
+    """Empty when the gait exists; else why the branch was lost."""
+    speed_m_s: float = math.nan
+    restored_energy_j: float = math.nan
+    restored_energy_abs_j: float = math.nan
+    specific_resistance: float = math.nan
+    specific_resistance_abs: float = math.nan
+    step_period_s: float = math.nan
+    step_length_m: float = math.nan
+    max_eig_abs: float = math.nan
+    stable: bool = False
+
+    @staticmethod
+    def from_cycle(p: WalkerParams, lc: LimitCycle) -> SweepPoint:
+        g = lc.gait
+        return SweepPoint(
+            p.m_c_kg,
+            p.l_6_m,
+            p.theta_c_rad,
+            True,
+            "",
+            g.speed_m_s,
+            g.restored_energy_j,
+            g.restored_energy_abs_j,
+            g.specific_resistance,
+            g.specific_resistance_abs,
+            g.step_period_s,
+            g.step_length_m,
+            float(lc.eigenvalues_abs[0]),
+            lc.stable,
+        )
+
+
+def _continue(base: WalkerParams, target: dict[str, float], start: LimitCycle, n: int):
+    """Walk the fixed point from ``start`` to ``base.replace(**target)`` in n even steps."""
+    lc = start
+    p0 = start.params
+    for k in range(1, n + 1):
+        f = k / n
+        changes = {
+            name: getattr(p0, name) + f * (v - getattr(p0, name)) for name, v in target.items()
+        }
+        lc = find_limit_cycle(base.replace(**changes), lc.state, walk_steps=0)
+    return lc
+
+
+def sweep_branch(
+    base: WalkerParams, m_c_kg: float, theta_c_rad: float, l_6_values_m: Sequence[float]
+) -> list[SweepPoint]:
+    """One curve of Figs. 5-8: the gait against l_6 at fixed m_c and theta_c."""
+    points: list[SweepPoint] = []
+    ls = sorted(l_6_values_m)
+    p_start = base.replace(m_c_kg=0.0, l_6_m=0.0, theta_c_rad=theta_c_rad)
+    try:
+        lc = find_limit_cycle(p_start)
+        # ramp the mass in with a zero-length arm (0.05 kg per continuation step)
+        lc = _continue(p_start, {"m_c_kg": m_c_kg}, lc, max(1, math.ceil(m_c_kg / 0.05)))
+    except NoGaitError as e:
+        return [SweepPoint(m_c_kg, l6, theta_c_rad, False, e.reason) for l6 in ls]
+    lost = ""
+    for l6 in ls:
+        p = lc.params.replace(l_6_m=l6)
+        if lost:
+            points.append(SweepPoint(m_c_kg, l6, theta_c_rad, False, lost))
+            continue
+        try:
+            n = max(1, math.ceil(abs(l6 - lc.params.l_6_m) / 0.01))
+            lc = _continue(lc.params, {"l_6_m": l6}, lc, n)
+            points.append(SweepPoint.from_cycle(p, lc))
+        except NoGaitError as e:
+            lost = e.reason
+            points.append(SweepPoint(m_c_kg, l6, theta_c_rad, False, lost))
+    return points
+
+
+def _branch_job(args):
+    return sweep_branch(*args)
+
+
+def sweep_l6(
+    m_c_values_kg: Sequence[float],
+    l_6_values_m: Sequence[float],
+    theta_c_rad: float,
+    base: WalkerParams = MODEL1,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[SweepPoint]:
+    """The gait over an (m_c, l_6) grid at one theta_c, one process per mass."""
+    jobs = [(base, float(m), float(theta_c_rad), list(l_6_values_m)) for m in m_c_values_kg]
+    results: list[SweepPoint] = []
+    if workers == 1 or len(jobs) == 1:
+        for i, job in enumerate(jobs):
+            results.extend(_branch_job(job))
+            if progress:
+                progress(i + 1, len(jobs))
+        return results
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for i, branch in enumerate(pool.map(_branch_job, jobs)):
+            results.extend(branch)
+            if progress:
+                progress(i + 1, len(jobs))
+    return results
+
+
+def trend_sign(points: Sequence[SweepPoint], field: str) -> str:
+    """'+', '-' or '0' for the slope of ``field`` against l_6 over a walking branch."""
+    xs = np.array([p.l_6_m for p in points if p.walks])
+    ys = np.array([getattr(p, field) for p in points if p.walks])
+    if xs.size < 2:
+        return "n/a"
+    slope = np.polyfit(xs, ys, 1)[0]
+    scale = max(1e-12, np.abs(ys).max())
+    if abs(slope) * (xs.max() - xs.min()) < 1e-3 * scale:
+        return "0"
+    return "+" if slope > 0 else "-"
