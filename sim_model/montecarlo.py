@@ -1,0 +1,134 @@
+"""Monte Carlo of launches: the probability of walking N steps.
+
+In the experiment the walker is placed and pushed by hand, so its first state
+scatters around the gait it should join. ``LaunchDistribution`` models that
+scatter as independent Gaussian errors on the post-impact state's angle and
+rates around the limit cycle. Each trial draws from its own generator, seeded
+by (seed, trial index), so results do not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import binomtest
+
+from sim_model.gait import find_limit_cycle
+from sim_model.hybrid import GaitState, simulate
+from sim_model.params import WalkerParams
+
+
+@dataclass(frozen=True)
+class LaunchDistribution:
+    """Standard deviations of the launch error around the limit-cycle state."""
+
+    sigma_theta_1_rad: float = 0.03
+    sigma_dtheta_1_rad_s: float = 0.25
+    sigma_dtheta_2_rad_s: float = 0.5
+
+    def sample(self, centre: GaitState, rng: np.random.Generator) -> GaitState:
+        e = rng.standard_normal(3)
+        return GaitState(
+            theta_1_rad=centre.theta_1_rad + self.sigma_theta_1_rad * e[0],
+            l_1_m=centre.l_1_m,
+            l_2_m=centre.l_2_m,
+            dtheta_1_rad_s=centre.dtheta_1_rad_s + self.sigma_dtheta_1_rad_s * e[1],
+            dtheta_2_rad_s=centre.dtheta_2_rad_s + self.sigma_dtheta_2_rad_s * e[2],
+            tau0_s=centre.tau0_s,
+        )
+
+
+#: Named spreads, as protocols write them (``launch: {spread: nominal}``).
+SPREADS: dict[str, LaunchDistribution] = {
+    "none": LaunchDistribution(0.0, 0.0, 0.0),
+    "small": LaunchDistribution(0.01, 0.08, 0.15),
+    "nominal": LaunchDistribution(),
+    "wide": LaunchDistribution(0.06, 0.5, 1.0),
+}
+
+
+@dataclass
+class MonteCarloResult:
+    n_trials: int
+    min_steps: int
+    steps_reached: np.ndarray
+    """Steps walked by each trial (capped at min_steps)."""
+    failures: Counter = field(default_factory=Counter)
+    """How the trials that fell, fell."""
+
+    @property
+    def successes(self) -> int:
+        return int(np.sum(self.steps_reached >= self.min_steps))
+
+    @property
+    def p_success(self) -> float:
+        return self.successes / self.n_trials if self.n_trials else float("nan")
+
+    def interval(self, confidence: float = 0.95) -> tuple[float, float]:
+        """Wilson score interval of the success probability."""
+        ci = binomtest(self.successes, self.n_trials).proportion_ci(confidence, method="wilson")
+        return float(ci.low), float(ci.high)
+
+
+def trial_rng(seed: int, index: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
+
+
+def _run_chunk(args) -> list[tuple[int, str]]:
+    params, centre, launch, min_steps, seed, indices = args
+    out = []
+    for i in indices:
+        start = launch.sample(centre, trial_rng(seed, i))
+        r = simulate(params, start, min_steps)
+        out.append((r.n_steps, r.failure or ""))
+    return out
+
+
+def survival(
+    params: WalkerParams,
+    min_steps: int = 8,
+    n_trials: int = 2000,
+    launch: LaunchDistribution | None = None,
+    seed: int = 0,
+    workers: int | None = None,
+    centre: GaitState | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Launch ``n_trials`` times around the limit cycle; count who walks ``min_steps``.
+
+    ``centre`` defaults to the condition's limit cycle; if the condition has no
+    gait, every trial is launched around the default guess (and will most
+    likely fall, which is the right prediction).
+    """
+    launch = launch or SPREADS["nominal"]
+    if centre is None:
+        from sim_model.gait import DEFAULT_GUESS, NoGaitError
+
+        try:
+            centre = find_limit_cycle(params).state
+        except NoGaitError:
+            centre = DEFAULT_GUESS
+    chunk = 25
+    jobs = [
+        (params, centre, launch, min_steps, seed, range(i, min(i + chunk, n_trials)))
+        for i in range(0, n_trials, chunk)
+    ]
+    rows: list[tuple[int, str]] = []
+    if workers == 1:
+        for job in jobs:
+            rows.extend(_run_chunk(job))
+            if progress:
+                progress(len(rows), n_trials)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for part in pool.map(_run_chunk, jobs):
+                rows.extend(part)
+                if progress:
+                    progress(len(rows), n_trials)
+    steps = np.array([n for n, _ in rows], dtype=int)
+    fails = Counter(f for n, f in rows if f)
+    return MonteCarloResult(n_trials, min_steps, steps, fails)
