@@ -16,7 +16,7 @@ from pathlib import Path
 
 from sim_model.gait import NoGaitError, find_limit_cycle
 from sim_model.params import MODEL1, MODEL2, WalkerParams
-from sim_model.sweep import sweep_l6, trend_sign
+from sim_model.sweep import _continue, sweep_l6, trend_sign
 
 PAPER = {
     ("Model 1", 0.08): (0.5523, 0.2076, 0.1921),
@@ -30,9 +30,20 @@ PAPER_ENERGY_TREND = {-0.52: "-", 0.0: "-", 0.79: "+", 1.18: "+"}
 PAPER_SR_TREND = {-0.52: "+", 0.0: "+", 0.79: "-", 1.18: "-"}
 
 
-def gait_row(p: WalkerParams) -> dict:
+def gait_row(p: WalkerParams, base: WalkerParams | None = None) -> dict:
+    """The gait of ``p``, reached by continuation from ``base``'s gait when given."""
     try:
-        lc = find_limit_cycle(p)
+        numeric = base is not None and p.stance_rule == base.stance_rule
+        if numeric:
+            changes = {
+                k: getattr(p, k)
+                for k in ("I_1_kg_m2", "I_2_kg_m2", "u_max_N", "l_4_m", "K_P_1_s2", "K_D_1_s")
+                if getattr(p, k) != getattr(base, k)
+            }
+            if "u_max_N" in changes:  # continue from the unlimited value downwards
+                base = base.replace(u_max_N=400.0)
+            lc = _continue(base, changes, find_limit_cycle(base), 10) if changes else None
+        lc = lc if numeric and lc is not None else find_limit_cycle(p)
     except NoGaitError as e:
         return {"walks": False, "failure": e.reason}
     g = lc.gait
@@ -109,8 +120,14 @@ def markdown(res: dict) -> str:
                 f"{fmt(row['max_eig_abs'], 3)} |"
             )
         else:
-            lines.append(f"| {name} | {A} | {ps} | no gait ({row['failure']}) | {pe} | | {psr} | | |")
-    lines += ["", "### Trend signs against l_6 (speed / restored energy / SR), paper in brackets", ""]
+            lines.append(
+                f"| {name} | {A} | {ps} | no gait ({row['failure']}) | {pe} | | {psr} | | |"
+            )
+    lines += [
+        "",
+        "### Trend signs against l_6 (speed / restored energy / SR), paper in brackets",
+        "",
+    ]
     masses = list(next(iter(res["trends"].values())).keys())
     lines.append("| theta_c | " + " | ".join(f"m_c {m} kg" for m in masses) + " |")
     lines.append("|---|" + "---|" * len(masses))
@@ -120,7 +137,10 @@ def markdown(res: dict) -> str:
         cells = []
         for m in masses:
             c = row[m]
-            cells.append(f"{c['speed']} {c['energy']} {c['sr']}" + (f", lost at >{c['walks_to_m']} m" if c["lost"] else ""))
+            cells.append(
+                f"{c['speed']} {c['energy']} {c['sr']}"
+                + (f", lost at >{c['walks_to_m']} m" if c["lost"] else "")
+            )
         lines.append(f"| {th} {paper} | " + " | ".join(cells) + " |")
     lines += ["", "### What the unmodelled effects change (A = 0.08, T_set = 0.55)", ""]
     lines.append(
@@ -131,13 +151,16 @@ def markdown(res: dict) -> str:
     for name, v in res["variants"].items():
         m1, m2 = v["model1"], v["model2"]
         if not (m1["walks"] and m2["walks"]):
-            lines.append(f"| {name} | {fmt(m1.get('speed_m_s', m1.get('failure')))} | "
-                         f"{fmt(m2.get('speed_m_s', m2.get('failure')))} | n/a | n/a | {v['trend']} |")
+            lines.append(
+                f"| {name} | {fmt(m1.get('speed_m_s', m1.get('failure')))} | "
+                f"{fmt(m2.get('speed_m_s', m2.get('failure')))} | n/a | n/a | {v['trend']} |"
+            )
             continue
         faster = "yes" if m2["speed_m_s"] > m1["speed_m_s"] else "no"
         de = m2["restored_energy_j"] - m1["restored_energy_j"]
         lines.append(
-            f"| {name} | {fmt(m1['speed_m_s'])} | {fmt(m2['speed_m_s'])} | {faster} | {de:+.4f} J | {v['trend']} |"
+            f"| {name} | {fmt(m1['speed_m_s'])} | {fmt(m2['speed_m_s'])} | {faster} "
+            f"| {de:+.4f} J | {v['trend']} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -149,7 +172,11 @@ def main() -> int:
     args = ap.parse_args()
     t0 = time.perf_counter()
     masses = [0.05, 0.1, 0.2, 0.3]
-    l6 = [0.0, 0.05, 0.1, 0.15, 0.2] if args.quick else [0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25]
+    l6 = (
+        [0.0, 0.05, 0.1, 0.15, 0.2]
+        if args.quick
+        else [0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25]
+    )
     res = {"tables": tables(MODEL1, MODEL2)}
     print("tables done", file=sys.stderr)
     res["trends"] = trends(MODEL1, masses, l6)
@@ -161,7 +188,11 @@ def main() -> int:
         for th in (0.79, 1.18):
             br = sweep_l6([0.2], [0.0, 0.05, 0.1, 0.15], th, base=b1, workers=1)
             signs.append(trend_sign(br, "speed_m_s"))
-        res["variants"][name] = {"model1": gait_row(b1), "model2": gait_row(b2), "trend": " / ".join(signs)}
+        res["variants"][name] = {
+            "model1": gait_row(b1, MODEL1),
+            "model2": gait_row(b2, MODEL2),
+            "trend": " / ".join(signs),
+        }
         print(f"variant done: {name}", file=sys.stderr)
     res["seconds"] = time.perf_counter() - t0
     md = markdown(res)

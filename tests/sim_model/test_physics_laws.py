@@ -98,7 +98,9 @@ def test_energy_is_conserved_when_the_actuators_do_no_work(name: str) -> None:
 # --------------------------------------------------------------------------- 2
 
 
-@pytest.mark.parametrize(("rtol", "atol"), [(1e-9, 1e-11), (RTOL, ATOL)])
+@pytest.mark.parametrize(
+    ("rtol", "atol"), [(1e-9, 1e-11), (RTOL, ATOL)], ids=["rtol1e-9", "hybrid_defaults"]
+)
 def test_constraints_do_not_drift(model1_state: GaitState, rtol: float, atol: float) -> None:
     """The hip joint and the rolling stance foot (eqs. 5-7) are enforced only at
     acceleration level; their position and velocity residuals must stay small."""
@@ -115,7 +117,10 @@ def test_constraints_do_not_drift(model1_state: GaitState, rtol: float, atol: fl
         worst_pos, worst_vel = max(worst_pos, pos), max(worst_vel, vel)
         assert pos < 1e-9, f"step {st.index}: position constraint residual {pos:.3e} m"
         assert vel < 1e-9, f"step {st.index}: velocity constraint residual {vel:.3e} m/s"
-    print(f"\n[rtol={rtol:g}] max |phi(q)| = {worst_pos:.2e} m, max |J qd| = {worst_vel:.2e} m/s")
+    print(
+        f"\n[rtol={rtol:g}, atol={atol:g}] max |phi(q)| = {worst_pos:.2e} m, "
+        f"max |J qd| = {worst_vel:.2e} m/s"
+    )
 
 
 # --------------------------------------------------------------------------- 3
