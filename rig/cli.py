@@ -64,11 +64,15 @@ def _params(args):
 
 
 def cmd_sim(args) -> int:
+    from rich.console import Console
+
     from sim_model.gait import NoGaitError, find_limit_cycle
 
     params = _params(args)
     try:
-        lc = find_limit_cycle(params, walk_steps=args.steps)
+        # the first run on a machine compiles the model (about 30 s); say so
+        with Console(stderr=True).status(f"{args.preset}: finding the limit cycle"):
+            lc = find_limit_cycle(params, walk_steps=args.steps)
     except NoGaitError as e:
         out = {"preset": args.preset, "walks": False, "failure": e.reason, "detail": str(e)}
         if args.json:
@@ -80,7 +84,6 @@ def cmd_sim(args) -> int:
     if args.json:
         print(json.dumps(summary, default=float))
         return 0
-    from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"{args.preset}: steady gait", show_header=False)
