@@ -31,12 +31,12 @@ import sys
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from sim_model import hybrid
 from sim_model.dynamics import N_Q, N_Y, rhs, rhs_paper
-from sim_model.events import EV_FOOT_DOWN, N_EVENTS, step_events
+from sim_model.events import EV_FOOT_DOWN
 from sim_model.hybrid import GaitState, heel_strike, simulate
+from sim_model.integrators import reference
 from sim_model.params import MODEL1, MODEL2
 
 N_FAST = 20
@@ -69,51 +69,21 @@ def near_periodic_state() -> GaitState:
 # --- the plain baseline: rhs_paper under solve_ivp -------------------------------------
 
 
-def _paper_events(p: np.ndarray) -> list:
-    out = np.empty(N_EVENTS)
-
-    def make(k: int):
-        def g(t: float, y: np.ndarray) -> float:
-            step_events(t, y, p, out)
-            return out[k]
-
-        g.terminal = True
-        g.direction = -1
-        return g
-
-    return [make(k) for k in range(N_EVENTS)]
-
-
 def paper_step(params, state: GaitState, rtol: float, atol: float):
-    """One swing phase with ``rhs_paper`` under solve_ivp DOP853. Returns (t, y, nfev)."""
+    """One swing phase with ``rhs_paper`` under solve_ivp DOP853. Returns (t, y, nfev, p)."""
     p = params.to_array(tau0_s=state.tau0_s, l_hold_m=state.l_1_m)
     q, qd = state.full_state(params)
     y0 = np.zeros(N_Y)
     y0[:N_Q] = q
     y0[N_Q : 2 * N_Q] = qd
-
-    def f(t: float, y: np.ndarray) -> np.ndarray:
-        dy = np.empty_like(y)
-        rhs_paper(t, y, p, dy)
-        return dy
-
-    sol = solve_ivp(
-        f,
-        (0.0, params.step_timeout_s),
-        y0,
-        method="DOP853",
-        rtol=rtol,
-        atol=atol,
-        events=_paper_events(p),
+    status, t_ev, y, nfev, _, _ = reference.integrate_step(
+        0.0, y0, p, params.step_timeout_s, rtol, atol, rhs_fn=rhs_paper, peak_force=False
     )
-    hits = [(ev[0], k) for k, ev in enumerate(sol.t_events) if ev.size]
-    if sol.status != 1 or min(hits)[1] != EV_FOOT_DOWN:
-        raise RuntimeError(f"baseline step did not end in a heel strike: {sol.message}, {hits}")
-    t_ev, k = min(hits)
-    y = sol.y_events[k][0]
+    if status != EV_FOOT_DOWN:
+        raise RuntimeError(f"baseline step did not end in a heel strike (status {status})")
     if not y[4] > y[0]:
         raise RuntimeError("baseline step ended in a scuff")
-    return float(t_ev), y, sol.nfev, p
+    return float(t_ev), y, nfev, p
 
 
 def walk_paper(params, start: GaitState, n_steps: int, rtol: float, atol: float):

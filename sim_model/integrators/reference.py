@@ -26,12 +26,16 @@ def _event(k: int, p: np.ndarray):
     return g
 
 
-def integrate_step(t0, y0, p, t_bound, rtol, atol):
-    """Same contract as ``sim_model.integrators.fast.integrate_step``."""
+def integrate_step(t0, y0, p, t_bound, rtol, atol, rhs_fn=rhs, peak_force=True):
+    """Same contract as ``sim_model.integrators.fast.integrate_step``.
+
+    ``rhs_fn`` may be ``sim_model.dynamics.rhs_paper`` (the benchmark's baseline);
+    ``peak_force=False`` skips the peak-force pass (returned as nan).
+    """
 
     def f(t: float, y: np.ndarray) -> np.ndarray:
         dy = np.empty_like(y)
-        rhs(t, y, p, dy)
+        rhs_fn(t, y, p, dy)
         return dy
 
     sol = solve_ivp(
@@ -44,9 +48,9 @@ def integrate_step(t0, y0, p, t_bound, rtol, atol):
         events=[_event(k, p) for k in range(N_EVENTS)],
     )
     scratch = np.empty(len(y0))
-    peak = 0.0
-    for i in range(sol.t.size):
-        u = rhs(sol.t[i], sol.y[:, i], p, scratch)
+    peak = 0.0 if peak_force else float("nan")
+    for i in range(sol.t.size if peak_force else 0):
+        u = rhs_fn(sol.t[i], sol.y[:, i], p, scratch)
         peak = max(peak, abs(u[0]), abs(u[1]))
     n_acc = sol.t.size - 1
     if sol.status == 1:
