@@ -16,7 +16,7 @@ from pathlib import Path
 
 from sim_model.gait import NoGaitError, find_limit_cycle
 from sim_model.params import MODEL1, MODEL2, WalkerParams
-from sim_model.sweep import _continue, sweep_l6, trend_sign
+from sim_model.sweep import continue_cycle, sweep_l6, trend_sign
 
 PAPER = {
     ("Model 1", 0.08): (0.5523, 0.2076, 0.1921),
@@ -42,7 +42,7 @@ def gait_row(p: WalkerParams, base: WalkerParams | None = None) -> dict:
             }
             if "u_max_N" in changes:  # continue from the unlimited value downwards
                 base = base.replace(u_max_N=400.0)
-            lc = _continue(base, changes, find_limit_cycle(base), 10) if changes else None
+            lc = continue_cycle(base, changes, find_limit_cycle(base), 10) if changes else None
         lc = lc if numeric and lc is not None else find_limit_cycle(p)
     except NoGaitError as e:
         return {"walks": False, "failure": e.reason}

@@ -394,13 +394,6 @@ def relabel(v):
 
 
 @jit
-def hip_position(q, p):
-    """Hip (x, z) as reached through leg 1."""
-    r = p[P_L3] + q[3]
-    return q[0] + r * math.sin(q[2]), q[1] + r * math.cos(q[2])
-
-
-@jit
 def kinetic_energy(q, qd, p):
     M, _ = system_dynamics(q, qd, p)
     return 0.5 * qd @ (M @ qd)

@@ -21,7 +21,6 @@ from sim_model.dynamics import (
     N_Q,
     N_Y,
     impact,
-    impact_jacobian,
     kinetic_energy,
     mechanical_energy,
     relabel,
@@ -275,8 +274,3 @@ def simulate(
         t0 += t
     result.final = state
     return result
-
-
-def impact_residual(q: np.ndarray, qd_plus: np.ndarray, params: WalkerParams) -> np.ndarray:
-    """J_I(q) qdot+ (eq. 9): zero after a correct impact."""
-    return impact_jacobian(q, params.to_array()) @ qd_plus

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import binomtest
 
-from sim_model.gait import find_limit_cycle
+from sim_model.gait import DEFAULT_GUESS, NoGaitError, find_limit_cycle
 from sim_model.hybrid import GaitState, simulate
 from sim_model.params import WalkerParams
 
@@ -106,8 +106,6 @@ def survival(
     """
     launch = launch or SPREADS["nominal"]
     if centre is None:
-        from sim_model.gait import DEFAULT_GUESS, NoGaitError
-
         try:
             centre = find_limit_cycle(params).state
         except NoGaitError:

@@ -60,7 +60,7 @@ class SweepPoint:
         )
 
 
-def _continue(base: WalkerParams, target: dict[str, float], start: LimitCycle, n: int):
+def continue_cycle(base: WalkerParams, target: dict[str, float], start: LimitCycle, n: int):
     """Walk the fixed point from ``start`` to ``base.replace(**target)`` in n even steps."""
     lc = start
     p0 = start.params
@@ -83,7 +83,7 @@ def sweep_branch(
     try:
         lc = find_limit_cycle(p_start)
         # ramp the mass in with a zero-length arm (0.05 kg per continuation step)
-        lc = _continue(p_start, {"m_c_kg": m_c_kg}, lc, max(1, math.ceil(m_c_kg / 0.05)))
+        lc = continue_cycle(p_start, {"m_c_kg": m_c_kg}, lc, max(1, math.ceil(m_c_kg / 0.05)))
     except NoGaitError as e:
         return [SweepPoint(m_c_kg, l6, theta_c_rad, False, e.reason) for l6 in ls]
     lost = ""
@@ -94,7 +94,7 @@ def sweep_branch(
             continue
         try:
             n = max(1, math.ceil(abs(l6 - lc.params.l_6_m) / 0.01))
-            lc = _continue(lc.params, {"l_6_m": l6}, lc, n)
+            lc = continue_cycle(lc.params, {"l_6_m": l6}, lc, n)
             points.append(SweepPoint.from_cycle(p, lc))
         except NoGaitError as e:
             lost = e.reason
