@@ -163,6 +163,20 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_validate(args) -> int:
+    """Check a protocol file; print one summary line, or every problem (exit 2). Writes nothing."""
+    from rig.protocol import ProtocolError, load_protocol
+
+    try:
+        protocol = load_protocol(args.protocol)
+    except ProtocolError as e:
+        for problem in e.problems:
+            print(problem, file=sys.stderr)
+        return EXIT_USAGE
+    print(f"{args.protocol}: ok: {protocol.summary()}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="rig",
@@ -201,6 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="out/sweep", help="folder for sweep.csv and the PNGs")
     sw.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     sw.set_defaults(func=cmd_sweep)
+
+    va = sub.add_parser("validate", help="check a protocol file; print its size or every problem")
+    va.add_argument("protocol", metavar="PROTOCOL.yaml")
+    va.set_defaults(func=cmd_validate)
     return ap
 
 

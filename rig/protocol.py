@@ -1,0 +1,983 @@
+"""Trial protocols: the YAML schema, its validation, and the resolved form.
+
+A protocol file says which robot, controller and success criterion a session
+uses, which counterweight conditions it compares, how often and in what order.
+``load_protocol`` reads one and checks everything before anything runs: types,
+units, the robot's mechanical limits (the paper's Table IV), that every
+condition gives a buildable ``WalkerParams``. It collects *all* problems, each
+one line ``file:line: key.path[i]: message``, so the operator fixes a file in
+one go. ``Protocol.resolved()`` is the same protocol with every default filled
+in, as plain data for ``session.yaml``; ``Protocol.from_resolved`` rebuilds it
+exactly (``rig run --resume``). The resolved form is itself a valid protocol
+(conditions written as a ``list``), so both paths share one validator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import itertools
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+
+from drivers.virtual.faults import FaultPlan
+from drivers.virtual.realism import Realism
+from sim_model.montecarlo import SPREADS, LaunchDistribution
+from sim_model.params import FIELDS, PRESETS, STANCE_RULES, SYMBOLS, WalkerParams, preset
+
+ORDERS = ("sequential", "randomized-blocks")
+
+# --------------------------------------------------------------------------------------
+# Problems
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a protocol, printed as one line an editor can jump to."""
+
+    file: str
+    line: int | None
+    """1-based line of the offending YAML node; None when there is no line (missing file)."""
+    path: str
+    """Key path, ``conditions.grid.l_6[2]`` (list items 0-based); empty for the whole file."""
+    message: str
+
+    def __str__(self) -> str:
+        where = self.file if self.line is None else f"{self.file}:{self.line}"
+        return f"{where}: {self.path}: {self.message}" if self.path else f"{where}: {self.message}"
+
+
+class ProtocolError(Exception):
+    """A protocol that cannot be run; ``problems`` lists every reason, one line each."""
+
+    def __init__(self, problems: list[Problem]):
+        self.problems = sorted(problems, key=lambda p: p.line or 0)  # stable: file order
+        super().__init__("\n".join(str(p) for p in self.problems))
+
+
+# --------------------------------------------------------------------------------------
+# Limits
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What one value may be: its kind, unit and range."""
+
+    kind: str = "float"
+    """``float`` (int accepted), ``int``, ``str`` (non-empty), ``text`` (any string), ``enum``."""
+    unit: str = ""
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    """The lower bound itself is not allowed (a period, a gain)."""
+    allow_inf: bool = False
+    choices: tuple[str, ...] = ()
+    nullable: bool = False
+
+
+_UNITS = (
+    ("_kg_m2", "kg m^2"),
+    ("_m_s2", "m/s^2"),
+    ("_1_s2", "1/s^2"),
+    ("_1_s", "1/s"),
+    ("_rad_s", "rad/s"),
+    ("_kg", "kg"),
+    ("_rad", "rad"),
+    ("_hz", "Hz"),
+    ("_ppm", "ppm"),
+    ("_m", "m"),
+    ("_s", "s"),
+    ("_N", "N"),
+    ("_n", "N"),
+)
+
+
+def unit_of(name: str) -> str:
+    """The unit a field name ends in (``l_6_m`` -> ``m``); empty if none."""
+    for suffix, unit in _UNITS:
+        if name.endswith(suffix):
+            return unit
+    return ""
+
+
+def _positive(name: str, **kw: Any) -> Spec:
+    return Spec(unit=unit_of(name), lo=0.0, lo_open=True, **kw)
+
+
+def _nonneg(name: str, **kw: Any) -> Spec:
+    return Spec(unit=unit_of(name), lo=0.0, **kw)
+
+
+def _between(name: str, lo: float, hi: float) -> Spec:
+    return Spec(unit=unit_of(name), lo=lo, hi=hi)
+
+
+#: Stroke of the telescopic joint (Table IV: l_l2 0.3 m, +0 -0.12).
+STROKE_MAX_M = 0.12
+#: Counterweight limits. Table IV says "voluntarily mass"; these are the attachment's.
+M_C_MAX_KG = 2.0
+L_6_MAX_M = 0.30
+#: The HOST_CMD length setpoints' range in walker_board.dbc (L1_D, L2_D: 0..0.5 m).
+L_SETPOINT_MAX_M = 0.5
+
+#: Ranges of the walker's parameters. Table IV (the experimental machine) gives the
+#: masses and the stroke; the rest are physical sense (lengths >= 0, gains > 0), so
+#: that the virtual robot can still explore (R, m_1, l_4 ...) beyond the real machine.
+WALKER_SPECS: dict[str, Spec] = {
+    "m_1_kg": _positive("m_1_kg"),
+    "m_2_kg": _between("m_2_kg", 1.1, 1.6),  # Table IV: 1.6 (+0 -0.5) kg
+    "m_H_kg": _between("m_H_kg", 0.0, 2.2),  # Table IV: 0 (+0 -2.2) kg
+    "m_l_kg": _between("m_l_kg", 0.0, 3.5),  # Table IV: 0 (+0 -3.5) kg
+    "m_c_kg": _between("m_c_kg", 0.0, M_C_MAX_KG),
+    "l_1_m": _positive("l_1_m"),
+    "l_2max_m": Spec(unit="m", lo=0.0, lo_open=True, hi=L_SETPOINT_MAX_M),
+    "l_3_m": _nonneg("l_3_m"),
+    "l_4_m": _nonneg("l_4_m"),
+    "l_5_m": _nonneg("l_5_m"),
+    "l_6_m": _between("l_6_m", 0.0, L_6_MAX_M),
+    "theta_c_rad": _between("theta_c_rad", -math.pi, math.pi),
+    "R_m": _positive("R_m"),
+    "g_m_s2": _positive("g_m_s2"),
+    "I_1_kg_m2": _nonneg("I_1_kg_m2"),
+    "I_2_kg_m2": _nonneg("I_2_kg_m2"),
+    "A_m": _between("A_m", 0.0, STROKE_MAX_M),  # eq. 13 shortens the leg by up to A
+    "T_set_s": _positive("T_set_s"),
+    "K_P_1_s2": _positive("K_P_1_s2"),
+    "K_D_1_s": _positive("K_D_1_s"),
+    "u_max_N": _positive("u_max_N", allow_inf=True),
+    "stance_rule": Spec(kind="enum", choices=STANCE_RULES),
+    "stroke_m": Spec(unit="m", lo=0.0, lo_open=True, hi=STROKE_MAX_M),
+    "theta_fall_rad": Spec(unit="rad", lo=0.0, lo_open=True, hi=math.pi / 2),
+    "hip_min_m": _nonneg("hip_min_m"),
+    "step_timeout_s": _positive("step_timeout_s"),
+}
+
+
+def walker_spec(field_name: str) -> Spec:
+    """The Spec of a WalkerParams field; a field added later is at least checked for sign."""
+    if field_name in WALKER_SPECS:
+        return WALKER_SPECS[field_name]
+    if FIELDS[field_name].type == "str":
+        return Spec(kind="str")
+    return _nonneg(field_name, allow_inf=True)
+
+
+def _canonical(field_name: str) -> str:
+    """The shortest paper symbol for a field (``l_6`` for ``l_6_m``), else the field name."""
+    names = [s for s, f in SYMBOLS.items() if f == field_name]
+    return min(names, key=len) if names else field_name
+
+
+#: WalkerParams field -> the key protocols store it under (paper symbol where there is one).
+CANONICAL: dict[str, str] = {f: _canonical(f) for f in FIELDS}
+_ALIASES: dict[str, str] = {**{f: f for f in FIELDS}, **SYMBOLS}
+#: Where parameters that are not the robot's belong instead.
+_CONTROLLER_FIELDS = ("A_m", "T_set_s", "K_P_1_s2", "K_D_1_s")
+_MISPLACED = {
+    **{f: "set it under controller:" for f in _CONTROLLER_FIELDS},
+    "step_timeout_s": "set it under success:",
+}
+
+RATE_SPEC = Spec(unit="Hz", lo=100.0, hi=1000.0)
+"""HOST_CMD rate: at most the board's 1 kHz loop; at least 100 Hz, well inside its 20 ms
+watchdog."""
+
+TOP_KEYS = (
+    "name",
+    "description",
+    "robot",
+    "controller",
+    "success",
+    "conditions",
+    "repetitions",
+    "order",
+    "seed",
+    "retry_aborted",
+    "launch",
+    "model",
+    "virtual",
+    "faults",
+)
+REQUIRED_TOP = ("name", "robot", "conditions", "repetitions")
+LAUNCH_SIGMAS = ("sigma_theta_1_rad", "sigma_dtheta_1_rad_s", "sigma_dtheta_2_rad_s")
+#: FaultPlan checks these itself (probabilities, the switch number, the bounce count).
+_FAULTS_SELF_CHECKED = ("drop", "delay", "corrupt", "duplicate", "stuck_switch", "bounce")
+
+
+# --------------------------------------------------------------------------------------
+# The protocol, as plain data
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The host controller's settings (eqs. 13-20) and its command rate."""
+
+    A_m: float = 0.08
+    T_set_s: float = 0.55
+    rate_hz: float = 1000.0
+    """HOST_CMD stream rate."""
+    K_P_1_s2: float = 3600.0
+    K_D_1_s: float = 120.0
+
+
+@dataclass(frozen=True)
+class SuccessCriterion:
+    """When a trial counts as a walk: min_steps heel strikes before falling."""
+
+    min_steps: int = 8
+    track_length_m: float = 4.0
+    """The walk ends (success if min_steps reached) at the end of the track."""
+    step_timeout_s: float = 1.5
+    """No heel strike for this long: the walker stalled or fell."""
+    max_steps: int | None = None
+    """End the walk after this many steps (bounds a session's time); None: no limit."""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One setting of the robot that the session compares with the others."""
+
+    index: int
+    """1-based, in the protocol's order (grid: first key slowest)."""
+    label: str
+    overrides: dict[str, float | str] = field(hash=False)
+    """Paper symbol (or field name where there is none) -> value, as the protocol wrote it."""
+    m_c_kg: float
+    l_6_m: float
+    theta_c_rad: float
+    """The counterweight setting this condition gives (from the protocol's params)."""
+
+    @property
+    def counterweight_key(self) -> tuple[float, ...]:
+        """What the operator fits: without a mass, the arm's length and angle do not matter."""
+        return (0.0,) if self.m_c_kg == 0 else (self.m_c_kg, self.l_6_m, self.theta_c_rad)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A validated protocol; build it with ``load_protocol`` or ``Protocol.from_resolved``."""
+
+    name: str
+    preset: str
+    """``model1`` or ``model2``."""
+    robot_overrides: dict[str, float | str] = field(hash=False)
+    """Paper symbol -> value, applied to the preset for every condition."""
+    controller: Controller
+    success: SuccessCriterion
+    conditions: tuple[Condition, ...]
+    repetitions: int
+    order: str
+    """``sequential`` or ``randomized-blocks``."""
+    seed: int
+    retry_aborted: int
+    """How many times an aborted trial (rig fault, operator) is run again."""
+    launch: LaunchDistribution
+    launch_spread: str
+    """The named spread ``launch`` started from (sigmas may override it)."""
+    model_trials: int
+    """Monte Carlo size of the model's prediction, per condition."""
+    realism: Realism
+    faults: FaultPlan
+    description: str = ""
+    source: str | None = None
+    """The file it was loaded from."""
+
+    @property
+    def n_trials(self) -> int:
+        return len(self.conditions) * self.repetitions
+
+    def base_params(self) -> WalkerParams:
+        """Preset, robot overrides, controller and step timeout: every condition's start."""
+        return _base_params(self.preset, self.robot_overrides, self.controller, self.success)
+
+    def params_for(self, condition: Condition) -> WalkerParams:
+        """The walker of one condition: the base params, then the condition's overrides."""
+        return self.base_params().replace(**condition.overrides)
+
+    def summary(self) -> str:
+        """``4 conditions x 3 repetitions = 12 trials (randomized-blocks, seed 7)``."""
+        n, r = len(self.conditions), self.repetitions
+        return (
+            f"{_plural(n, 'condition')} x {_plural(r, 'repetition')} = "
+            f"{_plural(self.n_trials, 'trial')} ({self.order}, seed {self.seed})"
+        )
+
+    def resolved(self) -> dict[str, Any]:
+        """Every default filled in, as plain YAML-able data (session.yaml)."""
+        s, c = self.success, self.controller
+        return {
+            "name": self.name,
+            "description": self.description,
+            "robot": {"preset": self.preset, **self.robot_overrides},
+            "controller": {
+                "A": c.A_m,
+                "T_set": c.T_set_s,
+                "rate_hz": c.rate_hz,
+                "K_P": c.K_P_1_s2,
+                "K_D": c.K_D_1_s,
+            },
+            "success": {
+                "min_steps": s.min_steps,
+                "track_length_m": s.track_length_m,
+                "step_timeout_s": s.step_timeout_s,
+                "max_steps": s.max_steps,
+            },
+            "conditions": {"list": [{"label": k.label, **k.overrides} for k in self.conditions]},
+            "repetitions": self.repetitions,
+            "order": self.order,
+            "seed": self.seed,
+            "retry_aborted": self.retry_aborted,
+            "launch": {"spread": self.launch_spread, **dataclasses.asdict(self.launch)},
+            "model": {"trials": self.model_trials},
+            "virtual": dataclasses.asdict(self.realism),
+            "faults": dataclasses.asdict(self.faults),
+            "source": self.source,
+        }
+
+    @classmethod
+    def from_resolved(cls, d: dict[str, Any]) -> Protocol:
+        """Rebuild a protocol from ``resolved()`` (read back from session.yaml)."""
+        d = dict(d)
+        source = d.pop("source", None)
+        node = yaml.representer.SafeRepresenter(sort_keys=False).represent_data(d)
+        where = f"{source or 'protocol'} (resolved)"
+        return _build(node, yaml.SafeLoader(""), where, source)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+# --------------------------------------------------------------------------------------
+# Loading
+
+
+def load_protocol(path: str | Path) -> Protocol:
+    """Read and validate a protocol file; ProtocolError lists every problem."""
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProtocolError([Problem(file, None, "", "no such file")]) from None
+    except UnicodeDecodeError:
+        raise ProtocolError([Problem(file, None, "", "not a UTF-8 text file")]) from None
+    except OSError as e:
+        raise ProtocolError([Problem(file, None, "", f"cannot read: {e.strerror}")]) from None
+    return parse_protocol(text, file, source=file)
+
+
+def parse_protocol(text: str, file: str = "<string>", source: str | None = None) -> Protocol:
+    """Validate protocol text; ``file`` is what the problem lines name."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        line = mark.line + 1 if mark else None
+        what = e.problem or e.context or "unreadable"
+        raise ProtocolError([Problem(file, line, "", f"YAML syntax error: {what}")]) from None
+    except yaml.YAMLError as e:
+        raise ProtocolError([Problem(file, None, "", f"YAML error: {e}")]) from None
+    finally:
+        loader.dispose()
+    if node is None:
+        raise ProtocolError([Problem(file, None, "", "the file is empty")])
+    return _build(node, loader, file, source)
+
+
+# --------------------------------------------------------------------------------------
+# Validation
+
+_BAD = object()
+"""A value that failed its check (the problem is already recorded)."""
+_NUMBER_TEXT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)$")
+"""``1e-3``: YAML 1.1 (PyYAML) reads exponents without a dot as strings; we take them."""
+
+
+def _fmt(v: Any) -> str:
+    """A value as the user would type it."""
+    if isinstance(v, float) and math.isfinite(v) and abs(abs(v) - math.pi) < 1e-15:
+        return "-pi" if v < 0 else "pi"
+    return repr(v) if isinstance(v, str) else str(v)
+
+
+def _describe(v: Any) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f"the string {v!r}"
+    if isinstance(v, list):
+        return "a list"
+    if isinstance(v, dict):
+        return "a mapping"
+    return _fmt(v)
+
+
+class _Reader:
+    """Walks the YAML node tree, converting values and recording problems."""
+
+    def __init__(self, file: str, loader: yaml.SafeLoader):
+        self.file = file
+        self.loader = loader
+        self.problems: list[Problem] = []
+
+    def problem(self, node: Node | None, path: str, message: str) -> None:
+        mark = getattr(node, "start_mark", None)
+        self.problems.append(Problem(self.file, mark.line + 1 if mark else None, path, message))
+
+    # --- structure ---
+
+    def plain(self, node: Node) -> Any:
+        """A scalar's value; a list or mapping as an empty list or dict (for messages)."""
+        if isinstance(node, SequenceNode):
+            return []
+        if isinstance(node, MappingNode):
+            return {}
+        try:
+            return self.loader.construct_object(node, deep=True)
+        except yaml.YAMLError as e:
+            return _Unreadable(getattr(e, "problem", None) or str(e))
+
+    def mapping(
+        self,
+        node: Node,
+        path: str,
+        allowed: tuple[str, ...] | None,
+        required: tuple[str, ...] = (),
+        what: str = "",
+        hint: str = "",
+    ) -> dict[str, tuple[Node, Node]] | None:
+        """Keys -> (key node, value node); unknown, duplicate and missing keys are problems.
+
+        ``allowed`` None: any string key (the caller checks them).
+        """
+        if not isinstance(node, MappingNode):
+            got = _describe(self.plain(node))
+            self.problem(node, path, f"expected a mapping{what}, got {got}")
+            return None
+        try:
+            self.loader.flatten_mapping(node)
+        except yaml.YAMLError as e:
+            self.problem(node, path, f"bad merge key: {getattr(e, 'problem', e)}")
+            return None
+        out: dict[str, tuple[Node, Node]] = {}
+        for k, v in node.value:
+            key = self.plain(k)
+            kpath = f"{path}.{key}" if path else str(key)
+            if not isinstance(key, str):
+                self.problem(k, path or "(top)", f"keys must be names, got {_describe(key)}")
+                continue
+            if key in out:
+                line = out[key][0].start_mark.line + 1 if out[key][0].start_mark else "?"
+                self.problem(k, kpath, f"duplicate key (first on line {line})")
+                continue
+            if allowed is not None and key not in allowed:
+                self.problem(k, kpath, _unknown(key, allowed, hint))
+                continue
+            out[key] = (k, v)
+        for key in required:
+            if key not in out:
+                self.problem(node, path, f"missing required key {key!r}")
+        return out
+
+    def sequence(self, node: Node, path: str, what: str = "") -> list[Node] | None:
+        if not isinstance(node, SequenceNode):
+            self.problem(node, path, f"expected a list{what}, got {_describe(self.plain(node))}")
+            return None
+        return list(node.value)
+
+    # --- values ---
+
+    def value(self, node: Node, path: str, spec: Spec) -> Any:
+        """The checked value of a scalar, or _BAD."""
+        v = self.plain(node)
+        if isinstance(v, _Unreadable):
+            self.problem(node, path, f"cannot read this value: {v.why}")
+            return _BAD
+        if v is None and spec.nullable:
+            return None
+        if spec.kind == "text":
+            if not isinstance(v, str):
+                self.problem(node, path, f"expected a string, got {_describe(v)}")
+                return _BAD
+            return v
+        if spec.kind == "str":
+            if not isinstance(v, str) or not v.strip():
+                self.problem(node, path, f"expected a non-empty string, got {_describe(v)}")
+                return _BAD
+            return v
+        if spec.kind == "enum":
+            if not isinstance(v, str) or v not in spec.choices:
+                got = repr(v) if isinstance(v, str) else _describe(v)
+                self.problem(node, path, f"{got} is not one of {', '.join(spec.choices)}")
+                return _BAD
+            return v
+        if isinstance(v, str) and _NUMBER_TEXT.match(v.strip()):
+            v = float(v)
+        unit = f" {spec.unit}" if spec.unit else ""
+        if spec.kind == "int":
+            if isinstance(v, bool) or not isinstance(v, int):
+                self.problem(node, path, f"expected an integer, got {_describe(v)}")
+                return _BAD
+        else:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                self.problem(node, path, f"expected a number{' in' + unit}, got {_describe(v)}")
+                return _BAD
+            v = float(v)
+            if math.isnan(v):
+                self.problem(node, path, "nan is not a number")
+                return _BAD
+            if math.isinf(v) and not spec.allow_inf:
+                self.problem(node, path, f"{_fmt(v)} is not a finite number")
+                return _BAD
+        shown = node.value if isinstance(node, ScalarNode) else _fmt(v)  # as written
+        if spec.lo is not None:
+            if spec.lo_open and v <= spec.lo:
+                self.problem(node, path, f"{shown} must be above {_fmt(spec.lo)}{unit}")
+                return _BAD
+            if v < spec.lo:
+                self.problem(node, path, f"{shown} is below {_fmt(spec.lo)}{unit}")
+                return _BAD
+        if spec.hi is not None and v > spec.hi:
+            self.problem(node, path, f"{shown} is above {_fmt(spec.hi)}{unit}")
+            return _BAD
+        return v
+
+    def section(
+        self, keys: dict[str, tuple[Node, Node]], specs: dict[str, Spec], path: str
+    ) -> dict[str, Any]:
+        """Check every present key of a flat section; returns the good values."""
+        out = {}
+        for key, (_, vnode) in keys.items():
+            v = self.value(vnode, f"{path}.{key}", specs[key])
+            if v is not _BAD:
+                out[key] = v
+        return out
+
+    def walker_values(
+        self,
+        keys: dict[str, tuple[Node, Node]],
+        path: str,
+        where: str,
+    ) -> dict[str, Any] | None:
+        """Walker parameters by symbol or field name -> {canonical symbol: value}.
+
+        None if any is bad (so combined checks are not run on half a condition).
+        """
+        out: dict[str, Any] = {}
+        seen: dict[str, str] = {}
+        ok = True
+        for key, (knode, vnode) in keys.items():
+            kpath = f"{path}.{key}"
+            fname = _ALIASES.get(key)
+            if fname is None:
+                ok = False
+                continue  # reported by mapping()
+            if fname in _MISPLACED and (where == "robot" or fname == "step_timeout_s"):
+                self.problem(knode, kpath, f"not a {where} parameter: {_MISPLACED[fname]}")
+                ok = False
+                continue
+            if fname in seen:
+                self.problem(knode, kpath, f"same parameter as {seen[fname]} ({fname})")
+                ok = False
+                continue
+            seen[fname] = key
+            v = self.value(vnode, kpath, walker_spec(fname))
+            if v is _BAD:
+                ok = False
+            else:
+                out[CANONICAL[fname]] = v
+        return out if ok else None
+
+
+@dataclass(frozen=True)
+class _Unreadable:
+    why: str
+
+
+def _unknown(key: str, allowed: tuple[str, ...], hint: str = "") -> str:
+    """Name the nearest valid key, else say what is valid."""
+    near = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+    if near:
+        return f"unknown key; did you mean {near[0]!r}?"
+    return f"unknown key; valid keys: {hint or ', '.join(allowed)}"
+
+
+_PARAM_HINT = "a paper symbol (m_c, l_6, theta_c, m_l, R, A, T_set, ...) or a WalkerParams field"
+
+
+def _robot_names() -> tuple[str, ...]:
+    return ("preset", *_ALIASES)
+
+
+def _condition_names() -> tuple[str, ...]:
+    return tuple(_ALIASES)
+
+
+def _default_label(m_c: float, l_6: float, theta_c: float, overrides: dict[str, Any]) -> str:
+    """``m_c=0.05 l_6=0.17 theta_c=1.18``, then any other parameter the condition sets."""
+    parts = [f"m_c={_fmt(m_c)}", f"l_6={_fmt(l_6)}", f"theta_c={_fmt(theta_c)}"]
+    parts += [f"{k}={_fmt(v)}" for k, v in overrides.items() if k not in ("m_c", "l_6", "theta_c")]
+    return " ".join(parts)
+
+
+def _combined_checks(p: WalkerParams) -> list[str]:
+    """Limits that involve two parameters."""
+    out = []
+    if p.A_m > p.stroke_m:
+        out.append(f"A {_fmt(p.A_m)} m is more than the stroke {_fmt(p.stroke_m)} m")
+    if p.l_2min_m <= 0:
+        out.append(f"stroke {_fmt(p.stroke_m)} m is not less than l_2max {_fmt(p.l_2max_m)} m")
+    return out
+
+
+def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -> Protocol:
+    r = _Reader(file, loader)
+    top = r.mapping(node, "", TOP_KEYS, REQUIRED_TOP, what=" of protocol keys")
+    if top is None:
+        raise ProtocolError(r.problems)
+
+    def get(key: str) -> Node | None:
+        return top[key][1] if key in top else None
+
+    # --- scalars ---
+    name = r.value(get("name"), "name", Spec(kind="str")) if "name" in top else _BAD
+    description = ""
+    if "description" in top:
+        description = r.value(get("description"), "description", Spec(kind="text"))
+    repetitions = (
+        r.value(get("repetitions"), "repetitions", Spec(kind="int", lo=1))
+        if "repetitions" in top
+        else _BAD
+    )
+    order = "sequential"
+    if "order" in top:
+        order = r.value(get("order"), "order", Spec(kind="enum", choices=ORDERS))
+    seed = r.value(get("seed"), "seed", Spec(kind="int", lo=0)) if "seed" in top else 0
+    retry = 2
+    if "retry_aborted" in top:
+        retry = r.value(get("retry_aborted"), "retry_aborted", Spec(kind="int", lo=0))
+
+    # --- robot ---
+    preset_name: Any = _BAD
+    robot_overrides: dict[str, Any] | None = None
+    if "robot" in top:
+        rk = r.mapping(
+            get("robot"), "robot", _robot_names(), ("preset",), hint="preset, " + _PARAM_HINT
+        )
+        if rk is not None:
+            if "preset" in rk:
+                preset_name = r.value(
+                    rk.pop("preset")[1], "robot.preset", Spec(kind="enum", choices=tuple(PRESETS))
+                )
+            robot_overrides = r.walker_values(rk, "robot", "robot")
+
+    # --- controller ---
+    controller: Controller | None = None
+    ctl_specs = {
+        "A": WALKER_SPECS["A_m"],
+        "T_set": WALKER_SPECS["T_set_s"],
+        "rate_hz": RATE_SPEC,
+        "K_P": WALKER_SPECS["K_P_1_s2"],
+        "K_D": WALKER_SPECS["K_D_1_s"],
+    }
+    ck = r.mapping(get("controller"), "controller", tuple(ctl_specs)) if "controller" in top else {}
+    if ck is not None:
+        n0 = len(r.problems)
+        cv = r.section(ck, ctl_specs, "controller")
+        if len(r.problems) == n0:
+            gains = PRESETS[preset_name] if preset_name in PRESETS else WalkerParams()
+            controller = Controller(
+                A_m=cv.get("A", 0.08),
+                T_set_s=cv.get("T_set", 0.55),
+                rate_hz=cv.get("rate_hz", 1000.0),
+                K_P_1_s2=cv.get("K_P", gains.K_P_1_s2),
+                K_D_1_s=cv.get("K_D", gains.K_D_1_s),
+            )
+
+    # --- success ---
+    success: SuccessCriterion | None = None
+    suc_specs = {
+        "min_steps": Spec(kind="int", lo=1),
+        "track_length_m": _positive("track_length_m"),
+        "step_timeout_s": WALKER_SPECS["step_timeout_s"],
+        "max_steps": Spec(kind="int", lo=1, nullable=True),
+    }
+    sk = r.mapping(get("success"), "success", tuple(suc_specs)) if "success" in top else {}
+    if sk is not None:
+        n0 = len(r.problems)
+        sv = r.section(sk, suc_specs, "success")
+        if len(r.problems) == n0:
+            success = SuccessCriterion(**{**dataclasses.asdict(SuccessCriterion()), **sv})
+            if success.max_steps is not None and success.max_steps < success.min_steps:
+                r.problem(
+                    sk["max_steps"][1],
+                    "success.max_steps",
+                    f"{success.max_steps} is below min_steps {success.min_steps}",
+                )
+                success = None
+
+    # --- conditions: (node, path, overrides, label) ---
+    raw_conditions = _read_conditions(r, get("conditions")) if "conditions" in top else None
+
+    # --- launch ---
+    launch: LaunchDistribution | None = None
+    spread = "nominal"
+    launch_specs = {
+        "spread": Spec(kind="enum", choices=tuple(SPREADS)),
+        **{s: _nonneg(s) for s in LAUNCH_SIGMAS},
+    }
+    lk = r.mapping(get("launch"), "launch", tuple(launch_specs)) if "launch" in top else {}
+    if lk is not None:
+        n0 = len(r.problems)
+        lv = r.section(lk, launch_specs, "launch")
+        if len(r.problems) == n0:
+            spread = lv.pop("spread", "nominal")
+            launch = dataclasses.replace(SPREADS[spread], **lv)
+
+    # --- model ---
+    model_trials: Any = 2000
+    mk = r.mapping(get("model"), "model", ("trials",)) if "model" in top else {}
+    if mk is None:
+        model_trials = _BAD
+    elif "trials" in mk:
+        model_trials = r.value(mk["trials"][1], "model.trials", Spec(kind="int", lo=1))
+
+    # --- virtual robot and faults ---
+    realism = _read_dataclass(r, get("virtual"), "virtual", Realism)
+    faults = _read_dataclass(r, get("faults"), "faults", FaultPlan)
+
+    # --- combined: every condition must give a buildable walker within limits ---
+    conditions: list[Condition] = []
+    if (
+        None not in (raw_conditions, robot_overrides, controller, success)
+        and preset_name in PRESETS
+    ):
+        try:
+            base = _base_params(preset_name, robot_overrides, controller, success)
+        except ValueError as e:
+            r.problem(get("robot"), "robot", f"cannot build the walker: {e}")
+        else:
+            conditions = _check_conditions(r, base, raw_conditions, get("robot"))
+    if r.problems:
+        raise ProtocolError(r.problems)
+    return Protocol(
+        name=name,
+        preset=preset_name,
+        robot_overrides=robot_overrides,
+        controller=controller,
+        success=success,
+        conditions=tuple(conditions),
+        repetitions=repetitions,
+        order=order,
+        seed=seed,
+        retry_aborted=retry,
+        launch=launch,
+        launch_spread=spread,
+        model_trials=model_trials,
+        realism=realism,
+        faults=faults,
+        description=description,
+        source=source,
+    )
+
+
+def _base_params(
+    preset_name: str,
+    robot_overrides: dict[str, Any],
+    controller: Controller,
+    success: SuccessCriterion,
+) -> WalkerParams:
+    """Preset, then robot overrides, then the controller, then the step timeout."""
+    c = controller
+    return preset(preset_name).replace(
+        **robot_overrides,
+        A_m=c.A_m,
+        T_set_s=c.T_set_s,
+        K_P_1_s2=c.K_P_1_s2,
+        K_D_1_s=c.K_D_1_s,
+        step_timeout_s=success.step_timeout_s,
+    )
+
+
+def _check_conditions(
+    r: _Reader,
+    base: WalkerParams,
+    raw: list[tuple[Node, str, dict[str, Any], str | None]],
+    robot_node: Node | None,
+) -> list[Condition]:
+    """Build every condition's walker; limits between parameters, duplicates, labels."""
+    base_msgs = _combined_checks(base)
+    for msg in base_msgs:
+        r.problem(robot_node, "robot", msg)
+    seen_params: dict[WalkerParams, int] = {}
+    seen_labels: dict[str, int] = {}
+    out = []
+    for i, (node, path, overrides, label) in enumerate(raw, start=1):
+        try:
+            p = base.replace(**overrides)
+        except (ValueError, TypeError) as e:
+            r.problem(node, path, f"condition {i}: cannot build the walker: {e}")
+            continue
+        for msg in _combined_checks(p):
+            if msg not in base_msgs:
+                r.problem(node, path, f"condition {i}: {msg}")
+        label = label or _default_label(p.m_c_kg, p.l_6_m, p.theta_c_rad, overrides)
+        if p in seen_params:
+            r.problem(node, path, f"condition {i} is the same as condition {seen_params[p]}")
+        elif label in seen_labels:
+            r.problem(
+                node,
+                path,
+                f"condition {i}: label {label!r} is condition {seen_labels[label]}'s too",
+            )
+        seen_params.setdefault(p, i)
+        seen_labels.setdefault(label, i)
+        out.append(Condition(i, label, overrides, p.m_c_kg, p.l_6_m, p.theta_c_rad))
+    return out
+
+
+def _read_conditions(
+    r: _Reader, node: Node
+) -> list[tuple[Node, str, dict[str, Any], str | None]] | None:
+    """Conditions in order, as (node, path, {symbol: value}, label or None); None if bad."""
+    ck = r.mapping(node, "conditions", ("grid", "list"))
+    if ck is None:
+        return None
+    if ("grid" in ck) == ("list" in ck):
+        r.problem(
+            node,
+            "conditions",
+            "give either grid: or list:, not both"
+            if ck
+            else "give grid: {param: [values...]} or list: [{param: value, ...}, ...]",
+        )
+        return None
+    names = _condition_names()
+    out = []
+    if "grid" in ck:
+        gnode = ck["grid"][1]
+        gk = r.mapping(gnode, "conditions.grid", names, hint=_PARAM_HINT)
+        if gk is None:
+            return None
+        if not gk:
+            r.problem(gnode, "conditions.grid", "needs at least one parameter")
+            return None
+        axes: list[list[dict[str, Any]]] = []
+        seen: dict[str, str] = {}
+        ok = True
+        for key, (knode, vnode) in gk.items():
+            path = f"conditions.grid.{key}"
+            fname = _ALIASES[key]
+            if fname == "step_timeout_s":
+                r.problem(knode, path, f"not a condition parameter: {_MISPLACED[fname]}")
+                ok = False
+                continue
+            if fname in seen:
+                r.problem(knode, path, f"same parameter as {seen[fname]} ({fname})")
+                ok = False
+                continue
+            seen[fname] = key
+            items = r.sequence(vnode, path, " of values")
+            if items is None:
+                ok = False
+                continue
+            if not items:
+                r.problem(vnode, path, "needs at least one value")
+                ok = False
+                continue
+            axis: list[dict[str, Any]] = []
+            for j, item in enumerate(items):
+                v = r.value(item, f"{path}[{j}]", walker_spec(fname))
+                if v is _BAD:
+                    ok = False
+                elif {CANONICAL[fname]: v} in axis:
+                    r.problem(item, f"{path}[{j}]", f"duplicate value {_fmt(v)}")
+                    ok = False
+                else:
+                    axis.append({CANONICAL[fname]: v})
+            axes.append(axis)
+        if not ok:
+            return None
+        for combo in itertools.product(*axes):
+            overrides: dict[str, Any] = {}
+            for part in combo:
+                overrides.update(part)
+            out.append((gnode, "conditions.grid", overrides, None))
+        return out
+    lnode = ck["list"][1]
+    items = r.sequence(lnode, "conditions.list", " of conditions")
+    if items is None:
+        return None
+    if not items:
+        r.problem(lnode, "conditions.list", "needs at least one condition")
+        return None
+    ok = True
+    for j, item in enumerate(items):
+        path = f"conditions.list[{j}]"
+        ik = r.mapping(item, path, (*names, "label"), hint="label, " + _PARAM_HINT)
+        if ik is None:
+            ok = False
+            continue
+        label = None
+        if "label" in ik:
+            label = r.value(ik.pop("label")[1], f"{path}.label", Spec(kind="str"))
+            ok = ok and label is not _BAD
+        overrides = r.walker_values(ik, path, "condition")
+        if overrides is None or label is _BAD:
+            ok = False
+            continue
+        out.append((item, path, overrides, label))
+    return out if ok else None
+
+
+def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
+    """A Realism or FaultPlan: its defaults with the mapping's fields replaced.
+
+    Types and signs are checked here, with the line; the class's own range checks
+    (``__post_init__``) become a Problem on the key that fails them.
+    """
+    if node is None:
+        return cls()
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    keys = r.mapping(node, path, tuple(fields))
+    if keys is None:
+        return None
+    base = cls()
+    ideal = cls.ideal() if hasattr(cls, "ideal") else base
+    values: dict[str, Any] = {}
+    for key, (_, vnode) in keys.items():
+        kind = "int" if fields[key].type == "int" else "float"
+        inf_ok = any(_is_inf(getattr(d, key)) for d in (base, ideal))
+        self_checked = cls is FaultPlan and key in _FAULTS_SELF_CHECKED
+        spec = Spec(
+            kind=kind, unit=unit_of(key), lo=None if self_checked else 0.0, allow_inf=inf_ok
+        )
+        v = r.value(vnode, f"{path}.{key}", spec)
+        if v is not _BAD:
+            values[key] = v
+    complete = len(values) == len(keys)
+    try:
+        made = dataclasses.replace(base, **values)
+        return made if complete else None
+    except ValueError as e:
+        for key, v in values.items():  # name the key that fails on its own
+            try:
+                dataclasses.replace(base, **{key: v})
+            except ValueError as one:
+                r.problem(keys[key][1], f"{path}.{key}", str(one))
+                return None
+        r.problem(node, path, str(e))
+        return None
+
+
+def _is_inf(v: Any) -> bool:
+    return isinstance(v, float) and math.isinf(v)
