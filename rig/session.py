@@ -1,0 +1,581 @@
+"""A session on disk: its layout, the index files, and reading it back.
+
+::
+
+    logs/<session-id>/            e.g. logs/20261213-142501-demo/
+      session.yaml                resolved protocol, software version, backend, seed
+      trials.csv                  one row per finished trial (rewritten atomically)
+      trials/0001.mcap            trial 1, first attempt
+      trials/0001-2.mcap          trial 1, second attempt (the first was aborted)
+
+Both index files are replaced atomically (temporary file, fsync, ``os.replace``), so a
+crash leaves either the old or the new version, never a torn one. A trial is "finished"
+when its row is in trials.csv; an MCAP without a row is from a run killed mid-trial (it
+is still readable: ``read_trial`` recovers its complete chunks).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import re
+import struct
+import tempfile
+import time
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, get_type_hints
+
+import lz4.frame
+import numpy as np
+import yaml
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import InvalidMagic
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Message, Metadata
+from mcap.stream_reader import StreamReader
+
+from rig.recorder import (
+    CHANNELS,
+    META_RESULT,
+    META_TRIAL,
+    info_from_metadata,
+    result_from_metadata,
+)
+from rig.records import (
+    CanFrame,
+    CommandSample,
+    HeelStrike,
+    StateSample,
+    Step,
+    TrialEvent,
+    TrialInfo,
+    TrialLog,
+    TrialResult,
+)
+
+SESSION_FILE = "session.yaml"
+TRIALS_FILE = "trials.csv"
+TRIALS_DIR = "trials"
+
+#: trials.csv columns, in order: the fixed ones first, then the extras.
+COLUMNS: tuple[str, ...] = (
+    "trial",
+    "condition",
+    "m_c_kg",
+    "l_6_m",
+    "theta_c_rad",
+    "repetition",
+    "outcome",
+    "reason",
+    "steps",
+    "distance_m",
+    "duration_s",
+    "mean_speed_m_s",
+    "mean_stride_m",
+    "mcap",
+    "attempt",
+    "condition_label",
+    "seed",
+    "detail",
+)
+_FIXED = 14
+"""The first columns, whose names and order are fixed; the extras may be absent."""
+
+
+class SessionError(Exception):
+    """A session on disk is missing or unreadable; the message is one line saying what to do."""
+
+
+# --- layout -------------------------------------------------------------------------------
+
+
+def session_id(name: str, when: float | None = None) -> str:
+    """``20261213-142501-demo``: local time, then the name made path-safe."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(when))
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-.")
+    return f"{stamp}-{slug}" if slug else stamp
+
+
+def new_session_dir(out_dir: Path, name: str) -> Path:
+    """Create ``out_dir/<session-id>``; ``-2``, ``-3``... when that id is already taken
+    (two sessions in the same second), so the directory is always new."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    base = session_id(name)
+    for n in range(1, 10_000):
+        path = out_dir / (base if n == 1 else f"{base}-{n}")
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        (path / TRIALS_DIR).mkdir()
+        return path
+    raise SessionError(f"cannot create a session directory in {out_dir}: all ids taken")
+
+
+def trial_relpath(trial: int, attempt: int = 1) -> str:
+    """``trials/0001.mcap`` for a first attempt, ``trials/0001-2.mcap`` for the second."""
+    stem = f"{trial:04d}" if attempt == 1 else f"{trial:04d}-{attempt}"
+    return f"{TRIALS_DIR}/{stem}.mcap"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a crash leaves the old file or the new one."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    with contextlib.suppress(OSError):  # make the rename itself durable
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+
+
+# --- trials.csv rows ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """One row of trials.csv, typed."""
+
+    trial: int
+    condition: int
+    m_c_kg: float
+    l_6_m: float
+    theta_c_rad: float
+    repetition: int
+    outcome: str
+    reason: str
+    steps: int
+    distance_m: float
+    duration_s: float
+    mean_speed_m_s: float
+    mean_stride_m: float
+    mcap: str
+    """The trial's MCAP file, relative to the session directory."""
+    attempt: int = 1
+    condition_label: str = ""
+    seed: int = 0
+    detail: str = ""
+
+    @classmethod
+    def of(cls, info: TrialInfo, result: TrialResult, mcap_relpath: str) -> TrialRow:
+        return cls(
+            trial=info.trial,
+            condition=info.condition,
+            m_c_kg=info.m_c_kg,
+            l_6_m=info.l_6_m,
+            theta_c_rad=info.theta_c_rad,
+            repetition=info.repetition,
+            outcome=result.outcome,
+            reason=result.reason,
+            steps=result.steps,
+            distance_m=result.distance_m,
+            duration_s=result.duration_s,
+            mean_speed_m_s=result.mean_speed_m_s,
+            mean_stride_m=result.mean_stride_m,
+            mcap=mcap_relpath,
+            attempt=info.attempt,
+            condition_label=info.condition_label,
+            seed=info.seed,
+            detail=result.detail,
+        )
+
+    def to_csv(self) -> dict[str, str]:
+        return {c: _csv_text(getattr(self, c)) for c in COLUMNS}
+
+    @classmethod
+    def from_csv(cls, row: dict[str, str]) -> TrialRow:
+        """Raises ValueError naming the bad column."""
+        kwargs: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            text = row.get(f.name)
+            if text is None:
+                if f.default is dataclasses.MISSING:
+                    raise ValueError(f"column {f.name} is missing")
+                continue
+            conv = _ROW_TYPES[f.name]
+            try:
+                kwargs[f.name] = conv(text) if conv is not str else text
+            except ValueError:
+                raise ValueError(f"bad {f.name} {text!r}") from None
+        return cls(**kwargs)
+
+
+_ROW_TYPES: dict[str, type] = get_type_hints(TrialRow)
+
+
+def _csv_text(v: Any) -> str:
+    return repr(v) if isinstance(v, float) else str(v)  # repr: floats read back exactly
+
+
+def _write_rows(path: Path, rows: list[TrialRow]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for row in rows:
+        w.writerow(row.to_csv())
+    _atomic_write(path, buf.getvalue())
+
+
+def read_trials_csv(path: Path) -> list[TrialRow]:
+    """trials.csv as typed rows; SessionError if it is missing or malformed."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SessionError(
+            f"{path}: no trials.csv; not a session directory, or it was never started"
+        ) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SessionError(
+            f"{path}: cannot read trials.csv ({e}); restore it from a backup"
+        ) from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    header = tuple(reader.fieldnames or ())
+    if header[:_FIXED] != COLUMNS[:_FIXED]:
+        raise SessionError(
+            f"{path}: unexpected header {','.join(header) or '(empty)'}; "
+            f"expected {','.join(COLUMNS)}"
+        )
+    rows = []
+    for rec in reader:
+        try:
+            if None in rec or None in rec.values():
+                raise ValueError(f"wrong number of fields ({len(header)} expected)")
+            rows.append(TrialRow.from_csv(rec))
+        except (ValueError, TypeError) as e:
+            raise SessionError(
+                f"{path} line {reader.line_num}: {e}; fix or delete that row"
+            ) from None
+    return rows
+
+
+# --- writing a session --------------------------------------------------------------------
+
+
+class SessionWriter:
+    """Owns one session directory's index files while a session runs (or resumes)."""
+
+    def __init__(self, dir: Path):
+        """Opens ``dir`` (creating it and an empty trials.csv if needed). On resume the
+        existing trials.csv is kept and must be readable."""
+        self.dir = Path(dir)
+        (self.dir / TRIALS_DIR).mkdir(parents=True, exist_ok=True)
+        self._csv = self.dir / TRIALS_FILE
+        if self._csv.exists():
+            self._rows = read_trials_csv(self._csv)
+        else:
+            self._rows = []
+            _write_rows(self._csv, [])
+
+    @property
+    def rows(self) -> list[TrialRow]:
+        return list(self._rows)
+
+    def write_session(self, meta: dict[str, Any]) -> None:
+        """session.yaml (resolved protocol, software, backend, seed...), atomically."""
+        text = yaml.safe_dump(meta, sort_keys=False, allow_unicode=True)
+        _atomic_write(self.dir / SESSION_FILE, text)
+
+    def trial_path(self, trial: int, attempt: int = 1) -> Path:
+        """Where a trial's MCAP goes (see ``trial_relpath``)."""
+        return self.dir / trial_relpath(trial, attempt)
+
+    def prepare_trial_path(self, trial: int, attempt: int = 1) -> Path:
+        """``trial_path``, made free to record into: a file already there that has no row
+        in trials.csv (a run killed mid-trial) is renamed ``0001.killed.mcap`` (then
+        ``.killed-2`` ...) rather than overwritten. A finished trial's file is an error."""
+        path = self.trial_path(trial, attempt)
+        rel = trial_relpath(trial, attempt)
+        if any(r.mcap == rel for r in self._rows):
+            raise SessionError(
+                f"{path}: trial {trial} attempt {attempt} is already finished; "
+                "record the next attempt instead"
+            )
+        if path.exists():
+            stem = path.name.removesuffix(".mcap")
+            for n in range(1, 1000):
+                aside = path.with_name(f"{stem}.killed{'' if n == 1 else f'-{n}'}.mcap")
+                if not aside.exists():
+                    os.replace(path, aside)
+                    break
+        return path
+
+    def append_trial(self, info: TrialInfo, result: TrialResult, mcap_relpath: str) -> TrialRow:
+        """Add the trial's row: trials.csv is rewritten whole, atomically, so a failed
+        write leaves the previous file as it was."""
+        row = TrialRow.of(info, result, mcap_relpath)
+        _write_rows(self._csv, [*self._rows, row])
+        self._rows.append(row)
+        return row
+
+
+# --- reading a session --------------------------------------------------------------------
+
+
+@dataclass
+class Session:
+    """A session read back: its metadata and typed trial rows."""
+
+    dir: Path
+    meta: dict[str, Any]
+    trials: list[TrialRow]
+
+    def finished_trials(self) -> set[tuple[int, int]]:
+        """(trial, attempt) pairs with a row in trials.csv: what ``--resume`` skips."""
+        return {(r.trial, r.attempt) for r in self.trials}
+
+    def done_trials(self) -> set[int]:
+        """Planned trials that need no new attempt: finished with an outcome not ``abort``."""
+        return {r.trial for r in self.trials if r.outcome != "abort"}
+
+    def next_attempt(self, trial: int) -> int:
+        """1 for a trial never run, else one more than its last finished attempt."""
+        return 1 + max((r.attempt for r in self.trials if r.trial == trial), default=0)
+
+    def mcap_path(self, row: TrialRow) -> Path:
+        return self.dir / row.mcap
+
+    def read(self, row: TrialRow) -> TrialLog:
+        """The trial behind one row."""
+        return read_trial(self.mcap_path(row))
+
+
+def load_session(dir: Path) -> Session:
+    """Read session.yaml and trials.csv; SessionError (one line) if either is unusable."""
+    dir = Path(dir)
+    if not dir.is_dir():
+        raise SessionError(
+            f"{dir}: no such session directory; check the path (sessions are in logs/)"
+        )
+    meta_path = dir / SESSION_FILE
+    try:
+        meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SessionError(f"{meta_path}: missing; not a session directory") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise SessionError(f"{meta_path}: unreadable ({first}); restore it or rerun") from None
+    if meta is None:
+        meta = {}
+    if not isinstance(meta, dict):
+        raise SessionError(f"{meta_path}: not a mapping; restore it or rerun")
+    return Session(dir=dir, meta=meta, trials=read_trials_csv(dir / TRIALS_FILE))
+
+
+# --- reading one trial --------------------------------------------------------------------
+
+_FLOAT_FIELDS: dict[type, frozenset[str]] = {
+    cls: frozenset(n for n, t in get_type_hints(cls).items() if t is float)
+    for cls in CHANNELS.values()
+}
+_FIELD_NAMES: dict[type, frozenset[str]] = {
+    cls: frozenset(f.name for f in dataclasses.fields(cls)) for cls in CHANNELS.values()
+}
+
+
+_json_decode = json.JSONDecoder().decode
+
+
+def decode(cls: type, data: bytes) -> Any:
+    """One JSON message payload back into its record (the inverse of the recorder)."""
+    d = _json_decode(data.decode())
+    if None in d.values():  # non-finite floats were written as null
+        d = {k: math.nan if v is None and k in _FLOAT_FIELDS[cls] else v for k, v in d.items()}
+    if cls is CanFrame:
+        d["data"] = bytes.fromhex(d["data"])
+    try:
+        return cls(**d)
+    except TypeError:  # a field from a newer writer: keep the known ones
+        return cls(**{k: v for k, v in d.items() if k in _FIELD_NAMES[cls]})
+
+
+def _records(path: Path) -> Iterator[Any]:
+    """The MCAP's top-level records in file order (chunks whole), stopping quietly where a
+    killed writer left off: a file cut short ends in a partial record, which fails as
+    EndOfFile or struct.error; whatever the error, the rest is lost."""
+    with open(path, "rb") as f:
+        it = iter(StreamReader(f, emit_chunks=True).records)
+        try:
+            first = next(it)
+        except InvalidMagic:
+            raise SessionError(f"{path}: not an MCAP file; check the path") from None
+        except Exception:
+            raise SessionError(f"{path}: empty or not an MCAP file; check the path") from None
+        yield first
+        while True:
+            try:
+                rec = next(it)
+            except StopIteration:
+                return
+            except Exception:  # noqa: BLE001 (the truncated end, see above)
+                return
+            yield rec
+
+
+_MESSAGE_HEAD = struct.Struct("<HIQQ")
+
+
+def _chunk_contents(chunk: Chunk) -> list[Channel | tuple[int, bytes]]:
+    """A chunk's channels and (channel id, payload) messages: mcap's own chunk parser
+    reads field by field, this one slices the buffer (twice as fast on a whole trial).
+    Raises ValueError on a damaged chunk."""
+    if chunk.compression == "lz4":
+        buf = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "zstd":
+        buf = zstandard.ZstdDecompressor().decompress(chunk.data, chunk.uncompressed_size)
+    elif chunk.compression == "":
+        buf = chunk.data
+    else:
+        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+    if chunk.uncompressed_crc and zlib.crc32(buf) != chunk.uncompressed_crc:
+        raise ValueError("chunk CRC mismatch")
+    out: list[Channel | tuple[int, bytes]] = []
+    pos, end = 0, len(buf)
+    unpack_len, unpack_msg = _LENGTH.unpack_from, _MESSAGE_HEAD.unpack_from
+    while pos < end:
+        opcode = buf[pos]
+        (length,) = unpack_len(buf, pos + 1)
+        body = pos + 9
+        pos = body + length
+        if pos > end:
+            raise ValueError("record runs past the end of its chunk")
+        if opcode == Opcode.MESSAGE:
+            out.append((unpack_msg(buf, body)[0], buf[body + 22 : pos]))
+        elif opcode == Opcode.CHANNEL:
+            out.append(Channel.read(ReadDataStream(io.BytesIO(buf[body:pos]))))
+    return out
+
+
+_LENGTH = struct.Struct("<Q")
+
+
+def read_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """The MCAP metadata records by name ("trial", "software", "result" if finished)."""
+    path = _existing_mcap(path)
+    return {r.name: dict(r.metadata) for r in _records(path) if isinstance(r, Metadata)}
+
+
+def _existing_mcap(path: Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise SessionError(
+            f"{path}: no such MCAP file; check trials.csv's mcap column and the trials/ folder"
+        )
+    return path
+
+
+def read_trial(path: Path) -> TrialLog:
+    """Every record of one trial file, with its TrialInfo and TrialResult. A file whose
+    writer was killed gives back its complete chunks, with ``result`` None."""
+    path = _existing_mcap(path)
+    topics: dict[int, type] = {}
+    lists: dict[type, list] = {cls: [] for cls in CHANNELS.values()}
+    meta: dict[str, dict[str, str]] = {}
+    with contextlib.closing(_records(path)) as recs:
+        for rec in recs:
+            if isinstance(rec, Chunk):
+                try:
+                    contents = _chunk_contents(rec)
+                except Exception:  # noqa: BLE001 (a damaged last chunk: keep what came before)
+                    break
+                for item in contents:
+                    if isinstance(item, tuple):
+                        cls = topics.get(item[0])
+                        if cls is not None:
+                            lists[cls].append(decode(cls, item[1]))
+                    elif item.topic in CHANNELS:
+                        topics[item.id] = CHANNELS[item.topic]
+            elif isinstance(rec, Channel):  # an unchunked file
+                if rec.topic in CHANNELS:
+                    topics[rec.id] = CHANNELS[rec.topic]
+            elif isinstance(rec, Message):
+                cls = topics.get(rec.channel_id)
+                if cls is not None:
+                    lists[cls].append(decode(cls, rec.data))
+            elif isinstance(rec, Metadata):
+                meta[rec.name] = dict(rec.metadata)
+    if META_TRIAL not in meta:
+        raise SessionError(f"{path}: no 'trial' metadata; not a walker-rig trial file")
+    try:
+        info = info_from_metadata(meta[META_TRIAL])
+        result = result_from_metadata(meta[META_RESULT]) if META_RESULT in meta else None
+    except (ValueError, TypeError) as e:
+        raise SessionError(f"{path}: bad trial metadata ({e}); the file is damaged") from None
+    return TrialLog(
+        info=info,
+        result=result,
+        states=lists[StateSample],
+        commands=lists[CommandSample],
+        heel_strikes=lists[HeelStrike],
+        steps=lists[Step],
+        events=lists[TrialEvent],
+        frames=lists[CanFrame],
+    )
+
+
+# --- numpy conveniences -------------------------------------------------------------------
+
+_ARRAY_GROUPS: tuple[tuple[str, str, type], ...] = (
+    ("state", "states", StateSample),
+    ("command", "commands", CommandSample),
+    ("heel_strike", "heel_strikes", HeelStrike),
+    ("step", "steps", Step),
+    ("event", "events", TrialEvent),
+    ("frame", "frames", CanFrame),
+)
+_DTYPES = {float: np.float64, int: np.int64, bool: np.bool_, str: np.str_}
+
+
+def trial_arrays(log: TrialLog) -> dict[str, np.ndarray]:
+    """One array per record field, named ``<record>.<field>``: ``state.t_trial_s``,
+    ``state.theta1_rad``, ``heel_strike.t_trial_s``, ``step.period_s``, ``step.stride_m``,
+    ``command.mode``, ``event.kind``, ``frame.arbitration_id``... (raw frame bytes are
+    left out). Empty trials give empty arrays of the right dtype."""
+    out: dict[str, np.ndarray] = {}
+    for prefix, attr, cls in _ARRAY_GROUPS:
+        recs = getattr(log, attr)
+        hints = get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            dtype = _DTYPES.get(hints[f.name], np.str_)
+            if hints[f.name] is bytes:
+                continue
+            values = [getattr(r, f.name) for r in recs]
+            out[f"{prefix}.{f.name}"] = np.array(values, dtype=dtype)
+    return out
+
+
+__all__ = [
+    "COLUMNS",
+    "decode",
+    "Session",
+    "SessionError",
+    "SessionWriter",
+    "TrialRow",
+    "load_session",
+    "new_session_dir",
+    "read_metadata",
+    "read_trial",
+    "read_trials_csv",
+    "session_id",
+    "trial_arrays",
+    "trial_relpath",
+]
