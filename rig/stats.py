@@ -1,0 +1,564 @@
+"""Success statistics for the post-trial report: pure functions, no I/O.
+
+- binomial intervals (Wilson, Jeffreys) of a success rate;
+- an exact two-sample test of the rig's success rate against the model's, and Holm's
+  step-down correction over the conditions;
+- the trend of success with the counterweight arm (logistic regression);
+- the survival of steps: per-step failure probability, mean first-passage time and the
+  Kaplan-Meier curve, with trials that walked to the track end or to max_steps right-censored;
+- a per-condition summary of the finished trials.
+
+Trial outcomes are those of ``rig.records``: ``success``, ``fall``, ``abort``. Aborted
+trials are rig faults or the operator, not walking failures: they are counted apart and
+never enter a rate.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scipy import stats as sps
+from scipy.optimize import linprog
+
+#: Reasons that end a walk without a fall: such trials are right-censored in the step survival.
+CENSORING_REASONS = frozenset({"track_end", "max_steps"})
+
+# --------------------------------------------------------------------------------------
+# intervals
+
+
+def _check_counts(k: int, n: int) -> tuple[int, int]:
+    if int(k) != k or int(n) != n or n < 0 or not 0 <= k <= n:
+        raise ValueError(f"need integers 0 <= k <= n, got k={k}, n={n}")
+    return int(k), int(n)
+
+
+def _z(confidence: float) -> float:
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    return float(sps.norm.ppf(0.5 + confidence / 2.0))
+
+
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of k successes in n trials: good coverage even at 0/n and n/n,
+    where the Wald interval collapses to a point. (nan, nan) for n = 0."""
+    k, n = _check_counts(k, n)
+    z = _z(confidence)
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n))
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return lo, hi
+
+
+def jeffreys_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Equal-tailed Jeffreys interval (Beta(k + 1/2, n - k + 1/2) quantiles), with Brown, Cai
+    & DasGupta's boundary rule lo = 0 at k = 0 and hi = 1 at k = n (statsmodels' plain
+    quantiles would exclude the observed 0/n or n/n). (nan, nan) for n = 0."""
+    k, n = _check_counts(k, n)
+    _z(confidence)
+    if n == 0:
+        return math.nan, math.nan
+    a = (1.0 - confidence) / 2.0
+    lo = 0.0 if k == 0 else float(sps.beta.ppf(a, k + 0.5, n - k + 0.5))
+    hi = 1.0 if k == n else float(sps.beta.ppf(1.0 - a, k + 0.5, n - k + 0.5))
+    return lo, hi
+
+
+# --------------------------------------------------------------------------------------
+# rig against model
+
+
+@lru_cache(maxsize=4096)
+def _exact_p(k_obs: int, n_obs: int, k_model: int, n_model: int, method: str) -> float:
+    table = [[k_obs, n_obs - k_obs], [k_model, n_model - k_model]]
+    if method == "fisher":
+        return float(sps.fisher_exact(table, alternative="two-sided").pvalue)
+    if k_obs + k_model in (0, n_obs + n_model):
+        # both rates 0 or both 1: no evidence of a difference (scipy returns nan here)
+        return 1.0
+    return float(sps.boschloo_exact(table, alternative="two-sided").pvalue)
+
+
+def compare_success(
+    k_obs: int, n_obs: int, k_model: int, n_model: int, method: str = "boschloo"
+) -> float:
+    """Two-sided exact p-value that the rig's and the model's success rates are equal.
+
+    Both samples are binomial with their own fixed n (the rig's trials, the Monte Carlo's
+    launches), so Boschloo's unconditional test is the default: it is uniformly more powerful
+    than Fisher's, which conditions on the total successes. Boschloo costs seconds when n_model
+    is in the thousands (results are memoised). nan when either n is 0; 1.0 when both rates are
+    0 or both are 1.
+    """
+    if method not in ("boschloo", "fisher"):
+        raise ValueError(f"method must be 'boschloo' or 'fisher', got {method!r}")
+    k_obs, n_obs = _check_counts(k_obs, n_obs)
+    k_model, n_model = _check_counts(k_model, n_model)
+    if n_obs == 0 or n_model == 0:
+        return math.nan
+    return _exact_p(k_obs, n_obs, k_model, n_model, method)
+
+
+def holm(pvalues: Sequence[float], alpha: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Holm's step-down adjustment (family-wise error alpha over the conditions).
+
+    Returns (adjusted p-values, reject). nan p-values (conditions without a test) are passed
+    through as nan, never rejected, and do not count towards the number of tests.
+    """
+    p = np.asarray(pvalues, dtype=float).ravel()
+    adjusted = np.full(p.shape, np.nan)
+    reject = np.zeros(p.shape, dtype=bool)
+    ok = np.flatnonzero(~np.isnan(p))
+    m = ok.size
+    if m == 0:
+        return adjusted, reject
+    order = ok[np.argsort(p[ok], kind="stable")]
+    scaled = p[order] * (m - np.arange(m))
+    adj = np.minimum(1.0, np.maximum.accumulate(scaled))
+    adjusted[order] = adj
+    # step-down: reject the smallest p-values while p_(i) <= alpha / (m - i)
+    passes = p[order] <= alpha / (m - np.arange(m))
+    n_reject = m if passes.all() else int(np.argmin(passes))
+    reject[order[:n_reject]] = True
+    return adjusted, reject
+
+
+# --------------------------------------------------------------------------------------
+# logistic trend of success with the counterweight arm
+
+
+@dataclass(frozen=True)
+class Coefficient:
+    """One logistic-regression coefficient, on the log-odds scale per unit of its variable
+    (``l_6``: per metre, ``m_c``: per kilogram). Intervals and p-values are Wald (z)."""
+
+    name: str
+    estimate: float
+    std_error: float
+    ci_low: float
+    ci_high: float
+    p_value: float
+
+
+@dataclass(frozen=True)
+class LogisticFit:
+    """A binomial GLM (logit link) fit, or why there is none.
+
+    ``status``: ``ok``; ``empty`` (no trials); ``single_value`` (a regressor has fewer than two
+    distinct values, so its slope is not identifiable); ``rank_deficient`` (regressors are
+    collinear); ``separation`` (all successes, all failures, or outcomes perfectly or
+    quasi-perfectly separated by the regressors: the maximum-likelihood estimate does not
+    exist); ``failed`` (the fit itself raised). Coefficients are nan unless ``ok``.
+    """
+
+    formula: str
+    status: str
+    note: str
+    n_trials: int
+    successes: int
+    coefficients: tuple[Coefficient, ...]
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def coef(self, name: str) -> Coefficient:
+        for c in self.coefficients:
+            if c.name == name:
+                return c
+        raise KeyError(f"no coefficient {name!r} in {self.formula}")
+
+
+@dataclass(frozen=True)
+class TrendFit:
+    """Success against the counterweight arm: one fit per mass and one pooled over masses."""
+
+    per_mass: dict[float, LogisticFit]
+    """m_c [kg] -> fit of success ~ 1 + l_6."""
+    pooled: LogisticFit
+    """success ~ 1 + l_6 + m_c over all trials."""
+
+
+def _nan_fit(formula, names, status, note, y) -> LogisticFit:
+    nan = math.nan
+    return LogisticFit(
+        formula=formula,
+        status=status,
+        note=note,
+        n_trials=int(y.size),
+        successes=int(y.sum()),
+        coefficients=tuple(Coefficient(n, nan, nan, nan, nan, nan) for n in names),
+    )
+
+
+def _separated(X: np.ndarray, y: np.ndarray) -> bool:
+    """True if the logistic MLE does not exist (complete or quasi-complete separation).
+
+    Albert & Anderson: with X of full column rank, the MLE fails to exist iff some beta != 0
+    has s_i x_i . beta >= 0 for every trial (s = +1 success, -1 failure). Konis' linear
+    programme finds it: maximise sum s_i x_i . beta subject to those constraints, beta in
+    [-1, 1]; the optimum is positive exactly when such a beta exists.
+    """
+    scale = np.maximum(np.abs(X).max(axis=0), 1e-300)
+    A = (2.0 * y - 1.0)[:, None] * (X / scale)
+    res = linprog(
+        -A.sum(axis=0),
+        A_ub=-A,
+        b_ub=np.zeros(len(y)),
+        bounds=[(-1.0, 1.0)] * X.shape[1],
+        method="highs",
+    )
+    return bool(res.status == 0 and -res.fun > 1e-7 * len(y))
+
+
+def _fit_logit(y: np.ndarray, columns: dict[str, np.ndarray], formula: str) -> LogisticFit:
+    names = ["intercept", *columns]
+    if y.size == 0:
+        return _nan_fit(formula, names, "empty", "no trials", y)
+    for name, x in columns.items():
+        if np.unique(x).size < 2:
+            return _nan_fit(
+                formula,
+                names,
+                "single_value",
+                f"{name} takes a single value ({x[0]:g}): its slope is not identifiable",
+                y,
+            )
+    X = np.column_stack([np.ones(y.size), *columns.values()])
+    if np.linalg.matrix_rank(X) < X.shape[1]:
+        return _nan_fit(formula, names, "rank_deficient", "the regressors are collinear", y)
+    if y.min() == y.max():
+        what = "all successes" if y[0] == 1 else "all failures"
+        return _nan_fit(formula, names, "separation", f"{what}: no finite fit", y)
+    if _separated(X, y):
+        return _nan_fit(
+            formula,
+            names,
+            "separation",
+            "outcomes are (quasi-)perfectly separated by the regressors: no finite fit",
+            y,
+        )
+    import statsmodels.api as sm
+    from statsmodels.tools.sm_exceptions import PerfectSeparationError, PerfectSeparationWarning
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", PerfectSeparationWarning)
+            res = sm.GLM(y, X, family=sm.families.Binomial()).fit()
+    except (PerfectSeparationError, PerfectSeparationWarning) as e:
+        return _nan_fit(formula, names, "separation", f"statsmodels: {e}", y)
+    except Exception as e:  # noqa: BLE001 - the report must go on; say why
+        return _nan_fit(formula, names, "failed", f"{type(e).__name__}: {e}", y)
+    ci = np.asarray(res.conf_int(0.05))
+    coefs = tuple(
+        Coefficient(
+            name=n,
+            estimate=float(res.params[i]),
+            std_error=float(res.bse[i]),
+            ci_low=float(ci[i, 0]),
+            ci_high=float(ci[i, 1]),
+            p_value=float(res.pvalues[i]),
+        )
+        for i, n in enumerate(names)
+    )
+    return LogisticFit(formula, "ok", "", int(y.size), int(y.sum()), coefs)
+
+
+def logistic_trend(success, l_6_m, m_c_kg) -> TrendFit:
+    """Logistic regression of success (0/1 per finished trial) on the counterweight arm.
+
+    Per mass: success ~ 1 + l_6; pooled: success ~ 1 + l_6 + m_c. Degenerate data give a fit
+    with an explicit ``status`` and nan coefficients, never an exception. Masses are grouped
+    after rounding to 1e-9 kg.
+    """
+    y = np.asarray(success, dtype=float).ravel()
+    l6 = np.asarray(l_6_m, dtype=float).ravel()
+    mc = np.round(np.asarray(m_c_kg, dtype=float).ravel(), 9)
+    if not y.size == l6.size == mc.size:
+        raise ValueError(f"lengths differ: success {y.size}, l_6 {l6.size}, m_c {mc.size}")
+    if not np.all((y == 0) | (y == 1)):
+        raise ValueError("success must be 0/1 (or bool)")
+    per_mass = {
+        float(m): _fit_logit(y[mc == m], {"l_6": l6[mc == m]}, "success ~ 1 + l_6")
+        for m in np.unique(mc)
+    }
+    pooled = _fit_logit(y, {"l_6": l6, "m_c": mc}, "success ~ 1 + l_6 + m_c")
+    return TrendFit(per_mass=per_mass, pooled=pooled)
+
+
+# --------------------------------------------------------------------------------------
+# survival of steps
+
+
+@dataclass(frozen=True)
+class StepSurvival:
+    """How long trials keep walking, in steps (heel strikes).
+
+    Constant-hazard (geometric) model: every attempted step fails independently with
+    probability ``hazard``. A trial that fell after reaching k heel strikes attempted k + 1
+    steps (k survived, one failed); a censored trial (track end, max_steps) that reached k
+    attempted k and survived them all. The MLE is failures / attempted steps, and since the
+    likelihood is binomial in form, its interval is the Wilson interval of (failures,
+    attempted steps).
+
+    Mean first-passage time ``mfpt_steps``: the expected number of heel strikes completed
+    before the fall, E[K] with P(K = k) = (1 - h)^k h, i.e. (1 - h) / h = 1/h - 1 (0 when every
+    step fails, inf when none does); its interval maps the hazard's.
+
+    Kaplan-Meier: ``km_survival[k]`` is S(k) = P(a trial completes at least k steps), for
+    k = ``km_steps`` = 0..max. A fall after k strikes is an event at step k + 1; a censored
+    trial that reached k is at risk up to and including step k. ``km_std_error`` is Greenwood's.
+    """
+
+    n_trials: int
+    failures: int
+    censored: int
+    steps_at_risk: int
+    """Attempted steps over all trials (the hazard's denominator)."""
+    hazard: float
+    hazard_ci_low: float
+    hazard_ci_high: float
+    mfpt_steps: float
+    mfpt_ci_low: float
+    mfpt_ci_high: float
+    km_steps: tuple[int, ...]
+    km_survival: tuple[float, ...]
+    km_at_risk: tuple[int, ...]
+    """Trials at risk for step k (k = 0: all trials, by convention)."""
+    km_std_error: tuple[float, ...]
+    note: str = ""
+
+
+def _mfpt(h: float) -> float:
+    if math.isnan(h):
+        return math.nan
+    return math.inf if h == 0.0 else 1.0 / h - 1.0
+
+
+def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
+    """Per-step failure probability, mean first-passage time and Kaplan-Meier curve.
+
+    ``steps``: heel strikes each trial reached; ``failed``: True for a fall, False for a trial
+    right-censored at the track end or max_steps (see ``CENSORING_REASONS``).
+    """
+    s = np.asarray(steps).ravel()
+    f = np.asarray(failed, dtype=bool).ravel()
+    if s.size != f.size:
+        raise ValueError(f"lengths differ: steps {s.size}, failed {f.size}")
+    if s.size and (np.any(s < 0) or np.any(s != np.round(s))):
+        raise ValueError("steps must be non-negative integers")
+    s = s.astype(int)
+    n = int(s.size)
+    if n == 0:
+        nan = math.nan
+        return StepSurvival(0, 0, 0, 0, nan, nan, nan, nan, nan, nan, (), (), (), (), "no trials")
+    n_fail = int(f.sum())
+    at_risk = int(s.sum() + n_fail)
+    if at_risk == 0:
+        # only censored trials with zero steps: nothing was attempted
+        nan = math.nan
+        h, lo, hi = nan, nan, nan
+        note = "no step was attempted"
+    else:
+        h = n_fail / at_risk
+        lo, hi = wilson_interval(n_fail, at_risk, confidence)
+        note = "" if n_fail else "no failures: hazard 0, mean first-passage time infinite"
+    # Kaplan-Meier on event times T = steps + failed
+    t = s + f.astype(int)
+    t_max = int(t.max())
+    km_k = tuple(range(t_max + 1))
+    surv, risk, se = [1.0], [n], [0.0]
+    cur, greenwood = 1.0, 0.0
+    for k in range(1, t_max + 1):
+        n_k = int(np.sum(t >= k))
+        d_k = int(np.sum((t == k) & f))
+        if n_k > 0 and d_k > 0:
+            cur *= 1.0 - d_k / n_k
+            greenwood = greenwood + d_k / (n_k * (n_k - d_k)) if n_k > d_k else math.inf
+        surv.append(cur)
+        risk.append(n_k)
+        se.append(cur * math.sqrt(greenwood) if math.isfinite(greenwood) else 0.0)
+    return StepSurvival(
+        n_trials=n,
+        failures=n_fail,
+        censored=n - n_fail,
+        steps_at_risk=at_risk,
+        hazard=h,
+        hazard_ci_low=lo,
+        hazard_ci_high=hi,
+        mfpt_steps=_mfpt(h),
+        mfpt_ci_low=_mfpt(hi),
+        mfpt_ci_high=_mfpt(lo),
+        km_steps=km_k,
+        km_survival=tuple(surv),
+        km_at_risk=tuple(risk),
+        km_std_error=tuple(se),
+        note=note,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# per-condition summary
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """What the summary needs of one trial (a TrialResult plus its steps)."""
+
+    outcome: str
+    """``success``, ``fall`` or ``abort``."""
+    reason: str
+    steps: int
+    mean_speed_m_s: float = math.nan
+    mean_stride_m: float = math.nan
+    step_periods_s: tuple[float, ...] = ()
+    energy_per_step_j: float | None = None
+    """Mean actuator energy per step, when the rig measured it."""
+
+
+#: Other names the summary accepts for TrialRow's fields.
+_ALIASES = {"step_periods": "step_periods_s", "energy_per_step": "energy_per_step_j"}
+
+_ROW_FIELDS = (
+    "outcome",
+    "reason",
+    "steps",
+    "mean_speed_m_s",
+    "mean_stride_m",
+    "step_periods_s",
+    "energy_per_step_j",
+)
+
+
+def as_row(row: Any) -> TrialRow:
+    """A TrialRow from a TrialRow, a mapping or any object with those attributes."""
+    if isinstance(row, TrialRow):
+        return row
+    get = row.get if isinstance(row, Mapping) else lambda k, d=None: getattr(row, k, d)
+    values = {k: get(k) for k in _ROW_FIELDS if get(k) is not None}
+    for alias, name in _ALIASES.items():
+        if name not in values and get(alias) is not None:
+            values[name] = get(alias)
+    values["step_periods_s"] = tuple(float(v) for v in values.get("step_periods_s", ()))
+    return TrialRow(**values)
+
+
+@dataclass(frozen=True)
+class ConditionSummary:
+    """One condition's finished trials (successes and falls; aborts counted apart).
+
+    Rates and intervals are over finished trials. Steps reached: over finished trials. Speed
+    and stride: mean and sample std (ddof 1) over finished trials of each trial's mean (nan
+    entries, e.g. a trial with no step, skipped). Step period: over every step of every
+    finished trial. nan where there is nothing to average (std: fewer than two values).
+    """
+
+    trials: int
+    successes: int
+    falls: int
+    aborted: int
+    success_rate: float
+    ci_low: float
+    ci_high: float
+    """Wilson interval at ``confidence``."""
+    confidence: float
+    jeffreys_low: float | None
+    jeffreys_high: float | None
+    """Jeffreys interval; None unless requested."""
+    steps_mean: float
+    steps_median: float
+    steps_std: float
+    speed_mean_m_s: float
+    speed_std_m_s: float
+    stride_mean_m: float
+    stride_std_m: float
+    step_period_mean_s: float
+    step_period_std_s: float
+    n_step_periods: int
+    energy_per_step_mean_j: float
+    """Mean over trials that measured it; nan if none did."""
+    fall_reasons: dict[str, int]
+    abort_reasons: dict[str, int]
+    survival: StepSurvival
+
+
+def _mean_std(values: Iterable[float]) -> tuple[float, float]:
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    v = v[np.isfinite(v)]
+    mean = float(v.mean()) if v.size else math.nan
+    std = float(v.std(ddof=1)) if v.size > 1 else math.nan
+    return mean, std
+
+
+def _counts(reasons: Iterable[str]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for r in reasons:
+        out[r or "unknown"] = out.get(r or "unknown", 0) + 1
+    return dict(sorted(out.items()))
+
+
+def summarize_condition(
+    rows: Iterable[Any], confidence: float = 0.95, jeffreys: bool = False
+) -> ConditionSummary:
+    """Summary of one condition's trials (TrialRow, mappings or objects with its fields).
+
+    A condition with no finished trial gives trials 0 and nan rates, no exception. In the step
+    survival a trial is censored if its walk ended by ``CENSORING_REASONS`` (a success that fell
+    after min_steps is a failure at its step).
+    """
+    all_rows = [as_row(r) for r in rows]
+    for r in all_rows:
+        if r.outcome not in ("success", "fall", "abort"):
+            raise ValueError(f"unknown outcome {r.outcome!r}")
+    done = [r for r in all_rows if r.outcome != "abort"]
+    aborted = [r for r in all_rows if r.outcome == "abort"]
+    n = len(done)
+    k = sum(r.outcome == "success" for r in done)
+    lo, hi = wilson_interval(k, n, confidence)
+    j_lo, j_hi = jeffreys_interval(k, n, confidence) if jeffreys else (None, None)
+    steps = np.asarray([r.steps for r in done], dtype=float)
+    speed = _mean_std(r.mean_speed_m_s for r in done)
+    stride = _mean_std(r.mean_stride_m for r in done)
+    periods = [p for r in done for p in r.step_periods_s]
+    period = _mean_std(periods)
+    energy, _ = _mean_std(r.energy_per_step_j for r in done)
+    survival = step_survival(
+        [r.steps for r in done], [r.reason not in CENSORING_REASONS for r in done], confidence
+    )
+    return ConditionSummary(
+        trials=n,
+        successes=k,
+        falls=n - k,
+        aborted=len(aborted),
+        success_rate=k / n if n else math.nan,
+        ci_low=lo,
+        ci_high=hi,
+        confidence=confidence,
+        jeffreys_low=j_lo,
+        jeffreys_high=j_hi,
+        steps_mean=float(steps.mean()) if n else math.nan,
+        steps_median=float(np.median(steps)) if n else math.nan,
+        steps_std=float(steps.std(ddof=1)) if n > 1 else math.nan,
+        speed_mean_m_s=speed[0],
+        speed_std_m_s=speed[1],
+        stride_mean_m=stride[0],
+        stride_std_m=stride[1],
+        step_period_mean_s=period[0],
+        step_period_std_s=period[1],
+        n_step_periods=int(np.isfinite(np.asarray(periods, dtype=float)).sum()),
+        energy_per_step_mean_j=energy,
+        fall_reasons=_counts(r.reason for r in done if r.outcome == "fall"),
+        abort_reasons=_counts(r.reason for r in aborted),
+        survival=survival,
+    )
