@@ -1,0 +1,163 @@
+"""The dashboard in a real browser: Rerun's bundled web viewer in headless Chromium.
+
+The feeder (``feeder_command``) is a separate process serving the dashboard over gRPC;
+any command that serves it on the given port will do (later: ``rig run --rerun serve``
+on the virtual robot). The screenshot is kept as docs/dashboard.png.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig.live.drawing import LEG_COLOURS
+from rig.live.sinks import start_web_viewer
+
+ROOT = Path(__file__).resolve().parents[3]
+SCREENSHOT = ROOT / "docs" / "dashboard.png"
+VIEWPORT = {"width": 1280, "height": 800}
+TIMEOUT_S = 90.0
+CHROMIUM = shutil.which("chromium")
+
+try:
+    from playwright.sync_api import sync_playwright
+except ImportError:  # pragma: no cover
+    sync_playwright = None
+
+pytestmark = [
+    pytest.mark.skipif(CHROMIUM is None, reason="needs chromium on PATH (apt install chromium)"),
+    pytest.mark.skipif(sync_playwright is None, reason="needs playwright (pip install playwright)"),
+]
+
+# Regions of the 1280 x 800 page (the blueprint's rows: walker, series, status/tally/CAN).
+WALKER_ROWS = (0.04, 0.36)
+SERIES_ROWS = (0.38, 0.68)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def feeder_command(grpc_port: int) -> list[str]:
+    """What serves the dashboard on 127.0.0.1:grpc_port (replaceable)."""
+    return [sys.executable, "-m", "rig.live.synthetic", "--rerun", f"serve=127.0.0.1:{grpc_port}"]
+
+
+def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> None:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if proc.poll() is not None:
+            raise RuntimeError(f"{proc.args} exited with {proc.returncode}")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.2)
+    raise TimeoutError(f"nothing listens on port {port} after {timeout_s} s")
+
+
+def colour_count(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 14) -> int:
+    return int((np.abs(img[..., :3].astype(int) - np.array(rgb)).max(axis=-1) <= tol).sum())
+
+
+def band(img: np.ndarray, rows: tuple[float, float]) -> np.ndarray:
+    h = img.shape[0]
+    return img[int(rows[0] * h) : int(rows[1] * h)]
+
+
+def all_drawn(img: np.ndarray, min_px: int = 15) -> dict[str, int]:
+    out = {}
+    for name, rows in (("walker", WALKER_ROWS), ("series", SERIES_ROWS)):
+        for leg, rgb in LEG_COLOURS.items():
+            out[f"{name}/leg{leg}"] = colour_count(band(img, rows), rgb)
+    return out
+
+
+def stop(proc: subprocess.Popen | None) -> None:
+    if proc is not None and proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def save_small_png(png: bytes, path: Path) -> None:
+    from PIL import Image
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    img = Image.open(io.BytesIO(png)).convert("RGB")
+    img.save(path, optimize=True)
+    if path.stat().st_size > 300_000:
+        img.quantize(colors=128).save(path, optimize=True)
+
+
+def test_dashboard_in_headless_chromium():
+    from PIL import Image
+
+    grpc_port, web_port = free_port(), free_port()
+    grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    feeder = viewer = None
+    try:
+        feeder = subprocess.Popen(
+            feeder_command(grpc_port),
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+        wait_listening(grpc_port, feeder)
+        viewer, _ = start_web_viewer(("127.0.0.1", grpc_port), web_port)
+        wait_listening(web_port, viewer)
+        page_url = f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_url, safe='')}"
+        with sync_playwright() as p:
+            browser = p.chromium.launch(
+                executable_path=CHROMIUM,
+                args=[
+                    "--no-sandbox",
+                    "--enable-unsafe-swiftshader",
+                    "--use-angle=swiftshader",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                    "--disable-sync",
+                    "--no-first-run",
+                ],
+            )
+            try:
+                page = browser.new_page(viewport=VIEWPORT)
+                page.goto(page_url, wait_until="load", timeout=30_000)
+                t_end = time.monotonic() + TIMEOUT_S
+                counts: dict[str, int] = {}
+                while time.monotonic() < t_end:
+                    png = page.screenshot()
+                    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+                    counts = all_drawn(img)
+                    if min(counts.values()) >= 15:
+                        time.sleep(1.0)  # one more second of walking for the picture
+                        png = page.screenshot()
+                        img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+                        counts = all_drawn(img)
+                        break
+                    time.sleep(1.5)
+                save_small_png(png, SCREENSHOT)
+            finally:
+                browser.close()
+        assert feeder.poll() is None, feeder.stderr.read().decode() if feeder.stderr else ""
+        assert min(counts.values()) >= 15, (
+            f"leg colours not drawn in both regions after {TIMEOUT_S} s: {counts}; see {SCREENSHOT}"
+        )
+    finally:
+        stop(feeder)
+        stop(viewer)

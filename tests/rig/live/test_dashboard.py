@@ -1,0 +1,137 @@
+import time
+
+import numpy as np
+import pytest
+
+from rig.live import paths
+from rig.live.dashboard import LiveDashboard
+from rig.live.replay import stream_trial
+from rig.live.sinks import SinkSpec
+from rig.live.synthetic import synthetic_trial
+from sim_model.params import MODEL1, MODEL2
+from tests.rig.live.rrd import blueprint_count, row_counts, scalars, verify
+
+
+def save_spec(path):
+    return SinkSpec.parse([["save", str(path)]])
+
+
+def run_session(path, trials, **kw):
+    tally = {}
+    with LiveDashboard(save_spec(path), **kw) as dash:
+        dash.begin_session("test", sorted({t.info.condition_label for t in trials}))
+        for log in trials:
+            s, n = tally.get(log.info.condition_label, (0, 0))
+            tally[log.info.condition_label] = (s + (log.result.outcome == "success"), n + 1)
+            p = MODEL2 if log.info.m_c_kg > 0 else MODEL1
+            stream_trial(dash, log, realtime=False, params=p, tally=dict(tally))
+
+
+@pytest.fixture(scope="module")
+def session_rrd(tmp_path_factory):
+    path = tmp_path_factory.mktemp("dash") / "session.rrd"
+    trials = [
+        synthetic_trial(1, 8, t0_host_s=10.0, params=MODEL2, label="model2"),
+        synthetic_trial(2, 5, t0_host_s=20.0, params=MODEL1, label="model1", outcome="fall"),
+    ]
+    run_session(path, trials)
+    return path, trials
+
+
+def test_rrd_verifies_and_holds_one_blueprint(session_rrd):
+    path, _ = session_rrd
+    verify(path)
+    assert blueprint_count(path) == 1
+
+
+def test_one_heel_strike_marker_per_heel_strike(session_rrd):
+    path, trials = session_rrd
+    counts = row_counts(path)
+    fed = sum(len(t.heel_strikes) for t in trials)
+    assert fed == 13
+    assert counts[paths.ANGLE_STRIKES] == fed
+    assert counts[paths.LENGTH_STRIKES] == fed
+    # each marker sits at its strike's board-mapped host time, on the striking leg's angle
+    t, v = scalars(path, paths.ANGLE_STRIKES)
+    expect = [h.t_board_host_s - 10.0 for tr in trials for h in tr.heel_strikes]
+    np.testing.assert_allclose(t, expect, atol=1e-6)
+    np.testing.assert_allclose(np.abs(v), 0.25, atol=0.01)
+
+
+def test_walker_drawing_and_series_are_there(session_rrd):
+    path, trials = session_rrd
+    counts = row_counts(path)
+    duration = 8 * 0.5 + 5 * 0.5
+    for leg in (1, 2):
+        assert counts[paths.leg_lines(leg)] == pytest.approx(30 * duration, abs=2)
+        for entity in (paths.angle(leg), paths.length(leg), paths.length_desired(leg)):
+            assert counts[entity] == pytest.approx(200 * duration, abs=2)
+    assert counts[paths.HIP] == counts[paths.leg_lines(1)]
+    # the counterweight is drawn only in the trial with one
+    assert counts[paths.leg_counterweight(1)] == pytest.approx(30 * 4.0 + 1, abs=2)
+    # one row at the session start, one per finished trial
+    assert counts[paths.TALLY_SUCCESSES] == 3 and counts[paths.TALLY_FINISHED] == 3
+    assert counts[paths.STATUS] >= 2 + 13
+    assert counts[paths.EVENTS] == sum(len(t.events) for t in trials)
+    assert counts[paths.CAN_JITTER] > 0
+    assert any(k.startswith(paths.CAN_RATE + "/") for k in counts)
+
+
+def test_series_values_are_the_samples_decimated(session_rrd):
+    path, trials = session_rrd
+    t, v = scalars(path, paths.angle(1), index="host_time")
+    states = trials[0].states
+    # 1 kHz samples kept one per 5 ms bin: every fifth, starting with the first
+    want = np.array([s.theta1_rad for s in states[::5]])
+    np.testing.assert_allclose(v[: len(want)], want)
+    np.testing.assert_allclose(np.diff(t[: len(want)]), 0.005, atol=1e-9)
+
+
+@pytest.mark.parametrize(("series_hz", "display_hz"), [(100.0, 10.0), (1000.0, 30.0)])
+def test_decimation_rows_for_n_samples_at_1khz(tmp_path, series_hz, display_hz):
+    path = tmp_path / "d.rrd"
+    log = synthetic_trial(1, 4, frames=False)  # 2 s at 1 kHz: 2000 samples
+    assert len(log.states) == 2000
+    run_session(path, [log], series_rate_hz=series_hz, display_rate_hz=display_hz)
+    counts = row_counts(path)
+    assert counts[paths.angle(1)] == int(2.0 * series_hz)
+    assert counts[paths.length_desired(2)] == int(2.0 * series_hz)
+    assert counts[paths.leg_lines(1)] == int(2.0 * display_hz)
+
+
+def test_off_is_a_cheap_no_op():
+    dash = LiveDashboard(SinkSpec.off())
+    log = synthetic_trial(1, 2, frames=False)
+    t = time.perf_counter()
+    stream_trial(dash, log, realtime=False, params=MODEL2, tally={})
+    dash.flush()
+    dash.close()
+    assert not dash.enabled
+    assert time.perf_counter() - t < 1.0
+    assert not hasattr(dash, "_thread")
+
+
+def test_state_and_command_cost_at_1khz(tmp_path, capsys):
+    """The control loop's share: state() + command() per 1 kHz tick, with the worker busy."""
+    log = synthetic_trial(1, 10, frames=False)
+    costs = []
+    with LiveDashboard(save_spec(tmp_path / "c.rrd")) as dash:
+        dash.begin_session("cost", ["model2"])
+        dash.begin_trial(log.info, MODEL2)
+        t_next = time.perf_counter()
+        for s, c in zip(log.states, log.commands, strict=True):
+            t_next += 0.001
+            while time.perf_counter() < t_next:
+                pass
+            t0 = time.perf_counter()
+            dash.state(s, 0.0)
+            dash.command(c)
+            costs.append(time.perf_counter() - t0)
+    us = np.array(costs) * 1e6
+    with capsys.disabled():
+        print(
+            f"\nstate()+command() at 1 kHz over {len(us)} ticks: mean {us.mean():.1f} us, "
+            f"p50 {np.percentile(us, 50):.1f} us, p99 {np.percentile(us, 99):.1f} us, "
+            f"max {us.max():.0f} us"
+        )
+    assert us.mean() < 50.0

@@ -1,0 +1,109 @@
+import numpy as np
+import pytest
+
+from rig.live import paths
+from rig.live.dashboard import LiveDashboard
+from rig.live.replay import ContactTracker, replay, stream_trial
+from rig.live.sinks import SinkSpec
+from rig.live.synthetic import stride_contacts, synthetic_trial
+from sim_model.params import MODEL1, MODEL2
+from tests.rig.live.rrd import row_counts, scalars, verify
+
+session = pytest.importorskip("rig.session")
+recorder = pytest.importorskip("rig.recorder")
+
+
+def record(path, log):
+    with recorder.TrialRecorder(path, log.info, {"software": "test"}) as rec:
+        for f in log.frames:
+            rec.frame(f)
+        for s in log.states:
+            rec.state(s)
+        for c in log.commands:
+            rec.command(c)
+        by_index = {st.index: st for st in log.steps}
+        for h in log.heel_strikes:
+            rec.heel_strike(h)
+            rec.step(by_index[h.step_index], h.t_host_s)
+        for e in log.events:
+            rec.event(e)
+        rec.finish(log.result)
+
+
+@pytest.fixture(scope="module")
+def trials():
+    return [
+        synthetic_trial(1, 6, t0_host_s=10.0, params=MODEL2, label="model2"),
+        synthetic_trial(2, 4, t0_host_s=20.0, params=MODEL1, label="model1", outcome="fall"),
+    ]
+
+
+@pytest.fixture(scope="module")
+def session_dir(tmp_path_factory, trials):
+    d = tmp_path_factory.mktemp("session")
+    w = session.SessionWriter(d)
+    w.write_session({"name": "replay-test"})
+    for log in trials:
+        path = w.prepare_trial_path(log.info.trial)
+        record(path, log)
+        w.append_trial(log.info, log.result, str(path.relative_to(d)))
+    return d
+
+
+def direct(path, trials):
+    spec = SinkSpec.parse([["save", str(path)]])
+    with LiveDashboard(spec) as dash:
+        dash.begin_session("direct", ["model2", "model1"])
+        for log in trials:
+            stream_trial(dash, log, realtime=False, params=MODEL2 if log.info.m_c_kg else MODEL1)
+
+
+def test_replaying_a_session_gives_the_same_series(tmp_path, session_dir, trials):
+    a, b = tmp_path / "direct.rrd", tmp_path / "replay.rrd"
+    direct(a, trials)
+    assert replay([session_dir], SinkSpec.parse([["save", str(b)]]), realtime=False) == 2
+    verify(b)
+    ca, cb = row_counts(a), row_counts(b)
+    for entity in (
+        paths.angle(1),
+        paths.angle(2),
+        paths.length(1),
+        paths.length_desired(2),
+        paths.ANGLE_STRIKES,
+        paths.leg_lines(1),
+    ):
+        assert cb[entity] == ca[entity] > 0, entity
+        ta, va = scalars(a, entity) if entity.startswith("/series") else (0, 0)
+        if entity.startswith("/series"):
+            tb, vb = scalars(b, entity)
+            np.testing.assert_allclose(tb, ta, atol=1e-6)
+            np.testing.assert_allclose(vb, va, atol=1e-9)
+    assert cb[paths.ANGLE_STRIKES] == sum(len(t.heel_strikes) for t in trials)
+    assert cb[paths.TALLY_SUCCESSES] == 1 + 2
+
+
+def test_replaying_one_trial_file_in_real_time_keeps_pace(tmp_path, session_dir):
+    import time
+
+    f = session_dir / "trials" / "0002.mcap"
+    t = time.monotonic()
+    assert replay([f], SinkSpec.parse([["save", str(tmp_path / "one.rrd")]]), realtime=True) == 1
+    assert time.monotonic() - t >= 4 * 0.5 - 0.05  # the trial lasted 2 s
+    assert row_counts(tmp_path / "one.rrd")[paths.ANGLE_STRIKES] == 4
+
+
+def test_contact_tracker_rebuilds_the_footholds(trials):
+    log = trials[0]
+    tr = ContactTracker(MODEL2.R_m)
+    steps = {s.index: s for s in log.steps}
+    strikes = iter(log.heel_strikes)
+    nxt = next(strikes)
+    got = []
+    for s in log.states:
+        while nxt is not None and nxt.t_host_s <= s.t_host_s:
+            got.append(tr.strike(nxt.foot, steps[nxt.step_index].stride_m))
+            nxt = next(strikes, None)
+        tr.state(s)
+    want = stride_contacts(log, MODEL2.R_m)[: len(got)]
+    # the last sample before each strike is up to 1 ms (R * 2a / T * 1 ms = 0.5 mm) short
+    np.testing.assert_allclose(np.diff(got, prepend=0.0), np.diff(want, prepend=0.0), atol=6e-4)
