@@ -42,7 +42,6 @@ import functools
 import math
 import typing
 from collections import Counter
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -210,10 +209,51 @@ class Rejected:
 
 
 @dataclasses.dataclass(frozen=True)
+class _Bits:
+    """One signal's place in the frame, read from the DBC: little-endian bit ``start``."""
+
+    start: int
+    length: int
+    signed: bool
+    scale: float
+    offset: float
+
+    @property
+    def mask(self) -> int:
+        return (1 << self.length) - 1
+
+    @staticmethod
+    def of(sig: Signal) -> _Bits:
+        return _Bits(sig.start, sig.length, sig.is_signed, float(sig.scale), float(sig.offset))
+
+    def extract(self, word: int) -> int:
+        raw = (word >> self.start) & self.mask
+        if self.signed and raw >> (self.length - 1):
+            raw -= 1 << self.length
+        return raw
+
+    def insert(self, raw: int) -> int:
+        lo, hi = (
+            (-(1 << (self.length - 1)), (1 << (self.length - 1)) - 1)
+            if self.signed
+            else (
+                0,
+                self.mask,
+            )
+        )
+        if not lo <= raw <= hi:
+            raise ValueError(f"raw value {raw} does not fit {self.length} bits")
+        return (raw & self.mask) << self.start
+
+
+@dataclasses.dataclass(frozen=True)
 class _Field:
     name: str
     signal: Signal
     kind: type  # float, int, or an IntEnum/IntFlag subclass
+    bits: _Bits
+    scaled: bool
+    """True when the DBC gives the signal a scale or offset (physical value is a float)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,6 +264,11 @@ class _Spec:
     crc_byte: int | None
     clamp: bool
     any_length: bool
+    counter_bits: _Bits | None
+    id_byte: bytes
+    """The frame id's low byte, the first byte the CRC covers."""
+    fast_encode: Any = None
+    fast_decode: Any = None
 
 
 class WalkerCodec:
@@ -239,8 +284,11 @@ class WalkerCodec:
         self._by_name: dict[str, _Spec] = {}
         for cls in FRAME_TYPES:
             spec = self._bind(cls)
+            if spec.crc_byte is not None:
+                spec = dataclasses.replace(spec, **_compile(spec))
             self._by_class[cls] = spec
             self._by_name[spec.message.name] = spec
+        self._by_id = {s.message.frame_id: s for s in self._by_name.values()}
 
     def _bind(self, cls: type) -> _Spec:
         name = cls.FRAME  # type: ignore[attr-defined]
@@ -264,7 +312,10 @@ class WalkerCodec:
                 py_table = {m.value: m.name for m in kind}
                 if dbc_table != py_table:
                     raise ValueError(f"{name}.{sig_name}: VAL_ {dbc_table} != {kind.__name__}")
-            fields.append(_Field(f.name, sig, kind))
+            if sig.byte_order != "little_endian" or sig.is_float:
+                raise ValueError(f"{name}.{sig_name}: only little-endian integer signals")
+            scaled = not (sig.scale == 1 and sig.offset == 0)
+            fields.append(_Field(f.name, sig, kind, _Bits.of(sig), scaled))
         mapped = {f.signal.name for f in fields}
         names = {s.name for s in msg.signals}
         protected = CRC_SIGNAL in names
@@ -274,6 +325,7 @@ class WalkerCodec:
         if extra:
             raise ValueError(f"{name}: DBC signals {sorted(extra)} are not mapped")
         crc_byte = None
+        counter_bits = None
         if protected:
             crc = msg.get_signal_by_name(CRC_SIGNAL)
             ctr = msg.get_signal_by_name(COUNTER_SIGNAL)
@@ -282,6 +334,7 @@ class WalkerCodec:
             if ctr.length != 4 or ctr.is_signed:
                 raise ValueError(f"{name}: COUNTER must be 4-bit unsigned")
             crc_byte = crc.start // 8
+            counter_bits = _Bits.of(ctr)
         return _Spec(
             cls=cls,
             message=msg,
@@ -289,6 +342,8 @@ class WalkerCodec:
             crc_byte=crc_byte,
             clamp="BOARD" in msg.senders,
             any_length=not protected and name == "HOST_ESTOP",
+            counter_bits=counter_bits,
+            id_byte=bytes([msg.frame_id & 0xFF]),
         )
 
     # --- lookup ---
@@ -308,18 +363,14 @@ class WalkerCodec:
         raise KeyError(f"{cls.__name__} has no field {field_name}")
 
     def _spec_for_id(self, arbitration_id: int) -> _Spec | None:
-        try:
-            msg = self.database.get_message_by_frame_id(arbitration_id)
-        except KeyError:
-            return None
-        return self._by_name.get(msg.name)
+        return self._by_id.get(arbitration_id)
 
     # --- CRC ---
 
     def _crc(self, spec: _Spec, data: bytes) -> int:
         assert spec.crc_byte is not None
         covered = data[: spec.crc_byte] + data[spec.crc_byte + 1 :]
-        return crc8_sae_j1850(bytes([spec.message.frame_id & 0xFF]) + covered)
+        return crc8_sae_j1850(spec.id_byte + covered)
 
     # --- encode ---
 
@@ -333,21 +384,27 @@ class WalkerCodec:
         spec = self._by_class.get(type(msg))
         if spec is None:
             raise TypeError(f"not a walker frame: {msg!r}")
+        if spec.fast_encode is not None:
+            try:
+                return spec.message.frame_id, spec.fast_encode(msg, counter)
+            except _SlowPath:
+                pass  # the general path below explains what is wrong, or clamps
         name = spec.message.name
-        values: dict[str, int | float] = {}
-        for f in spec.fields:
-            values[f.signal.name] = self._encode_value(spec, f, getattr(msg, f.name))
-        if spec.crc_byte is not None:
+        word = 0
+        try:
+            for f in spec.fields:
+                value = self._encode_value(spec, f, getattr(msg, f.name))
+                raw = round((value - f.bits.offset) / f.bits.scale) if f.scaled else int(value)
+                word |= f.bits.insert(raw)
+        except ValueError as exc:
+            raise ValueError(f"{name}: cannot encode {msg}: {exc}") from None
+        if spec.counter_bits is not None:
             if isinstance(counter, bool) or not isinstance(counter, int):
                 raise ValueError(f"{name}: counter must be an int, got {counter!r}")
             if not 0 <= counter < COUNTER_MODULO:
                 raise ValueError(f"{name}: counter {counter} outside 0..{COUNTER_MODULO - 1}")
-            values[COUNTER_SIGNAL] = counter
-            values[CRC_SIGNAL] = 0
-        try:
-            data = bytearray(spec.message.encode(values, scaling=True, strict=True))
-        except Exception as exc:  # cantools' EncodeError and friends
-            raise ValueError(f"{name}: cannot encode {values}: {exc}") from exc
+            word |= spec.counter_bits.insert(counter)
+        data = bytearray(word.to_bytes(spec.message.length, "little"))
         if spec.crc_byte is not None:
             data[spec.crc_byte] = self._crc(spec, bytes(data))
         return spec.message.frame_id, bytes(data)
@@ -380,6 +437,72 @@ class WalkerCodec:
                 raise ValueError(f"{where}: {x}{unit} outside DBC range [{lo}, {hi}]")
             x = min(max(x, lo if lo is not None else x), hi if hi is not None else x)
         return x
+
+
+class _SlowPath(Exception):  # noqa: N818 - a signal, not an error
+    """The compiled encoder met a value it does not handle; the general path decides."""
+
+
+def _compile(spec: _Spec) -> dict[str, Any]:
+    """Python source for one message's encoder and decoder, generated from its DBC layout.
+
+    Per-signal shifts, masks, scales and limits become constants, which makes a frame
+    about five times cheaper than interpreting the layout (the 1 kHz loop runs several
+    per period). The generated encoder takes only the plain path (values in range, of
+    the right type) and otherwise raises ``_SlowPath``, so that the general encoder
+    produces the error or the saturation; the decoder is complete.
+    """
+    msg = spec.message
+    ns: dict[str, Any] = {"_SlowPath": _SlowPath, "_crc8": crc8_sae_j1850, "cls": spec.cls}
+    enc = ["def encode(m, counter):", "    try:", "        w = 0"]
+    dec = ["def decode(w):"]
+    args = []
+    for i, f in enumerate(spec.fields):
+        b, sig = f.bits, f.signal
+        lo, hi = sig.minimum, sig.maximum
+        ns[f"K{i}"] = f.kind
+        get = f"        v = m.{f.name}"
+        if issubclass(f.kind, enum.Enum):
+            enc += [get, f"        if type(v) is not K{i}: raise _SlowPath", "        r = int(v)"]
+        elif f.kind is int:
+            enc += [get, f"        if type(v) is not int or not {lo!r} <= v <= {hi!r}:"]
+            enc += ["            raise _SlowPath", "        r = v"]
+        else:
+            enc += [get, f"        if not {lo!r} <= v <= {hi!r}: raise _SlowPath"]
+            enc += [f"        r = round((v - {b.offset!r}) / {b.scale!r})"]
+        if b.signed:
+            enc += [f"        r &= {b.mask}"]
+        enc += [f"        w |= r << {b.start}"]
+        dec += [f"    r = (w >> {b.start}) & {b.mask}"]
+        if b.signed:
+            dec += [f"    if r >= {1 << (b.length - 1)}: r -= {1 << b.length}"]
+        v = f"r * {b.scale!r} + {b.offset!r}" if f.scaled else "r"
+        tol = abs(sig.scale) / 2
+        dec += [f"    v{i} = {v}"]
+        if lo is not None and hi is not None:
+            dec += [f"    if v{i} < {lo - tol!r} or v{i} > {hi + tol!r}:"]
+            dec += [f"        raise ValueError(f'{sig.name} = {{v{i}}} outside [{lo}, {hi}]')"]
+        if issubclass(f.kind, enum.Enum):
+            dec += [f"    v{i} = K{i}(int(v{i}))"]
+        elif f.kind is int:
+            dec += [f"    v{i} = int(v{i})"]
+        else:
+            dec += [f"    v{i} = float(v{i})"]
+        args.append(f"v{i}")
+    assert spec.counter_bits is not None and spec.crc_byte is not None
+    c = spec.crc_byte
+    enc += [
+        "        if type(counter) is not int or not 0 <= counter < 16: raise _SlowPath",
+        f"        w |= counter << {spec.counter_bits.start}",
+        "    except TypeError:",
+        "        raise _SlowPath from None",
+        f"    d = bytearray(w.to_bytes({msg.length}, 'little'))",
+        f"    d[{c}] = _crc8({spec.id_byte!r} + bytes(d[:{c}]) + bytes(d[{c + 1}:]))",
+        "    return bytes(d)",
+    ]
+    dec += [f"    return cls({', '.join(args)})"]
+    exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # noqa: S102 - source built above
+    return {"fast_encode": ns["encode"], "fast_decode": ns["decode"]}
 
 
 @functools.cache
@@ -453,8 +576,9 @@ class FrameDecoder:
                 return self._reject(
                     arbitration_id, R.BAD_CRC, f"{msg.name}: {got:#04x} != {want:#04x}"
                 )
-            raw = msg.decode(payload, decode_choices=False, scaling=False)
-            counter = int(raw[COUNTER_SIGNAL])
+            assert spec.counter_bits is not None
+            word = int.from_bytes(payload, "little")
+            counter = spec.counter_bits.extract(word)
             last = self._last_counter.get(arbitration_id)
             step = None if last is None else (counter - last) % COUNTER_MODULO
             if step == 0:
@@ -464,9 +588,8 @@ class FrameDecoder:
                 return self._reject(
                     arbitration_id, R.COUNTER_SKIP, f"{msg.name}: {last} -> {counter}"
                 )
-        phys = msg.decode(payload, decode_choices=False, scaling=True)
         try:
-            value = self._build(spec, phys)
+            value = spec.fast_decode(int.from_bytes(payload, "little"))
         except ValueError as exc:
             return self._reject(arbitration_id, R.DECODE_ERROR, f"{msg.name}: {exc}")
         self.accepted[msg.name] += 1
@@ -480,22 +603,3 @@ class FrameDecoder:
                 reason = EstopReason(code)
         self.accepted[spec.message.name] += 1
         return Decoded(spec.message.frame_id, spec.message.name, None, HostEstop(reason))
-
-    @staticmethod
-    def _build(spec: _Spec, phys: Mapping[str, Any]) -> Frame:
-        kwargs: dict[str, Any] = {}
-        for f in spec.fields:
-            sig = f.signal
-            v = phys[sig.name]
-            tol = abs(sig.scale) / 2
-            if (sig.minimum is not None and v < sig.minimum - tol) or (
-                sig.maximum is not None and v > sig.maximum + tol
-            ):
-                raise ValueError(f"{sig.name} = {v} outside [{sig.minimum}, {sig.maximum}]")
-            if issubclass(f.kind, enum.Enum):
-                kwargs[f.name] = f.kind(int(v))  # ValueError if not in the VAL_ table
-            elif f.kind is int:
-                kwargs[f.name] = int(v)
-            else:
-                kwargs[f.name] = float(v)
-        return spec.cls(**kwargs)

@@ -42,6 +42,9 @@ from sim_model.params import (
     P_R,
     P_TAU0,
     P_THC,
+    P_U1,
+    P_U2,
+    P_UEXT,
     P_UMAX,
 )
 
@@ -224,10 +227,10 @@ def _dot(a, b):
 
 
 @jit
-def accelerations(t, q, qd, p):
-    """qddot of eq. 3 under the control of eq. 19, with u and the multipliers lambda.
+def _decoupling(q, qd, p):
+    """The terms of eqs. 15-18 that do not depend on u: W, the Cholesky factor of X, F, G.
 
-    Written for speed with the same algebra as the paper: with X = J M^-1 J^T,
+    With X = J M^-1 J^T,
 
       lambda = X^-1 (-Jdot qdot - J M^-1 (S u - h))                  (eq. 15)
       qddot  = M^-1 (S u - h + J^T lambda)                            (eq. 3)
@@ -237,12 +240,12 @@ def accelerations(t, q, qd, p):
 
     M is block diagonal, so every M^-1 is two 4 x 4 Cholesky solves; loops
     instead of BLAS calls, because BLAS overhead dominates at this size.
+    W's rows are M^-1 J^T (4), M^-1 e_l12, M^-1 e_l22 and M^-1 h.
     """
     M, h = system_dynamics(q, qd, p)
     J, Jdqd = constraint_jacobian(q, qd, p)
     L = _cholesky_blocks(M)
     i1, i2 = S_IDX
-    # columns of W: M^-1 J^T (4 columns), M^-1 e_l12, M^-1 e_l22, M^-1 h
     B = np.zeros((7, N_Q))
     for c in range(4):
         B[c, :] = J[c, :]
@@ -278,11 +281,25 @@ def accelerations(t, q, qd, p):
         r[c] = _dot(J[c], W[6]) - Jdqd[c]
     G0 = -W[6, i1] + _dot(Y[0], r)
     G1 = -W[6, i2] + _dot(Y[1], r)
-    u = control_input(t, q, qd, p, F, G0, G1)
+    return W, LX, J, Jdqd, F, G0, G1
+
+
+@jit
+def accelerations(t, q, qd, p):
+    """qddot of eq. 3 under the control of eq. 19 (or the fixed forces of P_UEXT), with u
+    and the multipliers lambda. See ``_decoupling`` for the algebra."""
+    W, LX, J, Jdqd, F, G0, G1 = _decoupling(q, qd, p)
+    if p[P_UEXT] > 0.5:
+        u = np.empty(2)
+        u[0] = p[P_U1]
+        u[1] = p[P_U2]
+    else:
+        u = control_input(t, q, qd, p, F, G0, G1)
     # eq. 15 then eq. 3
     acc = np.empty(N_Q)
     for k in range(N_Q):
         acc[k] = W[4, k] * u[0] + W[5, k] * u[1] - W[6, k]  # M^-1 (S u - h)
+    r = np.empty(4)
     for c in range(4):
         r[c] = -(_dot(J[c], acc) + Jdqd[c])
     lam = np.empty(4)
@@ -293,15 +310,12 @@ def accelerations(t, q, qd, p):
 
 
 @jit
-def control_input(t, q, qd, p, F, G0, G1):
-    """Eqs. 19-20: u = F^-1 (u_bar - G), u_bar = l_d'' + K_D (l_d' - l') + K_P (l_d - l).
+def linearising_force(q, qd, p, F, G0, G1, l1, v1, a1, l2, v2, a2):
+    """Eqs. 19-20 for given setpoints: u = F^-1 (u_bar - G), clipped to +-u_max.
 
-    The swing leg (leg 2) follows eq. 13 from the start of the step; the stance
-    leg (leg 1) follows the rule ``stance_rule`` (see WalkerParams). Forces are
-    clipped to +-u_max, after which l'' no longer equals u_bar.
+    u_bar = l_d'' + K_D (l_d' - l') + K_P (l_d - l); index 1 is the stance leg.
     """
     i1, i2 = S_IDX
-    (l1, v1, a1), (l2, v2, a2) = desired_lengths(t, p[P_TAU0], p[P_HOLD] > 0.5, p[P_LHOLD], p)
     kp = p[P_KP]
     kd = p[P_KD]
     r0 = a1 + kd * (v1 - qd[i1]) + kp * (l1 - q[i1]) - G0
@@ -314,6 +328,26 @@ def control_input(t, q, qd, p, F, G0, G1):
     for k in range(2):
         u[k] = min(umax, max(-umax, u[k]))
     return u
+
+
+@jit
+def control_input(t, q, qd, p, F, G0, G1):
+    """Eqs. 19-20 with the model's own setpoints (eq. 13 and the stance rule).
+
+    The swing leg (leg 2) follows eq. 13 from the start of the step; the stance
+    leg (leg 1) follows the rule ``stance_rule`` (see WalkerParams). Forces are
+    clipped to +-u_max, after which l'' no longer equals u_bar.
+    """
+    (l1, v1, a1), (l2, v2, a2) = desired_lengths(t, p[P_TAU0], p[P_HOLD] > 0.5, p[P_LHOLD], p)
+    return linearising_force(q, qd, p, F, G0, G1, l1, v1, a1, l2, v2, a2)
+
+
+@jit
+def board_force(q, qd, p, sp):
+    """The virtual board's actuator loop: eqs. 14-20 at the measured state (q, qd) for
+    the host's setpoints ``sp`` = [l, l', l''] of the stance leg then the swing leg."""
+    _, _, _, _, F, G0, G1 = _decoupling(q, qd, p)
+    return linearising_force(q, qd, p, F, G0, G1, sp[0], sp[1], sp[2], sp[3], sp[4], sp[5])
 
 
 @jit

@@ -9,6 +9,8 @@ by (seed, trial index), so results do not depend on the number of workers.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -72,6 +74,23 @@ class MonteCarloResult:
         """Wilson score interval of the success probability."""
         ci = binomtest(self.successes, self.n_trials).proportion_ci(confidence, method="wilson")
         return float(ci.low), float(ci.high)
+
+
+@functools.cache
+def launch_centre(params: WalkerParams) -> GaitState:
+    """The state the rig launches from, around which launches scatter.
+
+    The operator places the robot on a straight stance leg (full length l_2max, its
+    trajectory finished: tau0 = T_set) with the limit cycle's angles and rates, and
+    the host starts the swing trajectory at that moment. The first step then joins
+    the cycle. The virtual robot and the model's predictions both use this centre.
+    Without a gait, the default guess (stance straightened the same way).
+    """
+    try:
+        cycle = find_limit_cycle(params).state
+    except NoGaitError:
+        cycle = DEFAULT_GUESS
+    return dataclasses.replace(cycle, l_1_m=params.l_2max_m, tau0_s=params.T_set_s)
 
 
 def trial_rng(seed: int, index: int) -> np.random.Generator:

@@ -164,8 +164,14 @@ class WalkerParams:
     P_LHOLD,
     P_THFALL,
     P_HIPMIN,
-) = range(24)
-N_P = 24
+    P_UEXT,
+    P_U1,
+    P_U2,
+) = range(27)
+N_P = 27
+#: P_UEXT = 1 makes the dynamics apply the forces P_U1, P_U2 (N, stance then swing)
+#: instead of the eq. 19 controller: the virtual robot's plant, driven by its board's
+#: own digital loop (``sim_model.dynamics.board_force``) with a zero-order hold.
 
 #: The paper's symbols, as users type them, mapped to the dataclass fields.
 SYMBOLS: dict[str, str] = {

@@ -352,3 +352,36 @@ def test_codec_refuses_a_dbc_whose_enum_table_drifted(tmp_path: Path) -> None:
     copy.write_text(text)
     with pytest.raises(ValueError, match="MODE"):
         cc.WalkerCodec(copy)
+
+
+# --- the compiled bit layout agrees with cantools' own encoder and decoder -----------
+
+
+@pytest.mark.parametrize("frame", PROTECTED, ids=lambda m: type(m).__name__)
+def test_fast_layout_matches_cantools(frame: cc.Frame) -> None:
+    """The codec packs bits itself (for speed); cantools, reading the same DBC, must agree."""
+    frame_id, data = CODEC.encode(frame, 11)
+    msg = CODEC.message_for(frame)
+    decoded = msg.decode(data, decode_choices=False, scaling=True)
+    assert decoded["COUNTER"] == 11
+    for f in dataclasses.fields(frame):
+        sig = CODEC.signal_for(frame, f.name)
+        assert abs(decoded[sig.name] - float(getattr(frame, f.name))) <= sig.scale
+    values = dict(decoded, CRC=data[0])
+    assert msg.encode(values, scaling=True, strict=True) == data
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(PROTECTED), st.binary(min_size=8, max_size=8))
+def test_fast_decode_matches_cantools_on_random_payloads(frame: cc.Frame, raw: bytes) -> None:
+    msg = CODEC.message_for(frame)
+    data = bytearray(raw[: msg.length])
+    data[0] = CODEC._crc(CODEC._by_class[type(frame)], bytes(data))
+    got = cc.FrameDecoder().decode(msg.frame_id, bytes(data))
+    ref = msg.decode(bytes(data), decode_choices=False, scaling=True)
+    if isinstance(got, cc.Decoded):
+        for f in dataclasses.fields(got.value):
+            sig = CODEC.signal_for(frame, f.name)
+            assert abs(float(getattr(got.value, f.name)) - ref[sig.name]) < 1e-9
+    else:
+        assert got.reason == cc.RejectReason.DECODE_ERROR

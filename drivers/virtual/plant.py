@@ -1,0 +1,191 @@
+"""The virtual robot's body: sim_model's hybrid dynamics, advanced one board period at a time.
+
+The board's loop holds its actuator forces for one period (zero-order hold), so the
+plant integrates eq. 3 with fixed forces (``P_UEXT``) from tick to tick with the fast
+integrator, applying the heel-strike impact (eq. 10) wherever a strike falls inside a
+period. Legs are physical (0 = leg 1, 1 = leg 2); the model's labels (model leg 1 =
+stance) are mapped through ``stance``.
+
+When the model says the walk failed, the body does what a real one would, so that
+the host sees it through the sensors alone: after rocking back (``fall_backward``)
+it comes to rest standing (the host times out waiting for a heel strike); after any
+other failure it topples forward as a rigid inverted pendulum about the stance foot
+until it lies on the ground (the host sees the leg-angle limit).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_model.dynamics import I_WABS, I_WNET, N_Q, N_Y, impact, relabel
+from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANCE_REVERSED
+from sim_model.hybrid import GaitState
+from sim_model.integrators import fast
+from sim_model.params import P_U1, P_U2, P_UEXT, P_UMAX, WalkerParams
+
+#: Leg angle at which a toppled walker lies on the ground (rad).
+LYING_RAD = 1.45
+
+_FAILURE_OF_EVENT = {
+    EV_STANCE_REVERSED: "fall_backward",
+    EV_FALL_FORWARD: "fall_forward",
+    EV_HIP_LOW: "hip_too_low",
+    fast.STATUS_STEP_TOO_SMALL: "integrator",
+}
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    t_s: float
+    """Plant time of the event."""
+    kind: str
+    """``strike`` or ``failure``."""
+    foot: int = -1
+    """For a strike: the physical leg (0/1) whose foot landed."""
+    reason: str = ""
+
+
+class Plant:
+    def __init__(self, params: WalkerParams, rtol: float = 1e-8, atol: float = 1e-10) -> None:
+        self.params = params
+        self.rtol = rtol
+        self.atol = atol
+        self.p = params.to_array()
+        self.p[P_UEXT] = 1.0
+        self.p[P_UMAX] = 1e300
+        self.t = 0.0
+        self.mode = "held"
+        """held (by the operator), walking, stalled, fallen."""
+        self.stance = 0
+        self.y = np.zeros(N_Y)
+        self.failure = ""
+        self.strikes = 0
+        self._fall_rate = 0.0
+        self.hold_pose()
+
+    # --- state ---------------------------------------------------------------------
+
+    def hold_pose(self) -> None:
+        """Both legs straight and vertical: how the operator holds the robot."""
+        lmax, R, l3 = self.params.l_2max_m, self.params.R_m, self.params.l_3_m
+        y = np.zeros(N_Y)
+        y[0:4] = (0.0, R, 0.0, lmax)
+        y[4:8] = (0.0, R, 0.0, lmax)
+        del l3
+        self.y = y
+        self.mode = "held"
+
+    def launch(self, start: GaitState, stance: int = 0) -> None:
+        """Release the robot in ``start`` (post-impact state) on physical leg ``stance``."""
+        q, qd = start.full_state(self.params)
+        self.y = np.zeros(N_Y)
+        self.y[:N_Q] = q
+        self.y[N_Q : 2 * N_Q] = qd
+        self.stance = stance
+        self.mode = "walking"
+        self.failure = ""
+
+    @property
+    def walking(self) -> bool:
+        return self.mode == "walking"
+
+    def model_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, qdot) in the model's labels (leg 1 = stance)."""
+        return self.y[:N_Q], self.y[N_Q : 2 * N_Q]
+
+    def legs(self) -> np.ndarray:
+        """True sensor values by physical leg: rows (l, l', theta, theta')."""
+        y = self.y
+        m = np.array(
+            [
+                [y[3], y[N_Q + 3], y[2], y[N_Q + 2]],
+                [y[7], y[N_Q + 7], y[6], y[N_Q + 6]],
+            ]
+        )
+        return m if self.stance == 0 else m[::-1].copy()
+
+    @property
+    def work_j(self) -> tuple[float, float]:
+        return float(self.y[I_WNET]), float(self.y[I_WABS])
+
+    # --- time ------------------------------------------------------------------------
+
+    def advance(self, dt_s: float, u_phys: np.ndarray) -> list[PlantEvent]:
+        """Advance ``dt_s`` with leg forces ``u_phys`` (N, physical order) held."""
+        t_end = self.t + dt_s
+        if self.mode == "walking":
+            return self._walk(t_end, u_phys)
+        if self.mode == "fallen":
+            self._topple(t_end - self.t)
+        self.t = t_end
+        return []
+
+    def _walk(self, t_end: float, u_phys: np.ndarray) -> list[PlantEvent]:
+        events: list[PlantEvent] = []
+        while self.t < t_end:
+            self.p[P_U1] = u_phys[self.stance]
+            self.p[P_U2] = u_phys[1 - self.stance]
+            status, t, y, _, _, _ = fast.integrate_step(
+                self.t, self.y, self.p, t_end, self.rtol, self.atol
+            )
+            self.y = y
+            self.t = t
+            if status == fast.STATUS_TIME_UP:
+                self.t = t_end
+                break
+            if status == EV_FOOT_DOWN:
+                if y[4] <= y[0]:
+                    events.append(self._fail("scuff"))
+                    break
+                q = y[:N_Q].copy()
+                qd_plus = impact(q, y[N_Q : 2 * N_Q].copy(), self.p)
+                if qd_plus[1] < -1e-9:
+                    events.append(self._fail("no_liftoff"))
+                    break
+                self.y[:N_Q] = relabel(q)
+                self.y[N_Q : 2 * N_Q] = relabel(qd_plus)
+                self.stance = 1 - self.stance
+                self.strikes += 1
+                events.append(PlantEvent(t, "strike", foot=self.stance))
+                continue
+            events.append(self._fail(_FAILURE_OF_EVENT.get(status, "integrator")))
+            break
+        if self.mode != "walking":
+            self.advance(t_end - self.t, u_phys)
+        return events
+
+    def _fail(self, reason: str) -> PlantEvent:
+        self.failure = reason
+        qd = self.y[N_Q : 2 * N_Q]
+        if reason == "fall_backward":
+            self.mode = "stalled"
+            qd[:] = 0.0
+        else:
+            self.mode = "fallen"
+            self._fall_rate = max(abs(qd[2]), 0.2)
+        return PlantEvent(self.t, "failure", reason=reason)
+
+    def _topple(self, dt_s: float) -> None:
+        """The stiff body rotates forward about the stance foot until it lies down."""
+        y = self.y
+        th = y[2]
+        if th >= LYING_RAD:
+            y[N_Q:] = 0.0
+            return
+        r = self.params.l_3_m + y[3] + self.params.R_m
+        n = max(1, int(dt_s / 1e-4))
+        h = dt_s / n
+        w = self._fall_rate
+        for _ in range(n):
+            w += h * self.params.g_m_s2 / r * math.sin(max(th, 0.05))
+            th += h * w
+        th = min(th, LYING_RAD)
+        d = th - y[2]
+        y[2] = th
+        y[6] += d  # the hip angle is locked
+        y[N_Q + 2] = w
+        y[N_Q + 6] = w
+        self._fall_rate = w
