@@ -5,8 +5,9 @@ the prediction is the Monte Carlo success probability of ``sim_model.montecarlo.
 (seeded per trial, so reproducible whatever the number of workers) with its Wilson interval,
 and the condition's steady gait from ``sim_model.gait.find_limit_cycle``.
 
-Conditions without a limit cycle: the Monte Carlo still runs, launched around
-``DEFAULT_GUESS`` as ``survival`` does. That is the honest prediction for the experiment,
+Launches scatter around the rig's launch state, ``sim_model.montecarlo.launch_centre`` (the
+state the virtual robot launches from too). Conditions without a limit cycle: the Monte Carlo
+still runs, around the default guess. That is the honest prediction for the experiment,
 which counts ``min_steps`` heel strikes, not a steady gait: a walker with no periodic gait
 can still walk a few steps on its transient (and usually falls, which the Monte Carlo then
 says). ``walks`` is False, ``no_gait_reason`` gives the limit-cycle search's failure, and the
@@ -14,7 +15,7 @@ gait fields are nan.
 
 The Monte Carlo takes seconds per condition, so predictions are cached: one JSON file per key,
 the sha256 of a canonical JSON of the parameters, criterion, launch, number of trials, seed and
-the installed walker-rig version (any code change that matters comes with a version bump).
+the installed walker-rig version and a format number (bumped when the prediction changes).
 The worker count is not in the key: it does not change the result.
 """
 
@@ -33,12 +34,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rig.stats import wilson_interval
-from sim_model.gait import DEFAULT_GUESS, NoGaitError, find_limit_cycle
-from sim_model.montecarlo import LaunchDistribution, survival
+from sim_model.gait import NoGaitError, find_limit_cycle
+from sim_model.montecarlo import LaunchDistribution, launch_centre, survival
 from sim_model.params import WalkerParams
 
 #: Bumped when the cached JSON's layout changes.
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2  # 2: launches around launch_centre
 
 ProgressFn = Callable[[int, int], None]
 
@@ -185,9 +186,10 @@ def _compute(
     try:
         lc = find_limit_cycle(params)
     except NoGaitError as e:
-        lc, reason, centre = None, e.reason, DEFAULT_GUESS
+        lc, reason = None, e.reason
     else:
-        reason, centre = "", lc.state
+        reason = ""
+    centre = launch_centre(params)  # the rig's launch: straight stance leg, cycle's rates
     mc = survival(
         params,
         min_steps=min_steps,
