@@ -66,6 +66,9 @@ FAULT_REASONS = {
     "bus_error": "the CAN interface reported an error",
 }
 
+CTRL_RESEND_S = 0.025
+CTRL_GIVE_UP_S = 0.5
+
 #: Called for every frame both ways: (direction "tx"/"rx", t_host_s, id, data, status).
 FrameListener = Callable[[str, float, int, bytes, str], None]
 
@@ -176,6 +179,7 @@ class BoardClient:
         self._lock = threading.RLock()
         self._counters: dict[int, int] = {}
         self._setpoint: Setpoint | None = None
+        self._pending_ctrl: tuple[Command, float, float] | None = None
         self._engaged = False
         self._fault: ClientFault | None = None
         self.board_state: BoardState | None = None
@@ -362,6 +366,8 @@ class BoardClient:
 
     def _period(self, t: float) -> None:
         self._supervise(t)
+        if self._pending_ctrl is not None:
+            self._resend_ctrl(t)
         sp = None
         if self._fault is None and self._engaged and self.source is not None:
             sp = self.source(t)
@@ -482,7 +488,45 @@ class BoardClient:
     # --- send --------------------------------------------------------------------------
 
     def _send_ctrl(self, command: Command) -> None:
+        """Send a control command and keep re-sending it until a HEARTBEAT confirms it.
+
+        HOST_CTRL is an event frame: one lost or corrupted frame must not leave the board
+        in the wrong state. Re-sent every ``CTRL_RESEND_S`` for up to ``CTRL_GIVE_UP_S``;
+        the board ignores a repeat (ARM only acts from IDLE).
+        """
+        now = self.clock.now()
+        with self._lock:
+            self._pending_ctrl = (command, now + CTRL_GIVE_UP_S, now + CTRL_RESEND_S)
         self._send(HostCtrl(command, self.session_id))
+
+    def _confirmed(self, command: Command, state: BoardStateCode) -> bool:
+        S = BoardStateCode
+        if command == Command.ARM:
+            return state in (S.ARMED, S.TRACKING, S.FAULT, S.ESTOP)
+        if command == Command.DISARM:
+            return state in (S.IDLE, S.FAULT, S.ESTOP)
+        return state not in (S.FAULT, S.ESTOP)
+
+    def _resend_ctrl(self, t: float) -> None:
+        pending = self._pending_ctrl
+        if pending is None:
+            return
+        command, give_up, resend = pending
+        hb, hb_s = self.heartbeat, self._last_heartbeat_s
+        sent_s = give_up - CTRL_GIVE_UP_S
+        if (
+            hb is not None
+            and hb_s is not None
+            and hb_s > sent_s
+            and self._confirmed(command, hb.state)
+        ):
+            self._pending_ctrl = None
+            return
+        if t >= give_up:
+            self._pending_ctrl = None
+        elif t >= resend:
+            self._pending_ctrl = (command, give_up, t + CTRL_RESEND_S)
+            self._send(HostCtrl(command, self.session_id))
 
     def _send(self, frame) -> bool:
         fid = self.codec.frame_id(frame)

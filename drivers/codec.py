@@ -553,12 +553,10 @@ class FrameDecoder:
         R = RejectReason
         if is_extended:
             return self._reject(arbitration_id, R.EXTENDED_ID, "29-bit id")
-        if isinstance(arbitration_id, bool) or not isinstance(arbitration_id, int):
-            return self._reject(arbitration_id, R.DECODE_ERROR, f"id {arbitration_id!r}")
-        if not 0 <= arbitration_id <= MAX_STANDARD_ID:
-            return self._reject(arbitration_id, R.UNKNOWN_ID, f"{arbitration_id:#x} not 11-bit")
-        spec = self.codec._spec_for_id(arbitration_id)
+        spec = self.codec._by_id.get(arbitration_id) if type(arbitration_id) is int else None
         if spec is None:
+            if isinstance(arbitration_id, bool) or not isinstance(arbitration_id, int):
+                return self._reject(arbitration_id, R.DECODE_ERROR, f"id {arbitration_id!r}")
             return self._reject(arbitration_id, R.UNKNOWN_ID, f"{arbitration_id:#05x}")
         msg = spec.message
         payload = bytes(data)
@@ -568,28 +566,23 @@ class FrameDecoder:
             return self._reject(
                 arbitration_id, R.BAD_LENGTH, f"{msg.name}: {len(payload)} != {msg.length}"
             )
-        counter = None
-        if spec.crc_byte is not None:
-            want = self.codec._crc(spec, payload)
-            got = payload[spec.crc_byte]
-            if got != want:
-                return self._reject(
-                    arbitration_id, R.BAD_CRC, f"{msg.name}: {got:#04x} != {want:#04x}"
-                )
-            assert spec.counter_bits is not None
-            word = int.from_bytes(payload, "little")
-            counter = spec.counter_bits.extract(word)
-            last = self._last_counter.get(arbitration_id)
-            step = None if last is None else (counter - last) % COUNTER_MODULO
-            if step == 0:
+        c = spec.crc_byte
+        assert c is not None and spec.counter_bits is not None
+        want = crc8_sae_j1850(spec.id_byte + payload[:c] + payload[c + 1 :])
+        if payload[c] != want:
+            return self._reject(
+                arbitration_id, R.BAD_CRC, f"{msg.name}: {payload[c]:#04x} != {want:#04x}"
+            )
+        word = int.from_bytes(payload, "little")
+        counter = spec.counter_bits.extract(word)
+        last = self._last_counter.get(arbitration_id)
+        self._last_counter[arbitration_id] = counter  # first frame, in sequence, or resync
+        if last is not None and (counter - last) % COUNTER_MODULO != 1:
+            if counter == last:
                 return self._reject(arbitration_id, R.COUNTER_REPEAT, f"{msg.name}: {counter}")
-            self._last_counter[arbitration_id] = counter  # first frame, in sequence, or resync
-            if step is not None and step != 1:
-                return self._reject(
-                    arbitration_id, R.COUNTER_SKIP, f"{msg.name}: {last} -> {counter}"
-                )
+            return self._reject(arbitration_id, R.COUNTER_SKIP, f"{msg.name}: {last} -> {counter}")
         try:
-            value = spec.fast_decode(int.from_bytes(payload, "little"))
+            value = spec.fast_decode(word)
         except ValueError as exc:
             return self._reject(arbitration_id, R.DECODE_ERROR, f"{msg.name}: {exc}")
         self.accepted[msg.name] += 1

@@ -21,6 +21,10 @@ from drivers.codec import Mode
 from sim_model.control import swing_trajectory
 from sim_model.params import WalkerParams
 
+#: Eq. 13 as plain Python: called twice per command from Python, where the compiled
+#: version's dispatch costs more than the arithmetic.
+_eq13 = getattr(swing_trajectory, "py_func", swing_trajectory)
+
 
 @dataclass(frozen=True)
 class StrikeVerdict:
@@ -72,7 +76,7 @@ class GaitController:
         l = {}
         v = {}
         for leg in (1, 2):
-            l[leg], v[leg], _ = swing_trajectory(
+            l[leg], v[leg], _ = _eq13(
                 t_s - self._liftoff_s[leg], self.l_max_m, self.A_m, self.T_s
             )
         return Setpoint(Mode.TRACK, l[1], l[2], v[self.swing], self.stance)

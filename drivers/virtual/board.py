@@ -48,9 +48,8 @@ from drivers.codec import (
     default_codec,
 )
 from drivers.virtual.faults import FaultPlan
-from drivers.virtual.plant import Plant
+from drivers.virtual.plant import Plant, board_actuation
 from drivers.virtual.realism import Realism
-from sim_model.dynamics import board_force
 from sim_model.montecarlo import SPREADS, LaunchDistribution, launch_centre
 from sim_model.params import P_UMAX, WalkerParams
 
@@ -58,6 +57,9 @@ BOOT_S = 0.05
 """Time from power-on (or reset) to IDLE."""
 STROKE_MARGIN_M = 0.005
 """Beyond the stroke by this much, the board latches STROKE_LIMIT."""
+
+
+_ZERO2 = np.zeros(2)
 
 
 @dataclass
@@ -94,11 +96,18 @@ class VirtualBoard:
         self._p_ctrl[P_UMAX] = 1e300
         bw = self.realism.actuator_bandwidth_hz
         self._alpha = 1.0 if math.isinf(bw) else 1.0 - math.exp(-2 * math.pi * bw * self.dt)
+        r = self.realism
+        noise = (r.length_noise_m, r.length_noise_m * 25.0, r.angle_noise_rad, r.rate_noise_rad_s)
+        self._noise = np.array(noise) if any(noise) else None
+        self._force_limit = self.realism.force_limit_n
+        self._ld, self._vd, self._ad = np.zeros(2), np.zeros(2), np.zeros(2)
+        """1-sigma noise of (l, l', theta, theta'); the length rate is the encoder's filtered
+        derivative, hence 25/s times the length noise."""
         self._t_created: float | None = None
         self._outbox: list[tuple[float, int, int, bytes]] = []
         self._inbox: list[tuple[float, int, int, bytes, bool]] = []
         self._seq = 0
-        self._counters: dict[int, int] = {}
+        self._counters: dict[str, int] = {}
         self.frames_sent = 0
         self.frames_dropped = 0
         self.commands_accepted = 0
@@ -140,7 +149,6 @@ class VirtualBoard:
         rel = t - self._t_created
         f = self.faults
         bus_off = rel >= f.bus_off_at_s
-        self._flush_outbox(t, bus_off or rel >= f.silent_at_s)
         if not bus_off:
             self._receive(t)
         else:
@@ -151,6 +159,7 @@ class VirtualBoard:
         if rel >= f.fault_at_s and not self.fault_bits & FaultBits.OVERCURRENT:
             self._latch(FaultBits.OVERCURRENT)
         self._process_inbox(t)
+        self._legs = self.plant.legs()
         self._state_machine(t)
         self._sense_and_report(t)
         self._actuate(t)
@@ -222,8 +231,8 @@ class VirtualBoard:
         if self.plant.walking:
             lo = self.params.l_2min_m - STROKE_MARGIN_M
             hi = self.params.l_2max_m + STROKE_MARGIN_M
-            legs = self.plant.legs()
-            if np.any(legs[:, 0] < lo) or np.any(legs[:, 0] > hi):
+            l1, l2 = self._legs[0, 0], self._legs[1, 0]
+            if not (lo <= l1 <= hi and lo <= l2 <= hi):
                 self._latch(FaultBits.STROKE_LIMIT)
 
     def _latch(self, bit: FaultBits) -> None:
@@ -241,18 +250,14 @@ class VirtualBoard:
 
     def _sense_and_report(self, t: float) -> None:
         r = self.realism
-        legs = self.plant.legs()
-        self._measured = legs.copy()
-        if r.length_noise_m or r.angle_noise_rad or r.rate_noise_rad_s:
-            e = self.rng.standard_normal((2, 4))
-            self._measured += e * np.array(
-                [r.length_noise_m, r.length_noise_m * 25.0, r.angle_noise_rad, r.rate_noise_rad_s]
-            )
-        m = self._measured
-        self._send(
-            t, BoardState(m[0, 0], m[1, 0], m[1, 2] - m[0, 2], float(self._u[0]), float(self._u[1]))
-        )
-        self._send(t, LegAngles(m[0, 2], m[1, 2], m[0, 3], m[1, 3]))
+        m = self._legs
+        if self._noise is not None:
+            m = m + self._noise * self.rng.standard_normal((2, 4))
+        self._measured = m
+        (l1, _, th1, w1), (l2, _, th2, w2) = m.tolist()
+        u1, u2 = self._u.tolist()
+        self._send(t, BoardState(l1, l2, th2 - th1, u1, u2))
+        self._send(t, LegAngles(th1, th2, w1, w2))
         if t >= self._next_hb:
             self._next_hb += r.heartbeat_period_s
             if t - self._t_created < self.faults.heartbeat_loss_at_s:
@@ -289,30 +294,30 @@ class VirtualBoard:
     def _actuate(self, t: float) -> None:
         S = BoardStateCode
         plant = self.plant
+        u = self._u
         if not plant.walking:
-            self._u[:] = 0.0
-            plant.advance(self.dt, self._u)
+            u[:] = 0.0
+            plant.advance(self.dt, u)
             return
         cmd = self._cmd
         if self.state in (S.FAULT, S.ESTOP) or (cmd is not None and cmd.mode == Mode.HOLD):
             if self._hold_l is None:
-                self._hold_l = plant.legs()[:, 0].copy()
-            ld = self._hold_l
-            vd = np.zeros(2)
-            ad = np.zeros(2)
-            passive = False
+                self._hold_l = self._legs[:, 0].copy()
+            u_cmd = self._loop(self._hold_l, _ZERO2, _ZERO2)
         elif cmd is None or cmd.mode == Mode.IDLE:
-            passive = True
+            u_cmd = _ZERO2  # passive
         else:
             self._hold_l = None
-            passive = False
-            ld = np.array([cmd.l1_d_m, cmd.l2_d_m])
-            vd = np.zeros(2)
-            ad = np.zeros(2)
+            ld, vd, ad = self._ld, self._vd, self._ad
+            ld[0], ld[1] = cmd.l1_d_m, cmd.l2_d_m
+            vd[:] = 0.0
+            ad[:] = 0.0
             sw = 1 - cmd.stance_leg
             vd[sw] = cmd.swing_vel_ff_m_s
             prev = self._prev_cmd
             if prev is not None and prev.stance_leg == cmd.stance_leg and prev.mode == Mode.TRACK:
+                # the board differentiates what the host does not send: the stance leg's
+                # rate, and the swing leg's acceleration (smoothed)
                 st = cmd.stance_leg
                 vd[st] = (ld[st] - (prev.l1_d_m, prev.l2_d_m)[st]) / self.dt
                 a = (cmd.swing_vel_ff_m_s - prev.swing_vel_ff_m_s) / self.dt
@@ -320,40 +325,37 @@ class VirtualBoard:
             else:
                 self._a_ff = 0.0
             ad[sw] = self._a_ff
-        if passive:
-            u_cmd = np.zeros(2)
-        else:
-            q, qd = plant.model_state()
-            qm, qdm = q.copy(), qd.copy()
-            m = self._measured
-            st = plant.stance
-            for model_leg, phys in ((0, st), (1, 1 - st)):
-                o = 4 * model_leg
-                qm[o + 3], qdm[o + 3] = m[phys, 0], m[phys, 1]
-                qm[o + 2], qdm[o + 2] = m[phys, 2], m[phys, 3]
-            sp = np.array(
-                [ld[st], vd[st], ad[st], ld[1 - st], vd[1 - st], ad[1 - st]], dtype=np.float64
-            )
-            u_model = board_force(qm, qdm, self._p_ctrl, sp)
-            u_cmd = np.empty(2)
-            u_cmd[st], u_cmd[1 - st] = u_model[0], u_model[1]
-        self._u += self._alpha * (u_cmd - self._u)
-        lim = self.realism.force_limit_n
-        np.clip(self._u, -lim, lim, out=self._u)
-        for ev in plant.advance(self.dt, self._u):
+            u_cmd = self._loop(ld, vd, ad)
+        lim = self._force_limit
+        a = self._alpha
+        for k in range(2):
+            uk = u[k] + a * (u_cmd[k] - u[k])
+            u[k] = lim if uk > lim else -lim if uk < -lim else uk
+        t_plant = plant.t
+        for ev in plant.advance(self.dt, u):
             if ev.kind == "strike":
-                self._on_strike(t + (ev.t_s - (plant.t - self.dt)), ev.foot)
+                self._on_strike(t + (ev.t_s - t_plant), ev.foot)
+
+    def _loop(self, ld: np.ndarray, vd: np.ndarray, ad: np.ndarray) -> np.ndarray:
+        p = self.plant
+        return board_actuation(p.y, p.stance, self._measured, ld, vd, ad, self._p_ctrl)
 
     # --- transmit ------------------------------------------------------------------------
 
     def _send(self, t: float, frame) -> None:
-        fid = self.codec.frame_id(frame)
-        c = self._counters.get(fid, 0)
-        self._counters[fid] = (c + 1) % 16
+        name = type(frame).__name__
+        c = self._counters.get(name, 0)
+        self._counters[name] = (c + 1) % 16
         fid, data = self.codec.encode(frame, c)
-        for arrival, d in self._faulted(t + self.realism.can_latency_s, data):
+        f = self.faults
+        arrival = t + self.realism.can_latency_s
+        if not (f.drop or f.delay or f.corrupt or f.duplicate):
             self._seq += 1
-            heapq.heappush(self._outbox, (arrival, self._seq, fid, d))
+            heapq.heappush(self._outbox, (arrival, self._seq, fid, data))
+            return
+        for when, d in self._faulted(arrival, data):
+            self._seq += 1
+            heapq.heappush(self._outbox, (when, self._seq, fid, d))
 
     def _faulted(self, arrival: float, data: bytes) -> list[tuple[float, bytes]]:
         """Apply the fault plan's per-frame faults to one frame: 0, 1 or 2 deliveries."""

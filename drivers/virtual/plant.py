@@ -1,10 +1,10 @@
 """The virtual robot's body: sim_model's hybrid dynamics, advanced one board period at a time.
 
 The board's loop holds its actuator forces for one period (zero-order hold), so the
-plant integrates eq. 3 with fixed forces (``P_UEXT``) from tick to tick with the fast
-integrator, applying the heel-strike impact (eq. 10) wherever a strike falls inside a
-period. Legs are physical (0 = leg 1, 1 = leg 2); the model's labels (model leg 1 =
-stance) are mapped through ``stance``.
+plant integrates eq. 3 with fixed forces (``P_UEXT``) from tick to tick
+(``sim_model.integrators.held``), applying the heel-strike impact (eq. 10) wherever a
+strike falls inside a period. Legs are physical (0 = leg 1, 1 = leg 2); the model's
+labels (model leg 1 = stance) are mapped through ``stance``.
 
 When the model says the walk failed, the body does what a real one would, so that
 the host sees it through the sensors alone: after rocking back (``fall_backward``)
@@ -20,10 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_model.dynamics import I_WABS, I_WNET, N_Q, N_Y, impact, relabel
+from sim_model._jit import jit
+from sim_model.dynamics import I_WABS, I_WNET, N_Q, N_Y, board_force, impact, relabel
 from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANCE_REVERSED
 from sim_model.hybrid import GaitState
 from sim_model.integrators import fast
+from sim_model.integrators.held import integrate_held
 from sim_model.params import P_U1, P_U2, P_UEXT, P_UMAX, WalkerParams
 
 #: Leg angle at which a toppled walker lies on the ground (rad).
@@ -98,14 +100,7 @@ class Plant:
 
     def legs(self) -> np.ndarray:
         """True sensor values by physical leg: rows (l, l', theta, theta')."""
-        y = self.y
-        m = np.array(
-            [
-                [y[3], y[N_Q + 3], y[2], y[N_Q + 2]],
-                [y[7], y[N_Q + 7], y[6], y[N_Q + 6]],
-            ]
-        )
-        return m if self.stance == 0 else m[::-1].copy()
+        return plant_legs(self.y, self.stance)
 
     @property
     def work_j(self) -> tuple[float, float]:
@@ -128,9 +123,7 @@ class Plant:
         while self.t < t_end:
             self.p[P_U1] = u_phys[self.stance]
             self.p[P_U2] = u_phys[1 - self.stance]
-            status, t, y, _, _, _ = fast.integrate_step(
-                self.t, self.y, self.p, t_end, self.rtol, self.atol
-            )
+            status, t, y = integrate_held(self.t, self.y, self.p, t_end)
             self.y = y
             self.t = t
             if status == fast.STATUS_TIME_UP:
@@ -189,3 +182,45 @@ class Plant:
         y[N_Q + 2] = w
         y[N_Q + 6] = w
         self._fall_rate = w
+
+
+@jit
+def plant_legs(y, stance):
+    """Rows (l, l', theta, theta') of physical legs 0 and 1 from the model-labelled state."""
+    m = np.empty((2, 4))
+    for model_leg in range(2):
+        phys = stance if model_leg == 0 else 1 - stance
+        o = 4 * model_leg
+        m[phys, 0] = y[o + 3]
+        m[phys, 1] = y[N_Q + o + 3]
+        m[phys, 2] = y[o + 2]
+        m[phys, 3] = y[N_Q + o + 2]
+    return m
+
+
+@jit
+def board_actuation(y, stance, meas, l_d, v_d, a_d, p):
+    """The board's eqs. 14-20 at the measured state, in physical leg order.
+
+    ``meas`` has the measured rows (l, l', theta, theta') by physical leg; the rest of
+    the state (foot positions) the board takes from the constraints, here the plant's
+    own. ``l_d``, ``v_d``, ``a_d`` are the setpoints by physical leg.
+    """
+    q = y[0:N_Q].copy()
+    qd = y[N_Q : 2 * N_Q].copy()
+    sp = np.empty(6)
+    for model_leg in range(2):
+        phys = stance if model_leg == 0 else 1 - stance
+        o = 4 * model_leg
+        q[o + 3] = meas[phys, 0]
+        qd[o + 3] = meas[phys, 1]
+        q[o + 2] = meas[phys, 2]
+        qd[o + 2] = meas[phys, 3]
+        sp[3 * model_leg] = l_d[phys]
+        sp[3 * model_leg + 1] = v_d[phys]
+        sp[3 * model_leg + 2] = a_d[phys]
+    u_model = board_force(q, qd, p, sp)
+    u = np.empty(2)
+    u[stance] = u_model[0]
+    u[1 - stance] = u_model[1]
+    return u
