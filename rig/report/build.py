@@ -1,0 +1,260 @@
+"""Assemble the report's content: per-trial descriptors, per-condition statistics, the
+model's predictions and the rig-versus-model tests. No output here, only data.
+
+The rig-versus-model test is Fisher's exact test by default (``--test boschloo`` on request):
+Boschloo's unconditional test is more powerful, but with 2000 model launches it takes ~18 s
+per condition, while Fisher's takes milliseconds and is conservative (it can only miss a
+disagreement, not invent one). Holm's correction runs over the conditions that have a
+p-value; ``agree`` is False where the corrected test rejects at 5 %.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rig.predict import Prediction
+from rig.protocol import Protocol
+from rig.report.descriptors import TrialDescriptors, read_descriptors
+from rig.report.model import predictions
+from rig.session import Session, TrialRow, load_session
+from rig.stats import (
+    ConditionSummary,
+    TrendFit,
+    compare_success,
+    holm,
+    logistic_trend,
+    summarize_condition,
+)
+from rig.stats import TrialRow as StatsRow
+
+ALPHA = 0.05
+TESTS = ("fisher", "boschloo")
+
+
+class ReportError(Exception):
+    """The report cannot be made; the message is one line saying what to do."""
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What ``rig report`` was asked for."""
+
+    out: Path | None = None
+    """Output folder (default: SESSION_DIR/report)."""
+    model_trials: int | None = None
+    """Monte Carlo launches per condition (default: the protocol's model_trials)."""
+    cache_dir: Path | None = None
+    test: str = "fisher"
+    jeffreys: bool = False
+    """Jeffreys instead of Wilson intervals for the rig's success rates."""
+    trial: int | None = None
+    """The trial whose heel-strike periods are plotted (default: the longest success)."""
+    model: bool = True
+    show_progress: bool = True
+
+
+@dataclass
+class TrialEntry:
+    """One finished trial: its trials.csv row and what its MCAP adds."""
+
+    row: TrialRow
+    desc: TrialDescriptors
+
+    @property
+    def finished(self) -> bool:
+        """A success or a fall (an abort is a rig fault, not a walk)."""
+        return self.row.outcome != "abort"
+
+
+@dataclass
+class ConditionResult:
+    """One condition: the rig's statistics, the model's prediction and their comparison."""
+
+    index: int
+    label: str
+    m_c_kg: float
+    l_6_m: float
+    theta_c_rad: float
+    summary: ConditionSummary
+    prediction: Prediction | None
+    total_mass_kg: float = math.nan
+    p_value: float = math.nan
+    p_holm: float = math.nan
+    agree: bool | None = None
+    """None where there is no test (no finished trial, or no model)."""
+    max_steps_reached: int = 0
+
+    @property
+    def ci(self) -> tuple[float, float]:
+        """The interval the report shows: Jeffreys if it was asked for, else Wilson."""
+        s = self.summary
+        if s.jeffreys_low is not None and s.jeffreys_high is not None:
+            return s.jeffreys_low, s.jeffreys_high
+        return s.ci_low, s.ci_high
+
+    @property
+    def specific_resistance(self) -> float:
+        """Observed energy per step / (M g mean stride), as the model defines it."""
+        s = self.summary
+        return s.energy_per_step_mean_j / (self.total_mass_kg * 9.81 * s.stride_mean_m)
+
+
+@dataclass
+class Report:
+    """Everything the writers show."""
+
+    session: Session
+    protocol: Protocol
+    options: ReportOptions
+    trials: list[TrialEntry]
+    conditions: list[ConditionResult]
+    trend: TrendFit
+    chosen: TrialEntry | None
+    model_trials: int
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ci_method(self) -> str:
+        return "jeffreys" if self.options.jeffreys else "wilson"
+
+    @property
+    def name(self) -> str:
+        return str(self.session.meta.get("session_id") or self.session.dir.name)
+
+    def meta(self, key: str, default: Any = "") -> Any:
+        return self.session.meta.get(key, default)
+
+
+def _protocol(session: Session) -> Protocol:
+    resolved = session.meta.get("protocol")
+    if not isinstance(resolved, dict):
+        raise ReportError(
+            f"{session.dir}: session.yaml has no protocol; it was not written by `rig run`"
+        )
+    try:
+        return Protocol.from_resolved(resolved)
+    except Exception as e:  # noqa: BLE001 - ProtocolError and friends: say which
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ReportError(f"{session.dir}: session.yaml's protocol is invalid ({first})") from None
+
+
+def _stats_row(t: TrialEntry) -> StatsRow:
+    e = t.desc.energy_per_step_j
+    return StatsRow(
+        outcome=t.row.outcome,
+        reason=t.row.reason,
+        steps=t.row.steps,
+        mean_speed_m_s=t.row.mean_speed_m_s,
+        mean_stride_m=t.row.mean_stride_m,
+        step_periods_s=t.desc.periods_s,
+        energy_per_step_j=e if math.isfinite(e) else None,
+    )
+
+
+def _choose_trial(trials: list[TrialEntry], wanted: int | None) -> TrialEntry | None:
+    with_data = [t for t in trials if t.desc.data == "ok" and t.desc.n_steps_logged > 0]
+    if wanted is not None:
+        same = [t for t in trials if t.row.trial == wanted]
+        if not same:
+            raise ReportError(f"--trial {wanted}: no such trial in trials.csv")
+        usable = [t for t in same if t in with_data]
+        if not usable:
+            raise ReportError(f"--trial {wanted}: the trial has no per-step data to plot")
+        return max(usable, key=lambda t: t.row.attempt)
+
+    def key(t: TrialEntry) -> tuple[int, int]:
+        return (t.row.steps, -t.row.trial)
+
+    succ = [t for t in with_data if t.row.outcome == "success"]
+    pool = succ or with_data
+    return max(pool, key=key) if pool else None
+
+
+def _compare(conds: list[ConditionResult], method: str) -> None:
+    for c in conds:
+        p = c.prediction
+        if p is not None and c.summary.trials > 0:
+            c.p_value = compare_success(
+                c.summary.successes, c.summary.trials, p.successes, p.n_trials, method
+            )
+    adjusted, reject = holm([c.p_value for c in conds], ALPHA)
+    for c, adj, rej in zip(conds, adjusted, reject, strict=True):
+        c.p_holm = float(adj)
+        c.agree = None if math.isnan(c.p_value) else not bool(rej)
+
+
+def build_report(session_dir: Path, options: ReportOptions | None = None) -> Report:
+    """Read the session, run (or fetch) the model and compute every statistic."""
+    options = options or ReportOptions()
+    if options.test not in TESTS:
+        raise ReportError(f"--test {options.test}: use one of {', '.join(TESTS)}")
+    session = load_session(Path(session_dir))
+    if not session.trials:
+        raise ReportError(f"{session.dir}: no finished trials yet: run `rig run` first")
+    protocol = _protocol(session)
+    warnings: list[str] = []
+    trials = []
+    for row in session.trials:
+        desc, warning = read_descriptors(session, row)
+        if warning:
+            warnings.append(warning)
+        trials.append(TrialEntry(row, desc))
+    chosen = _choose_trial(trials, options.trial)
+    if all(not t.finished for t in trials):
+        warnings.append("every trial was aborted: there is no success rate to report")
+
+    n_model = protocol.model_trials if options.model_trials is None else options.model_trials
+    if options.model and n_model < 1:
+        raise ReportError(f"--model-trials {n_model}: need at least 1 (or --no-model)")
+    preds = (
+        predictions(protocol, n_model, options.cache_dir, options.show_progress)
+        if options.model
+        else {}
+    )
+    known = {c.index for c in protocol.conditions}
+    extra = sorted({t.row.condition for t in trials} - known)
+    for i in extra:
+        warnings.append(f"condition {i} is in trials.csv but not in the protocol: no model")
+    conds = []
+    for c in [*protocol.conditions, *extra]:
+        index = c if isinstance(c, int) else c.index
+        mine = [t for t in trials if t.row.condition == index]
+        first = mine[0].row if mine else None
+        conds.append(
+            ConditionResult(
+                index=index,
+                label=first.condition_label if isinstance(c, int) else c.label,
+                m_c_kg=first.m_c_kg if isinstance(c, int) else c.m_c_kg,
+                l_6_m=first.l_6_m if isinstance(c, int) else c.l_6_m,
+                theta_c_rad=first.theta_c_rad if isinstance(c, int) else c.theta_c_rad,
+                summary=summarize_condition(
+                    [_stats_row(t) for t in mine], jeffreys=options.jeffreys
+                ),
+                prediction=preds.get(index),
+                total_mass_kg=(
+                    math.nan if isinstance(c, int) else protocol.params_for(c).total_mass_kg
+                ),
+                max_steps_reached=max((t.row.steps for t in mine if t.finished), default=0),
+            )
+        )
+    _compare(conds, options.test)
+    done = [t.row for t in trials if t.finished]
+    trend = logistic_trend(
+        [r.outcome == "success" for r in done],
+        [r.l_6_m for r in done],
+        [r.m_c_kg for r in done],
+    )
+    return Report(
+        session=session,
+        protocol=protocol,
+        options=options,
+        trials=trials,
+        conditions=conds,
+        trend=trend,
+        chosen=chosen,
+        model_trials=n_model if options.model else 0,
+        warnings=warnings,
+    )

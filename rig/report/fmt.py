@@ -1,0 +1,161 @@
+"""How numbers are written: full precision in the CSV files, one fixed format per column in
+the HTML and Markdown pages.
+
+CSV: floats as Python ``repr`` (they read back exactly), ``nan`` for a missing value,
+booleans as ``True``/``False`` and an empty cell for "no test". Pages: the column's kind below
+(rates and probabilities to 3 decimals, p-values to 3 decimals or ``<0.001``...), "–" for a
+missing value. ``display_csv`` turns a CSV cell into the page's text, so a test can check that
+the page shows exactly what the CSV holds.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+DASH = "–"
+
+#: kind -> how a finite float is written.
+_FLOAT_FORMATS = {
+    "rate": "{:.3f}",
+    "m": "{:.3f}",
+    "kg": "{:.3f}",
+    "rad": "{:.2f}",
+    "steps": "{:.1f}",
+    "s": "{:.3f}",
+    "m_s": "{:.3f}",
+    "j": "{:.3f}",
+    "sr": "{:.4f}",
+    "eig": "{:.3f}",
+    "coef": "{:.3g}",
+}
+
+#: column name -> kind ("int", "bool", "text", "p" or a key of _FLOAT_FORMATS).
+KINDS: dict[str, str] = {
+    "condition": "int",
+    "m_c_kg": "kg",
+    "l_6_m": "m",
+    "theta_c_rad": "rad",
+    "trials": "int",
+    "successes": "int",
+    "success_rate": "rate",
+    "ci_low": "rate",
+    "ci_high": "rate",
+    "model_p": "rate",
+    "model_ci_low": "rate",
+    "model_ci_high": "rate",
+    "p_value": "p",
+    "agree": "bool",
+    "mean_steps": "steps",
+    "mean_speed_m_s": "m_s",
+    "mean_stride_m": "m",
+    "label": "text",
+    "aborted": "int",
+    "falls": "int",
+    "ci_method": "text",
+    "median_steps": "steps",
+    "steps_std": "steps",
+    "max_steps_reached": "int",
+    "speed_std_m_s": "m_s",
+    "stride_std_m": "m",
+    "mean_period_s": "s",
+    "period_std_s": "s",
+    "n_periods": "int",
+    "energy_per_step_j": "j",
+    "specific_resistance": "sr",
+    "hazard": "rate",
+    "hazard_ci_low": "rate",
+    "hazard_ci_high": "rate",
+    "mfpt_steps": "steps",
+    "mfpt_ci_low": "steps",
+    "mfpt_ci_high": "steps",
+    "test": "text",
+    "p_holm": "p",
+    "model_trials": "int",
+    "model_successes": "int",
+    "model_walks": "bool",
+    "model_stable": "bool",
+    "model_speed_m_s": "m_s",
+    "model_stride_m": "m",
+    "model_period_s": "s",
+    "model_energy_per_step_j": "j",
+    "model_specific_resistance": "sr",
+    "model_max_abs_eig": "eig",
+    "model_hazard": "rate",
+    "model_mfpt_steps": "steps",
+    "model_no_gait_reason": "text",
+    "fall_reasons": "text",
+    "abort_reasons": "text",
+    # trials.csv extras
+    "n_steps_logged": "int",
+    "n_heel_strikes": "int",
+    "stride_std_m_trial": "m",
+    "abs_work_per_step_j": "j",
+    "n_energy_steps": "int",
+    "mcap_data": "text",
+}
+
+
+_KIND_NAMES = frozenset({"int", "bool", "text", "p", *_FLOAT_FORMATS})
+
+
+def kind_of(column: str) -> str:
+    """The column's kind; a kind's own name stands for itself (e.g. ``coef``)."""
+    if column in KINDS:
+        return KINDS[column]
+    return column if column in _KIND_NAMES else "text"
+
+
+def csv_text(value: Any) -> str:
+    """A value as its CSV cell (full precision)."""
+    if isinstance(value, np.generic):
+        value = value.item()  # numpy scalars as Python's
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "True" if value else "False"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def display(column: str, value: Any) -> str:
+    """A value as the pages show it in ``column``."""
+    kind = kind_of(column)
+    if value is None or value == "":
+        return DASH
+    if kind == "bool":
+        return "yes" if value else "no"
+    if kind == "text":
+        return str(value)
+    if kind == "int":
+        return str(int(value))
+    v = float(value)
+    if math.isnan(v):
+        return DASH
+    if math.isinf(v):
+        return "∞" if v > 0 else "-∞"
+    if kind == "p":
+        return "<0.001" if v < 0.001 else f"{v:.3f}"
+    return _FLOAT_FORMATS[kind].format(v)
+
+
+def from_csv(column: str, text: str) -> Any:
+    """A CSV cell back as a value (the inverse of ``csv_text`` for this column's kind)."""
+    kind = kind_of(column)
+    if kind == "text":
+        return text
+    if text == "":
+        return None
+    if kind == "bool":
+        return {"True": True, "False": False}[text]
+    if kind == "int":
+        return int(text)
+    return float(text)
+
+
+def display_csv(column: str, text: str) -> str:
+    """What the pages show for this CSV cell."""
+    return display(column, from_csv(column, text))

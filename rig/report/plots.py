@@ -1,0 +1,378 @@
+"""The report's figures as PNG files (matplotlib, Agg backend: no display needed).
+
+(a) success rate against the counterweight arm l_6, one line per mass, the model dashed
+    (the experimental counterpart of the paper's Figs. 5-8 and 13); per condition label when
+    the session does not vary l_6;
+(b) mean stride length per condition (Fig. 14 style; error bars: sample sd over trials);
+(c) Kaplan-Meier curves of the steps reached, censored trials marked;
+(d) one trial's heel-strike periods, step by step (and its leg lengths, if logged).
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rig.report.build import ConditionResult, Report, TrialEntry  # noqa: E402
+from rig.session import SessionError  # noqa: E402
+from rig.stats import CENSORING_REASONS, step_survival  # noqa: E402
+
+DPI = 110
+STYLE = {
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "legend.fontsize": 8,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "figure.facecolor": "white",
+    "svg.hashsalt": "walker-rig",
+}
+COLOURS = plt.get_cmap("tab10").colors
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One PNG of the report."""
+
+    name: str
+    """File name in the report folder."""
+    title: str
+    caption: str
+
+
+@contextmanager
+def _figure(path: Path, **kw) -> Iterator[tuple]:
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(constrained_layout=True, **kw)
+        try:
+            yield fig, ax
+            fig.savefig(path, dpi=DPI, metadata={"Software": None})
+        finally:
+            plt.close(fig)
+
+
+def _legend_outside(ax) -> None:
+    """Right of the axes, so it never hides a point (constrained layout makes room)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+
+
+def _wrap(label: str) -> str:
+    return "\n".join(textwrap.wrap(label, 18)) or label
+
+
+def _yerr(centre: float, lo: float, hi: float) -> list[list[float]]:
+    return [[max(0.0, centre - lo)], [max(0.0, hi - centre)]]
+
+
+def varies_l6(conds: list[ConditionResult]) -> bool:
+    return len({round(c.l_6_m, 9) for c in conds}) > 1
+
+
+def plot_success(report: Report, path: Path) -> None:
+    """(a) success rate with its interval, observed and model."""
+    conds = report.conditions
+    ci = "Jeffreys" if report.options.jeffreys else "Wilson"
+    with _figure(path, figsize=(9.5, 4.5)) as (fig, ax):
+        if varies_l6(conds):
+            _success_by_l6(ax, conds, ci)
+            ax.set_xlabel("counterweight arm length l_6 [m]")
+        else:
+            _success_by_label(ax, conds, ci)
+            ax.set_xlabel("condition")
+        ax.set_ylim(-0.03, 1.05)
+        ax.set_ylabel(f"success rate (≥ {report.protocol.success.min_steps} steps)")
+        ax.set_title("Success rate: rig (solid, 95 % CI) and model (dashed)")
+        _legend_outside(ax)
+
+
+def _groups(conds: list[ConditionResult]) -> dict[tuple[float, float], list[ConditionResult]]:
+    out: dict[tuple[float, float], list[ConditionResult]] = {}
+    for c in sorted(conds, key=lambda c: (c.m_c_kg, c.theta_c_rad, c.l_6_m)):
+        out.setdefault((c.m_c_kg, c.theta_c_rad), []).append(c)
+    return out
+
+
+def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> None:
+    groups = _groups(conds)
+    thetas = {th for _, th in groups}
+    span = max(c.l_6_m for c in conds) - min(c.l_6_m for c in conds)
+    dx = 0.008 * span
+    for i, ((m, th), cs) in enumerate(groups.items()):
+        colour = COLOURS[i % len(COLOURS)]
+        name = f"m_c {m:g} kg" + (f", θ_c {th:g} rad" if len(thetas) > 1 else "")
+        x = np.array([c.l_6_m for c in cs])
+        obs = [c for c in cs if c.summary.trials > 0]
+        if obs:
+            r = np.array([c.summary.success_rate for c in obs])
+            lo = np.array([c.ci[0] for c in obs])
+            hi = np.array([c.ci[1] for c in obs])
+            ax.errorbar(
+                [c.l_6_m for c in obs],
+                r,
+                yerr=[np.maximum(0, r - lo), np.maximum(0, hi - r)],
+                fmt="o-",
+                color=colour,
+                capsize=3,
+                label=f"{name} (rig, {ci})",
+            )
+        mod = [c.prediction for c in cs]
+        if all(p is not None for p in mod):
+            p = np.array([q.p_success for q in mod])
+            lo = np.array([q.ci_low for q in mod])
+            hi = np.array([q.ci_high for q in mod])
+            ax.errorbar(
+                x + dx,
+                p,
+                yerr=[np.maximum(0, p - lo), np.maximum(0, hi - p)],
+                fmt="s--",
+                ms=4,
+                color=colour,
+                alpha=0.7,
+                capsize=2,
+                mfc="none",
+                label=f"{name} (model)",
+            )
+
+
+def _success_by_label(ax, conds: list[ConditionResult], ci: str) -> None:
+    xs = np.arange(len(conds))
+    first_obs = first_mod = True
+    for x, c in zip(xs, conds, strict=True):
+        s = c.summary
+        if s.trials > 0:
+            lo, hi = c.ci
+            ax.errorbar(
+                [x - 0.08],
+                [s.success_rate],
+                yerr=_yerr(s.success_rate, lo, hi),
+                fmt="o",
+                color=COLOURS[0],
+                capsize=4,
+                label=f"rig ({ci} 95 %)" if first_obs else None,
+            )
+            first_obs = False
+        p = c.prediction
+        if p is not None:
+            ax.errorbar(
+                [x + 0.08],
+                [p.p_success],
+                yerr=_yerr(p.p_success, p.ci_low, p.ci_high),
+                fmt="s",
+                mfc="none",
+                ls="--",
+                color=COLOURS[1],
+                capsize=4,
+                label="model (Wilson 95 %)" if first_mod else None,
+            )
+            first_mod = False
+    ps = [c.prediction.p_success if c.prediction else math.nan for c in conds]
+    if len(conds) > 1 and any(math.isfinite(v) for v in ps):
+        ax.plot(xs + 0.08, ps, "--", color=COLOURS[1], alpha=0.5)
+    ax.set_xticks(xs, [_wrap(c.label) for c in conds])
+    ax.set_xlim(-0.6, len(conds) - 0.4)
+
+
+def plot_stride(report: Report, path: Path) -> None:
+    """(b) mean stride length per condition, with every trial's mean."""
+    conds = report.conditions
+    xs = np.arange(len(conds))
+    width = max(6.0, 1.2 * len(conds) + 2)
+    with _figure(path, figsize=(min(width, 14), 4.2)) as (fig, ax):
+        rng = np.random.default_rng(0)  # fixed jitter: the same PNG every time
+        shown_trials = shown_model = False
+        for x, c in zip(xs, conds, strict=True):
+            strides = [
+                t.row.mean_stride_m
+                for t in report.trials
+                if t.row.condition == c.index and t.finished and math.isfinite(t.row.mean_stride_m)
+            ]
+            if strides:
+                ax.scatter(
+                    x + rng.uniform(-0.12, 0.12, len(strides)),
+                    strides,
+                    s=12,
+                    color="0.6",
+                    zorder=1,
+                    label=None if shown_trials else "one trial",
+                )
+                shown_trials = True
+            s = c.summary
+            if math.isfinite(s.stride_mean_m):
+                sd = s.stride_std_m if math.isfinite(s.stride_std_m) else 0.0
+                ax.bar(x, s.stride_mean_m, width=0.55, color=COLOURS[0], alpha=0.35, zorder=0)
+                ax.errorbar(x, s.stride_mean_m, yerr=sd, fmt="none", color="k", capsize=5)
+            p = c.prediction
+            if p is not None and math.isfinite(p.stride_m):
+                ax.hlines(
+                    p.stride_m,
+                    x - 0.3,
+                    x + 0.3,
+                    colors=COLOURS[1],
+                    linestyles="--",
+                    label=None if shown_model else "model (steady gait)",
+                )
+                shown_model = True
+        ax.set_xticks(xs, [_wrap(c.label) for c in conds])
+        ax.set_xlim(-0.6, len(conds) - 0.4)
+        ax.set_xlabel("condition")
+        ax.set_ylabel("mean stride length [m]")
+        ax.set_ylim(0, ax.get_ylim()[1] * 1.2)  # room for the legend above the bars
+        ax.set_title("Average stride length per condition (bar: mean ± sd over trials)")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best")
+
+
+def plot_survival(report: Report, path: Path) -> None:
+    """(c) Kaplan-Meier curves of steps reached, censored trials marked."""
+    min_steps = report.protocol.success.min_steps
+    with _figure(path, figsize=(9.5, 4.5)) as (fig, ax):
+        drawn = False
+        for i, c in enumerate(report.conditions):
+            colour = COLOURS[i % len(COLOURS)]
+            sv = c.summary.survival
+            if sv.n_trials:
+                ax.step(sv.km_steps, sv.km_survival, where="post", color=colour, label=c.label)
+                done = [
+                    t.row
+                    for t in report.trials
+                    if t.row.condition == c.index
+                    and t.finished
+                    and t.row.reason in CENSORING_REASONS
+                ]
+                ks = np.array([r.steps for r in done], dtype=int)
+                if ks.size:
+                    surv = np.asarray(sv.km_survival)[np.minimum(ks, len(sv.km_survival) - 1)]
+                    ax.plot(ks, surv, "|", color=colour, ms=10, mew=1.5)
+                drawn = True
+            p = c.prediction
+            if p is not None and p.steps_reached:
+                m = step_survival(p.steps_reached, [k < p.min_steps for k in p.steps_reached])
+                ax.step(
+                    m.km_steps,
+                    m.km_survival,
+                    where="post",
+                    ls="--",
+                    color=colour,
+                    alpha=0.6,
+                    label=f"{c.label} (model, to {p.min_steps} steps)",
+                )
+                drawn = True
+        ax.axvline(min_steps, color="0.4", ls=":", lw=1)
+        ax.text(min_steps, 1.02, f" success: {min_steps} steps", fontsize=8, color="0.3")
+        if not drawn:
+            ax.text(0.5, 0.5, "no finished trials", ha="center", transform=ax.transAxes)
+        ax.set_ylim(-0.03, 1.08)
+        ax.set_xlabel("heel strikes (steps) reached")
+        ax.set_ylabel("fraction still walking")
+        ax.set_title("Steps reached (Kaplan-Meier; | censored; dashed: model)")
+        _legend_outside(ax)
+
+
+def plot_periods(report: Report, trial: TrialEntry, path: Path) -> None:
+    """(d) one trial's heel-strike periods, step by step; its leg lengths above, with a
+    line at every heel strike, when the trial logged its state."""
+    d = trial.desc
+    try:
+        states = report.session.read(trial.row).states
+    except SessionError:
+        states = []
+    cond = next((c for c in report.conditions if c.index == trial.row.condition), None)
+    label = cond.label if cond else f"condition {trial.row.condition}"
+    rows = 2 if states else 1
+    with _figure(path, figsize=(8, 3.2 * rows + 0.6), nrows=rows, squeeze=False) as (fig, axes):
+        if states:
+            ax = axes[0, 0]
+            t = [s.t_trial_s for s in states]
+            ax.plot(t, [s.l1_m for s in states], lw=1, color=COLOURS[0], label="leg 1 (l1)")
+            ax.plot(t, [s.l2_m for s in states], lw=1, color=COLOURS[3], label="leg 2 (l2)")
+            for k, ts in enumerate(d.step_times_s):
+                ax.axvline(ts, color="0.5", lw=0.7, ls=":", label="heel strike" if k == 0 else None)
+            ax.set_xlabel("trial time [s]")
+            ax.set_ylabel("leg length [m]")
+            ax.set_title("Leg lengths and heel strikes")
+            ax.legend(loc="upper right", ncols=3)
+        ax = axes[-1, 0]
+        idx = np.arange(1, len(d.periods_s) + 1)
+        periods = np.asarray(d.periods_s)
+        legs = np.asarray(d.legs)
+        ax.plot(idx, periods, "-", color="0.6", lw=1)
+        for leg, colour in ((1, COLOURS[0]), (2, COLOURS[3])):
+            sel = legs == leg
+            if sel.any():
+                ax.plot(idx[sel], periods[sel], "o", color=colour, label=f"leg {leg} struck")
+        p = cond.prediction if cond else None
+        if p is not None and math.isfinite(p.period_s):
+            ax.axhline(p.period_s, color=COLOURS[1], ls="--", label="model steady period")
+        ax.axhline(report.protocol.controller.T_set_s, color="0.3", ls=":", label="T_set")
+        ax.set_xlabel("step")
+        ax.set_ylabel("heel-strike period [s]")
+        ax.set_xticks(idx if idx.size <= 30 else idx[:: max(1, idx.size // 15)])
+        ax.set_title("Heel-strike period per step")
+        ax.legend(loc="best")
+        fig.suptitle(
+            f"Trial {trial.row.trial} ({label}): {trial.row.outcome}, {trial.row.steps} steps",
+            fontsize=11,
+        )
+
+
+def write_plots(report: Report, out: Path) -> tuple[list[Figure], list[str]]:
+    """Every figure into ``out``; notes for figures left out."""
+    figs = []
+    notes = []
+    plot_success(report, out / "success_rate.png")
+    figs.append(
+        Figure(
+            "success_rate.png",
+            "Success rate",
+            "Success rate per condition with its 95 % interval; model predictions dashed, "
+            "with their Wilson intervals.",
+        )
+    )
+    plot_stride(report, out / "stride.png")
+    figs.append(
+        Figure(
+            "stride.png",
+            "Stride length",
+            "Mean stride length per condition (finished trials; error bar: sample sd; grey "
+            "dots: each trial's mean; dashed: the model's steady stride).",
+        )
+    )
+    plot_survival(report, out / "survival.png")
+    figs.append(
+        Figure(
+            "survival.png",
+            "Steps reached",
+            "Kaplan-Meier survival of the steps reached per condition; | marks trials censored "
+            "at the track end or max_steps; dashed: the model's launches.",
+        )
+    )
+    if report.chosen is not None:
+        plot_periods(report, report.chosen, out / "periods.png")
+        t = report.chosen.row
+        figs.append(
+            Figure(
+                "periods.png",
+                f"Trial {t.trial}: heel-strike periods",
+                f"Trial {t.trial} ({t.outcome}, {t.steps} steps): the period of every step, "
+                "coloured by the leg that struck; dashed: the model's steady period.",
+            )
+        )
+    else:
+        (out / "periods.png").unlink(missing_ok=True)  # a stale one from an earlier report
+        notes.append("no trial has per-step data: the heel-strike period plot is left out")
+    return figs, notes

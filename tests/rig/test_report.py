@@ -1,0 +1,375 @@
+"""``rig report`` on synthetic sessions: outputs, statistics against independent
+computations, edge cases, determinism, the prediction cache and the energy per step."""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+import rig.predict as rp
+from rig.cli import main
+from rig.protocol import load_protocol
+from rig.report import CONDITION_COLUMNS, ReportOptions, make_report
+from rig.report.descriptors import describe, step_work
+from rig.report.fmt import DASH, display_csv
+from rig.report.plots import varies_l6
+from rig.session import COLUMNS, load_session
+from tests.rig.report_fixtures import ROOT, TrialSpec, linear, make_session, periods
+
+N_MODEL = 20
+EXACT_COLUMNS = [
+    "condition",
+    "m_c_kg",
+    "l_6_m",
+    "theta_c_rad",
+    "trials",
+    "successes",
+    "success_rate",
+    "ci_low",
+    "ci_high",
+    "model_p",
+    "model_ci_low",
+    "model_ci_high",
+    "p_value",
+    "agree",
+    "mean_steps",
+    "mean_speed_m_s",
+    "mean_stride_m",
+]
+OUTCOMES = {1: ["s", "s", "f", "a", "s"], 2: ["f", "f", "s", "f"]}
+
+
+@pytest.fixture
+def counted(monkeypatch):
+    """Count the Monte Carlo runs the report makes."""
+    calls = []
+    real = rp.survival
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs.get("seed"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rp, "survival", spy)
+    return calls
+
+
+def report(session: Path, cache: Path, *args: str) -> int:
+    return main(
+        ["report", str(session), "--model-trials", str(N_MODEL), "--cache-dir", str(cache), *args]
+    )
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """A two-condition session and its report (shared: the model runs once)."""
+    base = tmp_path_factory.mktemp("demo")
+    session = make_session(base / "20261213-142501-demo", OUTCOMES)
+    assert report(session, base / "cache") == 0
+    return session, base / "cache"
+
+
+def test_outputs_exist_with_exact_columns(demo, capsys):
+    session, _ = demo
+    out = session / "report"
+    for name in (
+        "index.html",
+        "report.md",
+        "conditions.csv",
+        "trials.csv",
+        "success_rate.png",
+        "stride.png",
+        "survival.png",
+        "periods.png",
+    ):
+        assert (out / name).is_file(), name
+    with (out / "conditions.csv").open() as f:
+        header = next(csv.reader(f))
+    assert header[: len(EXACT_COLUMNS)] == EXACT_COLUMNS
+    assert tuple(header[: len(CONDITION_COLUMNS)]) == CONDITION_COLUMNS
+    with (out / "trials.csv").open() as f:
+        theader = next(csv.reader(f))
+    assert tuple(theader[: len(COLUMNS)]) == COLUMNS
+    for extra in ("mean_period_s", "period_std_s", "energy_per_step_j", "n_heel_strikes"):
+        assert extra in theader
+    assert len(read_csv(out / "trials.csv")) == sum(len(v) for v in OUTCOMES.values())
+
+
+def test_html_is_self_contained(demo):
+    html = (demo[0] / "report" / "index.html").read_text()
+    srcs = re.findall(r'<img[^>]* src="([^"]*)"', html)
+    assert len(srcs) == 4
+    assert all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert "<script" not in html and "<link" not in html
+    assert not re.search(r'(src|href)="(https?:)?//', html)
+    assert 'id="conditions"' in html
+
+
+def test_markdown_references_the_pngs(demo):
+    out = demo[0] / "report"
+    md = (out / "report.md").read_text()
+    names = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    assert sorted(names) == ["periods.png", "stride.png", "success_rate.png", "survival.png"]
+    assert all((out / n).is_file() for n in names)
+    assert "| m_c [kg] |" in md
+
+
+def test_cli_prints_the_index_path(tmp_path, capsys):
+    session = make_session(tmp_path / "s", {1: ["s"], 2: ["f"]})
+    assert report(session, tmp_path / "cache", "--out", str(tmp_path / "r")) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == str(tmp_path / "r" / "index.html")
+
+
+def _holm_reject(p: list[float], alpha: float = 0.05) -> list[bool]:
+    order = sorted(range(len(p)), key=lambda i: p[i])
+    reject = [False] * len(p)
+    for rank, i in enumerate(order):
+        if p[i] > alpha / (len(p) - rank):
+            break
+        reject[i] = True
+    return reject
+
+
+def test_statistics_match_independent_computations(demo):
+    session, _ = demo
+    rows = read_csv(session / "report" / "conditions.csv")
+    trials = load_session(session).trials
+    pvals = []
+    for row in rows:
+        c = int(row["condition"])
+        done = [t for t in trials if t.condition == c and t.outcome != "abort"]
+        n, k = len(done), sum(t.outcome == "success" for t in done)
+        assert (int(row["trials"]), int(row["successes"])) == (n, k)
+        assert int(row["aborted"]) == sum(t.condition == c and t.outcome == "abort" for t in trials)
+        assert float(row["success_rate"]) == pytest.approx(k / n)
+        ci = sps.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert float(row["ci_low"]) == pytest.approx(ci.low, abs=1e-12)
+        assert float(row["ci_high"]) == pytest.approx(ci.high, abs=1e-12)
+        km, nm = int(row["model_successes"]), int(row["model_trials"])
+        assert nm == N_MODEL
+        assert float(row["model_p"]) == pytest.approx(km / nm)
+        mci = sps.binomtest(km, nm).proportion_ci(method="wilson")
+        assert float(row["model_ci_low"]) == pytest.approx(mci.low, abs=1e-12)
+        assert float(row["model_ci_high"]) == pytest.approx(mci.high, abs=1e-12)
+        p = sps.fisher_exact([[k, n - k], [km, nm - km]]).pvalue
+        assert float(row["p_value"]) == pytest.approx(p, rel=1e-12)
+        assert row["test"] == "fisher"
+        pvals.append(p)
+        assert float(row["mean_steps"]) == pytest.approx(np.mean([t.steps for t in done]))
+        assert float(row["mean_speed_m_s"]) == pytest.approx(
+            np.mean([t.mean_speed_m_s for t in done])
+        )
+        assert float(row["mean_stride_m"]) == pytest.approx(
+            np.mean([t.mean_stride_m for t in done])
+        )
+    reject = _holm_reject(pvals)
+    assert [r["agree"] for r in rows] == [str(not x) for x in reject]
+
+
+def test_survival_censors_track_end_and_max_steps(demo):
+    rows = read_csv(demo[0] / "report" / "conditions.csv")
+    # condition 1: successes at max_steps (12 strikes, censored) x3, one fall after 3 strikes
+    r1 = rows[0]
+    assert float(r1["hazard"]) == pytest.approx(1 / (3 * 12 + 3 + 1))
+    assert float(r1["mfpt_steps"]) == pytest.approx(40 - 1)
+
+
+def test_logistic_trend_is_reported(demo):
+    html = (demo[0] / "report" / "index.html").read_text()
+    assert 'id="trend"' in html
+    assert "success ~ 1 + l_6" in html and "pooled" in html
+
+
+def test_second_report_uses_the_cache_and_is_identical(tmp_path, counted):
+    session = make_session(tmp_path / "s", {1: ["s", "f"], 2: ["f", "s", "s"]})
+    cache = tmp_path / "cache"
+    assert report(session, cache, "--out", str(tmp_path / "r1")) == 0
+    assert len(counted) == 2  # one Monte Carlo per condition
+    files = make_report(
+        session,
+        ReportOptions(out=tmp_path / "r2", model_trials=N_MODEL, cache_dir=cache),
+    )
+    assert len(counted) == 2  # nothing new
+    assert all(c.prediction.from_cache for c in files.report.conditions)
+    for name in ("conditions.csv", "trials.csv"):
+        a = (tmp_path / "r1" / name).read_bytes()
+        assert a == (tmp_path / "r2" / name).read_bytes(), name
+
+
+def test_no_model(tmp_path, counted):
+    session = make_session(tmp_path / "s", {1: ["s", "f"], 2: ["f"]})
+    assert main(["report", str(session), "--no-model"]) == 0
+    assert counted == []
+    rows = read_csv(session / "report" / "conditions.csv")
+    assert all(r["model_p"] == "nan" and r["agree"] == "" for r in rows)
+    assert all(math.isnan(float(r["p_value"])) for r in rows)
+
+
+def test_condition_without_finished_trials(tmp_path):
+    session = make_session(tmp_path / "s", {1: ["s", "f", "s"], 2: ["a"]})
+    assert report(session, tmp_path / "cache") == 0
+    rows = read_csv(session / "report" / "conditions.csv")
+    r2 = rows[1]
+    assert (r2["trials"], r2["successes"], r2["aborted"]) == ("0", "0", "1")
+    for col in ("success_rate", "ci_low", "ci_high", "p_value", "mean_steps"):
+        assert r2[col] == "nan"
+        assert display_csv(col, r2[col]) == DASH
+    assert r2["agree"] == ""
+    html = (session / "report" / "index.html").read_text()
+    assert f'data-col="success_rate" data-value="nan">{DASH}</td>' in html
+
+
+def test_all_aborted(tmp_path):
+    session = make_session(tmp_path / "s", {1: ["a"], 2: ["a", "a"]})
+    assert report(session, tmp_path / "cache") == 0
+    rows = read_csv(session / "report" / "conditions.csv")
+    assert [r["trials"] for r in rows] == ["0", "0"]
+    assert "every trial was aborted" in (session / "report" / "index.html").read_text()
+
+
+def test_a_session_with_one_trial(tmp_path):
+    session = make_session(tmp_path / "s", {1: ["s"]})
+    assert report(session, tmp_path / "cache") == 0
+    rows = read_csv(session / "report" / "conditions.csv")
+    assert (rows[0]["trials"], rows[0]["successes"]) == ("1", "1")
+    assert rows[0]["steps_std"] == "nan"
+    assert rows[1]["trials"] == "0"
+    assert (session / "report" / "periods.png").is_file()
+
+
+def test_missing_and_unfinished_mcaps_are_skipped_with_a_warning(tmp_path, capsys):
+    session = make_session(
+        tmp_path / "s",
+        {1: [TrialSpec(mcap="missing"), "s"], 2: [TrialSpec("fall", mcap="unfinished"), "f"]},
+    )
+    assert report(session, tmp_path / "cache") == 0
+    err = capsys.readouterr().err
+    assert "trial 1: trials/0001.mcap is missing" in err
+    assert "trial 3: trials/0003.mcap is unfinished" in err
+    out = session / "report"
+    for page in ("index.html", "report.md"):
+        text = (out / page).read_text()
+        assert "0001.mcap is missing" in text and "0003.mcap is unfinished" in text
+    trials = read_csv(out / "trials.csv")
+    assert [t["mcap_data"] for t in trials] == ["missing", "ok", "unfinished", "ok"]
+    assert trials[0]["n_steps_logged"] == "0" and trials[0]["mean_period_s"] == "nan"
+    rows = read_csv(out / "conditions.csv")
+    assert [r["trials"] for r in rows] == ["2", "2"]  # the rows still count
+    assert [r["n_periods"] for r in rows] == ["12", "3"]  # their steps do not
+
+
+def test_empty_session_is_a_one_line_error(tmp_path, capsys):
+    session = make_session(tmp_path / "x")
+    assert main(["report", str(session), "--no-model"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == f"rig report: error: {session}: no finished trials yet: run `rig run` first"
+
+
+def test_missing_session_dir_is_a_one_line_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "nope")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no such session directory" in err
+
+
+def test_unknown_trial_is_a_one_line_error(tmp_path, capsys):
+    session = make_session(tmp_path / "s", {1: ["s"], 2: ["f"]})
+    assert main(["report", str(session), "--no-model", "--trial", "99"]) == 1
+    assert "--trial 99: no such trial" in capsys.readouterr().err
+
+
+def test_chosen_trial(tmp_path):
+    session = make_session(tmp_path / "s", {1: ["f", TrialSpec(steps=10), "s"], 2: ["f"]})
+    files = make_report(session, ReportOptions(model=False))
+    assert files.report.chosen.row.trial == 3  # the longest success (12 > 10 steps)
+    files = make_report(session, ReportOptions(model=False, trial=1))
+    assert files.report.chosen.row.trial == 1
+    assert "Trial 1: heel-strike periods" in files.index_html.read_text()
+
+
+def test_jeffreys(tmp_path):
+    session = make_session(tmp_path / "s", {1: ["s", "f", "f"], 2: ["s"]})
+    assert main(["report", str(session), "--no-model", "--jeffreys"]) == 0
+    rows = read_csv(session / "report" / "conditions.csv")
+    r = rows[0]
+    assert r["ci_method"] == "jeffreys"
+    assert float(r["ci_low"]) == pytest.approx(sps.beta.ppf(0.025, 1.5, 2.5))
+    assert float(r["ci_high"]) == pytest.approx(sps.beta.ppf(0.975, 1.5, 2.5))
+    assert float(rows[1]["ci_high"]) == 1.0  # k = n: Brown-Cai-DasGupta boundary rule
+
+
+def test_boschloo(tmp_path):
+    session = make_session(tmp_path / "s", {1: ["s", "f", "f"], 2: ["f", "s"]})
+    assert report(session, tmp_path / "cache", "--test", "boschloo") == 0
+    for r in read_csv(session / "report" / "conditions.csv"):
+        n, k = int(r["trials"]), int(r["successes"])
+        km, nm = int(r["model_successes"]), int(r["model_trials"])
+        table = [[k, n - k], [km, nm - km]]
+        expected = 1.0 if k + km in (0, n + nm) else sps.boschloo_exact(table).pvalue
+        assert float(r["p_value"]) == pytest.approx(expected)
+        assert r["test"] == "boschloo"
+
+
+def test_session_without_l6_variation_plots_per_label(tmp_path):
+    protocol = load_protocol(ROOT / "protocols" / "paper_model1_vs_model2.yaml")
+    session = make_session(tmp_path / "s", {1: ["f", "f"], 2: ["s", "f"]}, protocol=protocol)
+    files = make_report(session, ReportOptions(model=False))
+    assert not varies_l6(files.report.conditions)
+    assert (files.out / "success_rate.png").stat().st_size > 1000
+    assert [r["label"] for r in read_csv(files.conditions_csv)] == [
+        c.label for c in protocol.conditions
+    ]
+
+
+# --- energy per step ----------------------------------------------------------------------
+
+
+def test_energy_per_step_from_constant_force(tmp_path):
+    force, rate = 10.0, 0.02  # N, m/s: every step's net work is force * rate * period
+    session = make_session(
+        tmp_path / "s",
+        {1: [TrialSpec(motion=linear(force, rate))], 2: [TrialSpec(motion=linear(-force, rate))]},
+    )
+    files = make_report(session, ReportOptions(model=False))
+    t1, t2 = read_csv(files.trials_csv)
+    expected = force * rate * np.mean(periods(1, 12))
+    assert float(t1["energy_per_step_j"]) == pytest.approx(expected, rel=1e-9)
+    assert float(t1["abs_work_per_step_j"]) == pytest.approx(expected, rel=1e-9)
+    assert int(t1["n_energy_steps"]) == 12
+    e2 = force * rate * np.mean(periods(2, 12))
+    assert float(t2["energy_per_step_j"]) == pytest.approx(-e2, rel=1e-9)  # net: negative
+    assert float(t2["abs_work_per_step_j"]) == pytest.approx(e2, rel=1e-9)
+    c1 = read_csv(files.conditions_csv)[0]
+    assert float(c1["energy_per_step_j"]) == pytest.approx(expected, rel=1e-9)
+
+
+def test_step_work_of_each_step(tmp_path):
+    session = make_session(tmp_path / "s", {1: [TrialSpec(motion=linear(4.0, 0.05), steps=5)]})
+    s = load_session(session)
+    log = s.read(s.trials[0])
+    net, absolute = step_work(log)
+    np.testing.assert_allclose(net, 4.0 * 0.05 * np.array(periods(1, 5)), rtol=1e-9)
+    np.testing.assert_allclose(absolute, net, rtol=1e-9)
+    d = describe(log)
+    assert d.n_steps_logged == d.n_heel_strikes == 5
+    assert d.mean_period_s == pytest.approx(np.mean(periods(1, 5)))
+
+
+def test_no_state_data_gives_nan_energy(tmp_path):
+    session = make_session(tmp_path / "s", {1: [TrialSpec(states=False), "f"]})
+    files = make_report(session, ReportOptions(model=False))
+    t = read_csv(files.trials_csv)
+    assert t[0]["energy_per_step_j"] == "nan" and t[0]["n_energy_steps"] == "0"
+    assert t[0]["mean_period_s"] != "nan"  # the steps are still there
+    c = read_csv(files.conditions_csv)[0]
+    assert c["energy_per_step_j"] == t[1]["energy_per_step_j"]  # the one trial that measured
+    assert (files.out / "periods.png").is_file()  # a trial without states still plots
