@@ -152,6 +152,8 @@ class BoardClient:
         source: Callable[[float], Setpoint | None] | None = None,
         on_frame: FrameListener | None = None,
         on_heel_strike: Callable[[HeelStrikeEvent], None] | None = None,
+        on_state: Callable[[float, BoardState, LegAngles], None] | None = None,
+        on_command: Callable[[SentCommand], None] | None = None,
         silence_timeout_s: float = 0.050,
         heartbeat_timeout_s: float = 0.150,
         codec: WalkerCodec | None = None,
@@ -168,6 +170,11 @@ class BoardClient:
         self.source = source
         self.on_frame = on_frame
         self.on_heel_strike = on_heel_strike
+        self.on_state = on_state
+        """Called with (t_host_s, latest BOARD_STATE, LEG_ANGLES) for every LEG_ANGLES (the
+        board sends it second in each period, so the pair is of one instant)."""
+        self.on_command = on_command
+        """Called with every HOST_CMD sent."""
         self.silence_timeout_s = silence_timeout_s
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.codec = codec or default_codec()
@@ -384,7 +391,9 @@ class BoardClient:
             self._periods.append(t - self._last_send_s)
         self._last_send_s = t
         if self._send(cmd):
-            self.last_command = SentCommand(t, cmd, clamped)
+            self.last_command = sent = SentCommand(t, cmd, clamped)
+            if self.on_command is not None:
+                self.on_command(sent)
 
     def _hold(self) -> Setpoint:
         bs = self.board_state
@@ -447,6 +456,8 @@ class BoardClient:
             elif isinstance(v, LegAngles):
                 self._last_rx_s = t
                 self.leg_angles = v
+                if self.on_state is not None and self.board_state is not None:
+                    self.on_state(t, self.board_state, v)
             elif isinstance(v, Heartbeat):
                 self._last_rx_s = t
                 self._last_heartbeat_s = t

@@ -177,6 +177,211 @@ def cmd_validate(args) -> int:
     return 0
 
 
+def cmd_virtual_board(args) -> int:
+    """The virtual robot out of process, in real time, behind an slcan pseudo-terminal.
+
+    Prints ``slcan: /dev/pts/N`` as its first stdout line once it is ready (the model
+    compiled and warmed up), runs until SIGINT or SIGTERM, then prints one summary line.
+    """
+    if not args.slcan:
+        raise RigError(
+            "virtual-board needs --slcan (the in-process virtual robot is --backend virtual "
+            "of rig run)",
+            EXIT_USAGE,
+        )
+    import signal
+    import threading
+
+    from drivers.virtual.board import VirtualBoard
+    from drivers.virtual.faults import FaultPlan
+    from drivers.virtual.realtime import realism_from_items, run_realtime, warm_up
+    from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
+    from sim_model.montecarlo import SPREADS
+
+    params = _params(args)
+    try:
+        faults = FaultPlan.parse(",".join(args.inject or []))
+        realism = realism_from_items(args.realism)
+    except ValueError as e:
+        raise RigError(str(e), EXIT_USAGE) from None
+    warm_up(params, realism)
+    try:
+        port = PtySlcanPort()
+    except OSError as e:
+        raise RigError(f"cannot open a pseudo-terminal: {e.strerror}") from None
+    stop = threading.Event()
+    caught: list[str] = []
+
+    def on_signal(signum, frame) -> None:
+        caught.append(signal.Signals(signum).name)
+        stop.set()
+
+    bus = SlcanBoardBus(port)
+    saved = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        board = VirtualBoard(
+            bus,
+            params,
+            realism=realism,
+            faults=faults,
+            launch=SPREADS[args.launch_spread],
+            seed=args.seed,
+        )
+        print(f"slcan: {port.path}", flush=True)
+        print(
+            f"virtual board ({args.preset}, seed {args.seed}) ready on {port.path}; connect with: "
+            f"rig run PROTOCOL --backend slcan --channel {port.path}  (Ctrl-C to stop)",
+            file=sys.stderr,
+            flush=True,
+        )
+        rt = run_realtime(board, stop, board.dt)
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+        bus.shutdown()
+    st = bus.stats
+    rejected = board.decoder.stats
+    reasons = ",".join(f"{r.value}:{n}" for r, n in sorted(rejected.items()) if n) or "none"
+    sent = ",".join(f"{name}:{n}" for name, n in sorted(bus.sent_by_name().items())) or "none"
+    print(
+        f"summary: stopped_by={caught[0] if caught else 'none'} sent={st.tx_frames} "
+        f"received={st.rx_frames} rejected={sum(rejected.values())} reasons={reasons} "
+        f"fault_dropped={board.frames_dropped} unheard={st.tx_dropped + st.tx_overflow} "
+        f"garbage={st.garbage} connects={st.connects} sent_by_frame={sent} ticks={rt.ticks} "
+        f"late_p99_us={rt.late_p99_s * 1e6:.0f} late_max_us={rt.late_max_s * 1e6:.0f} "
+        f"resyncs={rt.resyncs}",
+        flush=True,
+    )
+    return 0
+
+
+def cmd_run(args) -> int:
+    """Run a protocol on the robot (or the virtual robot), trial by trial, recording all."""
+    import dataclasses
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from rig.backends import BackendError, make_backend
+    from rig.live import LiveDashboard, from_args
+    from rig.live.sinks import SinkError
+    from rig.protocol import ProtocolError, load_protocol
+    from rig.runner import Operator, RunnerError, SessionRunner, resume_protocol
+    from rig.session import SessionError, new_session_dir
+
+    err = Console(stderr=True)
+    try:
+        if args.resume:
+            session_dir = Path(args.resume)
+            protocol, meta = resume_protocol(session_dir)
+            if args.protocol:
+                given = load_protocol(args.protocol)
+                if given.resolved() | {"source": None} != protocol.resolved() | {"source": None}:
+                    raise RigError(
+                        f"{args.protocol} differs from the protocol of {session_dir}; "
+                        "resume without a protocol file (the session's own is used)",
+                        EXIT_USAGE,
+                    )
+            backend_name = args.backend or meta.get("backend", "virtual")
+            channel = args.channel or meta.get("channel")
+        else:
+            if not args.protocol:
+                raise RigError("rig run needs a PROTOCOL file (or --resume DIR)", EXIT_USAGE)
+            protocol = load_protocol(args.protocol)
+            if args.seed is not None:
+                protocol = dataclasses.replace(protocol, seed=args.seed)
+            backend_name = args.backend or "virtual"
+            channel = args.channel
+            session_dir = None
+        sinks = from_args(args)
+    except ProtocolError as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_USAGE
+    except (SessionError, RunnerError, SinkError) as e:
+        raise RigError(str(e), EXIT_USAGE) from None
+    if backend_name != "virtual" and not args.yes and not sys.stdin.isatty():
+        raise RigError(
+            "a real robot needs an operator at the terminal to answer the prompts "
+            "(or --yes if you are watching it)",
+            EXIT_USAGE,
+        )
+    try:
+        backend = make_backend(protocol, backend_name, channel, args.bitrate)
+    except BackendError as e:
+        raise RigError(str(e)) from None
+    if session_dir is None:
+        session_dir = new_session_dir(Path(args.out), protocol.name)
+    dash = LiveDashboard(sinks, track_length_m=protocol.success.track_length_m)
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())  # fmt: skip
+    progress = Progress(*columns, console=err, transient=False)
+    operator = Operator(
+        auto=args.yes or backend.simulated, ask=err.input, pause=progress.stop,
+        resume=progress.start,
+    )  # fmt: skip
+    err.print(f"[bold]{protocol.name}[/]: {protocol.summary()} on {backend.description}")
+    err.print(f"session: {session_dir}")
+    if sinks.enabled:
+        err.print(f"dashboard: {sinks.describe()}")
+    runner = SessionRunner(
+        protocol,
+        backend,
+        session_dir,
+        operator=operator,
+        dashboard=dash,
+        progress=progress,
+        software_version=software_version(),
+        backend_name=backend_name,
+        channel=channel,
+        resume=bool(args.resume),
+    )
+    try:
+        with progress:
+            summary = runner.run()
+    except (SessionError, RunnerError) as e:
+        raise RigError(str(e)) from None
+    finally:
+        dash.close()
+    for label, (ok, n) in summary.tally.as_dict().items():
+        rate = f"{ok / n:.2f}" if n else "-"
+        err.print(f"  {label}: {ok}/{n} walked >= {protocol.success.min_steps} steps ({rate})")
+    print(session_dir)
+    if summary.interrupted:
+        err.print(f"stopped: resume with  rig run --resume {session_dir}")
+        return 130
+    if args.report:
+        report_args = argparse.Namespace(
+            session=str(session_dir), out=None, model_trials=None, cache_dir=None,
+            test="fisher", jeffreys=False, trial=None, no_model=False,
+        )  # fmt: skip
+        return cmd_report(report_args)
+    return 0
+
+
+def cmd_report(args) -> int:
+    """The post-trial report of a session: HTML, Markdown, CSV and PNG in SESSION/report/."""
+    from rig.report import ReportError, ReportOptions, make_report
+    from rig.session import SessionError
+
+    options = ReportOptions(
+        out=Path(args.out) if args.out else None,
+        model_trials=args.model_trials,
+        cache_dir=Path(args.cache_dir) if args.cache_dir else None,
+        test=args.test,
+        jeffreys=args.jeffreys,
+        trial=args.trial,
+        model=not args.no_model,
+    )
+    try:
+        files = make_report(Path(args.session), options)
+    except (ReportError, SessionError) as e:
+        raise RigError(str(e)) from None
+    for w in files.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(files.index_html)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="rig",
@@ -219,6 +424,70 @@ def build_parser() -> argparse.ArgumentParser:
     va = sub.add_parser("validate", help="check a protocol file; print its size or every problem")
     va.add_argument("protocol", metavar="PROTOCOL.yaml")
     va.set_defaults(func=cmd_validate)
+
+    rp = sub.add_parser("report", help="post-trial report: rig against model, HTML/MD/CSV/PNG")
+    rp.add_argument("session", metavar="SESSION_DIR", help="e.g. logs/20261213-142501-demo")
+    rp.add_argument("--out", help="output folder (default SESSION_DIR/report)")
+    rp.add_argument(
+        "--model-trials",
+        type=int,
+        metavar="N",
+        help="Monte Carlo launches per condition (default: the protocol's model.trials)",
+    )
+    rp.add_argument(
+        "--cache-dir", help="prediction cache (default ~/.cache/walker-rig/predictions)"
+    )
+    rp.add_argument(
+        "--test",
+        choices=("fisher", "boschloo"),
+        default="fisher",
+        help="rig-vs-model exact test (default fisher; boschloo: ~18 s per condition)",
+    )
+    rp.add_argument("--jeffreys", action="store_true", help="Jeffreys instead of Wilson intervals")
+    rp.add_argument("--trial", type=int, metavar="N", help="trial for the period plot")
+    rp.add_argument("--no-model", action="store_true", help="skip the model predictions")
+    rp.set_defaults(func=cmd_report)
+
+    run = sub.add_parser("run", help="run a protocol on the robot or the virtual robot")
+    run.add_argument("protocol", nargs="?", help="protocol YAML (not needed with --resume)")
+    run.add_argument(
+        "--backend",
+        help="virtual (default), slcan, config (python-can's can.ini/~/.canrc), or any "
+        "python-can interface: socketcan, pcan, gs_usb, kvaser, ...",
+    )
+    run.add_argument("--channel", help="the interface's channel: can0, /dev/pts/3, PCAN_USBBUS1")
+    run.add_argument("--bitrate", type=int, default=1_000_000, help="default 1000000")
+    run.add_argument("--out", default="logs", help="where sessions go (default logs/)")
+    run.add_argument("--seed", type=int, help="override the protocol's seed")
+    run.add_argument("--yes", action="store_true", help="answer every operator prompt")
+    run.add_argument("--resume", metavar="DIR", help="continue a session after its last trial")
+    run.add_argument("--report", action="store_true", help="write the report at the end")
+    from rig.live import add_arguments as rerun_arguments
+
+    rerun_arguments(run)
+    run.set_defaults(func=cmd_run)
+
+    vb = sub.add_parser(
+        "virtual-board", help="the virtual robot in real time, on an slcan pseudo-terminal"
+    )
+    vb.add_argument(
+        "--slcan", action="store_true", help="speak slcan on a new pseudo-terminal (required)"
+    )
+    model_args(vb)
+    vb.add_argument("--seed", type=int, default=0, help="seed of launches, noise and faults")
+    vb.add_argument(
+        "--inject", action="append", metavar="FAULT=VALUE,...", help="e.g. drop=0.01,bounce=1"
+    )
+    vb.add_argument(
+        "--realism", action="append", metavar="NAME=VALUE", help="e.g. can_latency_s=5e-4"
+    )
+    vb.add_argument(
+        "--launch-spread",
+        choices=("none", "small", "nominal", "wide"),
+        default="nominal",
+        help="launch distribution around the launch centre (default nominal)",
+    )
+    vb.set_defaults(func=cmd_virtual_board)
     return ap
 
 

@@ -76,7 +76,5 @@ class GaitController:
         l = {}
         v = {}
         for leg in (1, 2):
-            l[leg], v[leg], _ = _eq13(
-                t_s - self._liftoff_s[leg], self.l_max_m, self.A_m, self.T_s
-            )
+            l[leg], v[leg], _ = _eq13(t_s - self._liftoff_s[leg], self.l_max_m, self.A_m, self.T_s)
         return Setpoint(Mode.TRACK, l[1], l[2], v[self.swing], self.stance)

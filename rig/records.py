@@ -114,7 +114,8 @@ class Step:
     period_s: float
     """Time since the previous strike (for the first step: since launch)."""
     stride_m: float
-    """Distance between the two feet's contact points at the strike."""
+    """How far the contact point advanced over the step: rolling on the stance foot, then
+    the feet's separation at the strike (the model's step length)."""
 
 
 @dataclass(frozen=True)

@@ -68,7 +68,8 @@ class ContactTracker:
         return self.x
 
     def strike(self, foot: int, stride_m: float) -> float:
-        self.strike_x = self.x + stride_m
+        """The new contact: the stride (rolling included) ahead of the last strike's."""
+        self.strike_x = self.strike_x + stride_m
         self.x = self.strike_x
         self.stance, self.theta0 = foot, None
         return self.strike_x

@@ -107,9 +107,9 @@ def synthetic_trial(
         if int(next_t // T) != k:  # the swing foot lands between this sample and the next
             t_hs = (k + 1) * T
             foot = 3 - stance
-            stride = 2.0 * L * math.sin(a)
-            x_contact = x_strike + p.R_m * 2.0 * a
-            x_strike = x_contact + stride
+            rolled = p.R_m * 2.0 * a
+            stride = rolled + 2.0 * L * math.sin(a)  # rolling, then the feet's separation
+            x_strike = x_strike + stride
             log.heel_strikes.append(
                 HeelStrike(
                     t0_host_s + next_t,
@@ -133,8 +133,7 @@ def synthetic_trial(
 
 def stride_contacts(log: TrialLog, R_m: float, amplitude_rad: float = 0.25) -> np.ndarray:
     """Where the synthetic walk's feet landed (for tests)."""
-    L = np.array([s.stride_m for s in log.steps])
-    return np.cumsum(L + R_m * 2.0 * amplitude_rad)
+    return np.cumsum([s.stride_m for s in log.steps])
 
 
 def main(argv: list[str] | None = None) -> int:

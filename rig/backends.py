@@ -1,0 +1,137 @@
+"""Where the robot is: the virtual robot in lockstep, or a board on a real CAN interface.
+
+A backend hands the runner a connected ``BoardClient`` and the clock it runs on, per
+trial. The virtual backend builds a fresh virtual robot for every trial (it
+"reconfigures itself" to the trial's condition, and its randomness is the trial's
+seed, so a resumed session replays exactly). A bus backend opens one python-can bus
+and one client for the whole session, so that a board reboot between trials is seen
+(boot id) and never resumed silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol as TypingProtocol
+
+import can
+
+from drivers.board_client import BoardClient
+from drivers.clock import Clock, RealClock
+from drivers.virtual.lockstep import Lockstep, open_lockstep
+from rig.protocol import Protocol
+from sim_model.params import WalkerParams
+
+
+class BackendError(Exception):
+    """The CAN interface could not be opened (one line: what and what to do)."""
+
+
+@dataclass
+class Link:
+    client: BoardClient
+    clock: Clock
+    lockstep: Lockstep | None = None
+
+
+class Backend(TypingProtocol):
+    simulated: bool
+    description: str
+
+    def open_trial(self, params: WalkerParams, seed: int) -> Link: ...
+
+    def close_trial(self, link: Link) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def _client(bus: can.BusABC, clock: Clock, params: WalkerParams, protocol: Protocol, sid: int):
+    return BoardClient(
+        bus,
+        clock,
+        rate_hz=protocol.controller.rate_hz,
+        stroke_m=(params.l_2min_m, params.l_2max_m),
+        session_id=sid,
+    )
+
+
+class VirtualBackend:
+    simulated = True
+    description = "virtual robot (in-process lockstep)"
+
+    def __init__(self, protocol: Protocol, session_id: int = 0) -> None:
+        self.protocol = protocol
+        self.session_id = session_id
+
+    def open_trial(self, params: WalkerParams, seed: int) -> Link:
+        p = self.protocol
+        ls = open_lockstep(params, realism=p.realism, faults=p.faults, launch=p.launch, seed=seed)
+        client = _client(ls.host_bus, ls.clock, params, p, self.session_id)
+        client.connect(timeout_s=1.0)
+        return Link(client, ls.clock, ls)
+
+    def close_trial(self, link: Link) -> None:
+        link.client.close()
+        if link.lockstep is not None:
+            link.lockstep.close()
+
+    def close(self) -> None:
+        pass
+
+
+def open_bus(backend: str, channel: str | None, bitrate: int) -> can.BusABC:
+    """A python-can bus. ``config`` uses python-can's own configuration (can.ini,
+    ~/.canrc, CAN_INTERFACE/CAN_CHANNEL); ``slcan`` on a pseudo-terminal skips the 2 s
+    wait python-can makes for adapters that reset when their port opens."""
+    kw: dict = {"bitrate": bitrate}
+    try:
+        if backend == "config":
+            return can.Bus(channel=channel, **kw) if channel else can.Bus(**kw)
+        if channel is None:
+            raise BackendError(f"--backend {backend} needs --channel (e.g. can0, /dev/ttyACM0)")
+        if backend == "slcan" and channel.startswith("/dev/pts/"):
+            kw["sleep_after_open"] = 0
+        return can.Bus(interface=backend, channel=channel, **kw)
+    except BackendError:
+        raise
+    except (can.CanError, OSError, ValueError, ImportError) as e:
+        raise BackendError(
+            f"cannot open CAN interface {backend!r} channel {channel!r}: {e}; "
+            "check the adapter is plugged in, the channel name and the bitrate"
+        ) from None
+
+
+class BusBackend:
+    simulated = False
+
+    def __init__(self, protocol: Protocol, backend: str, channel: str | None, bitrate: int,
+                 session_id: int = 0) -> None:  # fmt: skip
+        self.protocol = protocol
+        self.description = f"{backend} {channel or ''}".strip()
+        self.bus = open_bus(backend, channel, bitrate)
+        self.clock = RealClock()
+        self.client: BoardClient | None = None
+        self.session_id = session_id
+
+    def open_trial(self, params: WalkerParams, seed: int) -> Link:
+        if self.client is None:
+            self.client = _client(self.bus, self.clock, params, self.protocol, self.session_id)
+            self.client.connect(timeout_s=1.0)
+        else:
+            self.client.stroke_m = (params.l_2min_m, params.l_2max_m)
+        return Link(self.client, self.clock)
+
+    def close_trial(self, link: Link) -> None:
+        pass
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        self.bus.shutdown()
+
+
+def make_backend(
+    protocol: Protocol, backend: str, channel: str | None, bitrate: int, session_id: int = 0
+) -> Backend:
+    if backend == "virtual":
+        return VirtualBackend(protocol, session_id)
+    return BusBackend(protocol, backend, channel, bitrate, session_id)

@@ -1,0 +1,552 @@
+"""The host runner: one engine that executes a protocol, trial by trial.
+
+A protocol is plain data (``rig.protocol``), expanded into a plan (``rig.plan``). For
+each planned trial the runner asks the operator to fit the counterweights and to place
+the robot (skipped on the virtual robot and with ``--yes``), arms the board, streams
+the eq. 13 trajectory (``rig.controller``), watches the walk (``rig.monitor``), and
+ends every trial with an explicit outcome and reason (``rig.records.TrialResult``):
+
+- ``success``: min_steps reached, whatever ended the walk afterwards (the reason says);
+- ``fall``: the walk ended before min_steps (step_timeout, leg_angle_limit, hip_too_low);
+- ``abort``: a rig fault (board_silent, board_fault, bus_error...), or the operator.
+  Aborts are not walking failures: the trial is repeated (``retry_aborted`` times).
+
+Everything the trial produces is recorded into its MCAP file as it happens, and the
+session index (trials.csv) is rewritten atomically after each trial, so a crash loses
+at most the running trial, and ``--resume`` continues exactly where the session was:
+each trial's randomness comes from its own seed (session seed, trial index, and the
+number of rig-fault aborts before it), so a resumed session yields the same trials as
+an uninterrupted one.
+
+Ctrl-C during a trial: the board is held, the trial recorded as abort/operator, the
+files finished, and the session stops (exit status 130). A second Ctrl-C e-stops.
+"""
+
+from __future__ import annotations
+
+import collections
+import datetime as _dt
+import math
+import platform
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from drivers.board_client import BoardError, HeelStrikeEvent, SentCommand
+from drivers.codec import BoardState, BoardStateCode, LegAngles, Mode
+from rig.backends import Backend, Link
+from rig.controller import GaitController
+from rig.live.dashboard import LiveDashboard
+from rig.monitor import TrialMonitor, outcome
+from rig.plan import PlannedTrial, plan_trials, trial_seed
+from rig.protocol import Protocol
+from rig.recorder import TrialRecorder
+from rig.records import (
+    CanFrame,
+    CommandSample,
+    StateSample,
+    TrialEvent,
+    TrialInfo,
+    TrialResult,
+)
+from rig.session import SessionWriter, load_session, trial_relpath
+
+#: How often the runner looks at the walk (s); the control loop itself runs at rate_hz.
+MONITOR_PERIOD_S = 0.005
+ARM_TIMEOUT_S = 0.5
+CAN_HEALTH_PERIOD_S = 0.5
+
+
+class RunnerError(Exception):
+    """The session cannot go on (one line: what and what to do)."""
+
+
+class Interrupted(Exception):  # noqa: N818 - a stop, not an error
+    """The operator stopped the session (Ctrl-C)."""
+
+
+@dataclass
+class Operator:
+    """Prompts for what only a person can do; ``auto`` answers them all (--yes, virtual)."""
+
+    auto: bool
+    ask: Callable[[str], str] = input
+    pause: Callable[[], Any] = lambda: None
+    resume: Callable[[], Any] = lambda: None
+
+    def confirm(self, message: str) -> None:
+        if self.auto:
+            return
+        self.pause()
+        try:
+            answer = self.ask(f"{message} [Enter to go on, q to stop] ")
+        except EOFError:
+            answer = "q"
+        finally:
+            self.resume()
+        if answer.strip().lower() in ("q", "quit", "n", "no"):
+            raise Interrupted("stopped at the operator's prompt")
+
+
+@dataclass
+class Tally:
+    """Finished (non-aborted) trials and successes per condition label."""
+
+    counts: dict[str, list[int]] = field(default_factory=dict)
+
+    def add(self, label: str, result: TrialResult) -> None:
+        c = self.counts.setdefault(label, [0, 0])
+        if result.outcome != "abort":
+            c[1] += 1
+            c[0] += result.outcome == "success"
+
+    def as_dict(self) -> dict[str, tuple[int, int]]:
+        return {k: (v[0], v[1]) for k, v in self.counts.items()}
+
+    def text(self) -> str:
+        return "  ".join(f"{k}: {s}/{n}" for k, (s, n) in self.as_dict().items())
+
+
+@dataclass
+class SessionSummary:
+    dir: Path
+    results: list[tuple[TrialInfo, TrialResult]]
+    tally: Tally
+    interrupted: bool = False
+
+
+class _SigInt:
+    """First Ctrl-C: stop after recording; second: e-stop at once."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.on_second: Callable[[], None] | None = None
+        self._old: Any = None
+
+    def __enter__(self) -> _SigInt:
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.count += 1
+        if self.count >= 2 and self.on_second is not None:
+            self.on_second()
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+class SessionRunner:
+    def __init__(
+        self,
+        protocol: Protocol,
+        backend: Backend,
+        session_dir: Path,
+        *,
+        operator: Operator,
+        dashboard: LiveDashboard,
+        progress: Any = None,
+        software_version: str = "0+unknown",
+        backend_name: str = "virtual",
+        channel: str | None = None,
+        resume: bool = False,
+    ) -> None:
+        self.protocol = protocol
+        self.backend = backend
+        self.dir = Path(session_dir)
+        self.operator = operator
+        self.dash = dashboard
+        self.progress = progress
+        self.version = software_version
+        self.backend_name = backend_name
+        self.channel = channel
+        self.resume = resume
+        self.writer = SessionWriter(self.dir)
+        self.plan = plan_trials(protocol)
+        self.tally = Tally()
+        self.sigint = _SigInt()
+        self._link: Link | None = None
+
+    # --- session -----------------------------------------------------------------------
+
+    def meta(self) -> dict[str, Any]:
+        return {
+            "session_id": self.dir.name,
+            "created": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "software_version": self.version,
+            "backend": self.backend_name,
+            "channel": self.channel,
+            "seed": self.protocol.seed,
+            "host": platform.node(),
+            "python": platform.python_version(),
+            "protocol": self.protocol.resolved(),
+            "plan": [
+                {
+                    "trial": p.trial,
+                    "condition": p.condition.index,
+                    "repetition": p.repetition,
+                    "seed": p.seed,
+                }
+                for p in self.plan
+            ],  # fmt: skip
+        }
+
+    def run(self) -> SessionSummary:
+        if not self.resume:
+            self.writer.write_session(self.meta())
+        todo = self._todo()
+        for row in self.writer.rows:
+            self.tally.add(row.condition_label, _result_of(row))
+        self.dash.begin_session(self.protocol.name, [c.label for c in self.protocol.conditions])
+        results: list[tuple[TrialInfo, TrialResult]] = []
+        interrupted = False
+        task = self.progress.add_task("", total=len(self.plan)) if self.progress else None
+        if self.progress:
+            self.progress.update(task, completed=len(self.plan) - len(todo))
+        previous_label = None
+        with self.sigint:
+            try:
+                for planned, attempt, rig_aborts in todo:
+                    if planned.change_counterweights or (
+                        previous_label is not None and previous_label != planned.condition.label
+                        and planned.new_condition
+                    ):  # fmt: skip
+                        self._fit_counterweights(planned)
+                    previous_label = planned.condition.label
+                    while True:
+                        info, result = self._trial(planned, attempt, rig_aborts, task)
+                        results.append((info, result))
+                        self.tally.add(planned.condition.label, result)
+                        self.dash.end_trial(result, self.tally.as_dict())
+                        if result.reason == "operator":
+                            raise Interrupted("Ctrl-C")
+                        if result.outcome != "abort" or rig_aborts >= self.protocol.retry_aborted:
+                            break
+                        attempt += 1
+                        rig_aborts += 1
+                        self._recover(result)
+                    if self.progress:
+                        self.progress.advance(task)
+            except Interrupted:
+                interrupted = True
+            finally:
+                self.backend.close()
+        return SessionSummary(self.dir, results, self.tally, interrupted)
+
+    def _todo(self) -> list[tuple[PlannedTrial, int, int]]:
+        """(planned trial, next attempt number, rig-fault aborts so far) still to run."""
+        rows: dict[int, list] = collections.defaultdict(list)
+        for r in self.writer.rows:
+            rows[r.trial].append(r)
+        todo = []
+        for p in self.plan:
+            done = sorted(rows.get(p.trial, []), key=lambda r: r.attempt)
+            rig_aborts = sum(1 for r in done if r.outcome == "abort" and r.reason != "operator")
+            finished = any(r.outcome != "abort" for r in done) or (
+                rig_aborts > self.protocol.retry_aborted
+            )
+            if not finished:
+                attempt = 1 + max((r.attempt for r in done), default=0)
+                todo.append((p, attempt, rig_aborts))
+        return todo
+
+    def _fit_counterweights(self, planned: PlannedTrial) -> None:
+        c = planned.condition
+        self.operator.confirm(
+            f"fit the counterweights for condition {c.index} ({c.label}): "
+            f"m_c = {c.m_c_kg:g} kg at l_6 = {c.l_6_m:g} m, theta_c = {c.theta_c_rad:g} rad"
+        )
+
+    def _recover(self, result: TrialResult) -> None:
+        """Before repeating an aborted trial: the fault must be cleared on purpose."""
+        link = self._link
+        if link is None or self.backend.simulated:
+            return
+        self.operator.confirm(
+            f"trial aborted ({result.reason}: {result.detail}); check the robot, "
+            "then reset the board's faults and repeat"
+        )
+        link.client.reset_faults()
+
+    # --- one trial ---------------------------------------------------------------------
+
+    def _trial(
+        self, planned: PlannedTrial, attempt: int, rig_aborts: int, task: Any
+    ) -> tuple[TrialInfo, TrialResult]:
+        p = self.protocol
+        cond = planned.condition
+        params = p.params_for(cond)
+        # a repeat after a rig fault draws anew; an operator's stop does not change the draw
+        seed = trial_seed(p.seed, planned.trial, rig_aborts + 1) if rig_aborts else planned.seed
+        info = TrialInfo(
+            trial=planned.trial,
+            condition=cond.index,
+            condition_label=cond.label,
+            overrides=dict(cond.overrides),
+            m_c_kg=cond.m_c_kg,
+            l_6_m=cond.l_6_m,
+            theta_c_rad=cond.theta_c_rad,
+            repetition=planned.repetition,
+            seed=seed,
+            attempt=attempt,
+        )
+        path = self.writer.prepare_trial_path(planned.trial, attempt)
+        software = {
+            "walker_rig": self.version,
+            "backend": self.backend_name,
+            "channel": str(self.channel or ""),
+            "host": platform.node(),
+        }
+        with TrialRecorder(path, info, software) as rec:
+            try:
+                link = self.backend.open_trial(params, seed)
+            except BoardError as e:
+                result = TrialResult("abort", "board_silent", 0, 0.0, 0.0, math.nan, math.nan,
+                                     str(e))  # fmt: skip
+                rec.event(TrialEvent(0.0, 0.0, "abort", result.reason, result.detail))
+                rec.finish(result)
+                self.writer.append_trial(info, result, trial_relpath(planned.trial, attempt))
+                return info, result
+            self._link = link
+            try:
+                result = _TrialRun(self, link, rec, info, params, task).run()
+            finally:
+                self.backend.close_trial(link)
+            rec.finish(result)
+        self.writer.append_trial(info, result, trial_relpath(planned.trial, attempt))
+        return info, result
+
+
+class _TrialRun:
+    """The walk of one trial: arm, launch, watch, end safely."""
+
+    def __init__(self, runner: SessionRunner, link: Link, rec: TrialRecorder, info: TrialInfo,
+                 params, task) -> None:  # fmt: skip
+        self.r = runner
+        self.link = link
+        self.client = link.client
+        self.clock = link.clock
+        self.rec = rec
+        self.info = info
+        self.params = params
+        self.task = task
+        self.dash = runner.dash
+        self.ctl = GaitController(params)
+        self.mon = TrialMonitor(params, runner.protocol.success)
+        self.inbox: collections.deque = collections.deque()
+        self.t0 = self.clock.now()
+        self.mon.t0_s = self.t0
+        self._last_health = self.t0
+        self._last_progress = 0.0
+        self._frames_since: collections.Counter = collections.Counter()
+
+    # callbacks: they may run in the client's threads; the main loop does the work
+    def _on_frame(self, direction, t, fid, data, status) -> None:
+        self.rec.frame(CanFrame(t, direction, fid, data, status))
+        self._frames_since[f"{direction}_0x{fid:03x}"] += 1
+
+    def _on_state(self, t: float, bs: BoardState, la: LegAngles) -> None:
+        self.inbox.append(("state", t, bs, la))
+
+    def _on_command(self, sent: SentCommand) -> None:
+        self.inbox.append(("command", sent))
+
+    def _on_strike(self, ev: HeelStrikeEvent) -> None:
+        verdict = self.ctl.on_heel_strike(ev)  # at once: the next command is reset
+        self.inbox.append(("strike", ev, verdict))
+
+    def event(self, kind: str, reason: str = "", detail: str = "") -> None:
+        t = self.clock.now()
+        e = TrialEvent(t, t - self.t0, kind, reason, detail)
+        self.rec.event(e)
+        self.dash.event(e)
+
+    def run(self) -> TrialResult:
+        c = self.client
+        c.source = self.ctl.setpoint
+        c.on_frame = self._on_frame
+        c.on_state = self._on_state
+        c.on_command = self._on_command
+        c.on_heel_strike = self._on_strike
+        self.dash.begin_trial(self.info, self.params)
+        try:
+            return self._walk()
+        finally:
+            c.source = None
+            c.on_state = c.on_command = c.on_heel_strike = None
+            self._drain()
+            c.on_frame = None
+
+    def _walk(self) -> TrialResult:
+        c = self.client
+        if c.fault is not None:
+            return self._end("abort", c.fault.reason, c.fault.detail)
+        c.arm()
+        self.event("arm")
+        ok = c.wait_for(
+            lambda: (
+                c.heartbeat is not None
+                and c.heartbeat.state == BoardStateCode.ARMED
+                or c.fault is not None
+            ),
+            ARM_TIMEOUT_S,
+        )
+        if c.fault is not None:
+            return self._end("abort", c.fault.reason, c.fault.detail)
+        if not ok:
+            state = c.heartbeat.state.name if c.heartbeat else "unknown"
+            return self._end("abort", "board_fault", f"the board did not arm (state {state})")
+        try:
+            self.r.sigint.on_second = c.estop
+            self.r.operator.confirm(
+                f"trial {self.info.trial}: place the robot on leg 1 and launch it"
+            )
+        except Interrupted:
+            return self._end("abort", "operator", "stopped at the launch prompt")
+        t_launch = self.clock.now()
+        self.mon.launch(t_launch)
+        self.ctl.launch(t_launch)
+        self.event("launch")
+        while True:
+            self.clock.sleep(MONITOR_PERIOD_S)
+            self._drain()
+            now = self.clock.now()
+            if self.r.sigint.count:
+                if self.r.sigint.count >= 2:
+                    self.event("estop", "operator", "second Ctrl-C")
+                return self._end("abort", "operator", "Ctrl-C during the trial")
+            if c.fault is not None:
+                return self._end("abort", c.fault.reason, c.fault.detail)
+            end = self.mon.check(now)
+            if end is not None:
+                kind = outcome(end.reason, self.mon.n_steps, self.r.protocol.success.min_steps)
+                return self._end(kind, end.reason, end.detail)
+            self._health(now)
+            self._show(now)
+
+    def _end(self, kind: str, reason: str, detail: str) -> TrialResult:
+        """Make the robot safe (HOLD, then DISARM), and say how the trial ended."""
+        c = self.client
+        c.source = None
+        c.set_setpoint(None)
+        if c.fault is None and c.engaged:
+            c.disarm()
+            c.wait_for(
+                lambda: c.heartbeat is not None and c.heartbeat.state == BoardStateCode.IDLE,
+                0.1,
+            )
+        self._drain()
+        m = self.mon
+        duration = self.clock.now() - self.t0
+        walk_s = m.walking_time_s()
+        speed = m.distance_m / walk_s if walk_s > 0 else math.nan
+        result = TrialResult(
+            outcome=kind,  # type: ignore[arg-type]
+            reason=reason,
+            steps=m.n_steps,
+            distance_m=round(m.distance_m, 6),
+            duration_s=round(duration, 6),
+            mean_speed_m_s=speed,
+            mean_stride_m=m.mean_stride_m(),
+            detail=detail,
+        )
+        self.event(kind, reason, detail)
+        self.dash.flush()
+        return result
+
+    def _drain(self) -> None:
+        inbox = self.inbox
+        while inbox:
+            item = inbox.popleft()
+            kind = item[0]
+            if kind == "state":
+                _, t, bs, la = item
+                s = StateSample(
+                    t, t - self.t0, bs.l1_m, bs.l2_m, bs.hip_rad, bs.u1_n, bs.u2_n,
+                    la.theta1_rad, la.theta2_rad, la.theta1_dot_rad_s, la.theta2_dot_rad_s,
+                    self.ctl.stance,
+                )  # fmt: skip
+                x = self.mon.on_state(s)
+                self.rec.state(s)
+                self.dash.state(s, x)
+            elif kind == "command":
+                sent: SentCommand = item[1]
+                cmd = sent.cmd
+                cs = CommandSample(
+                    sent.t_host_s, sent.t_host_s - self.t0, Mode(cmd.mode).name, cmd.l1_d_m,
+                    cmd.l2_d_m, cmd.swing_vel_ff_m_s, cmd.stance_leg + 1, sent.clamped,
+                )  # fmt: skip
+                self.rec.command(cs)
+                self.dash.command(cs)
+            else:
+                _, ev, verdict = item
+                if not verdict.accepted:
+                    self.event("heel_strike_ignored", verdict.reason, f"foot {ev.foot}")
+                    continue
+                hs, step = self.mon.on_strike(
+                    ev.foot, ev.t_host_s, ev.t_board_s, ev.t_rx_s, ev.event_count
+                )
+                self.rec.heel_strike(hs)
+                self.rec.step(step, ev.t_rx_s)
+                self.dash.heel_strike(hs, self.mon.contact_x_m)
+                self.dash.step(step, self.mon.distance_m)
+
+    def _health(self, now: float) -> None:
+        if now - self._last_health < CAN_HEALTH_PERIOD_S:
+            return
+        span = now - self._last_health
+        rates = {k: v / span for k, v in self._frames_since.items()}
+        self._frames_since.clear()
+        self._last_health = now
+        rejected = {str(k): int(v) for k, v in self.client.decoder.stats.items()}
+        j = self.client.jitter()
+        self.dash.can_health(now, rates, rejected, j.p99_s if math.isfinite(j.p99_s) else 0.0)
+
+    def _show(self, now: float) -> None:
+        prog = self.r.progress
+        wall = time.monotonic()
+        if prog is None or wall - self._last_progress < 0.2:
+            return
+        self._last_progress = wall
+        i = self.info
+        prog.update(
+            self.task,
+            description=(
+                f"trial {i.trial} · cond {i.condition} ({i.condition_label}) rep {i.repetition}"
+                f" · steps {self.mon.n_steps} · {self.mon.distance_m:.2f} m"
+                f" · tally {self.r.tally.text() or '-'}"
+            ),
+        )
+
+
+def _result_of(row) -> TrialResult:
+    return TrialResult(row.outcome, row.reason, row.steps, row.distance_m, row.duration_s,
+                       row.mean_speed_m_s, row.mean_stride_m)  # fmt: skip
+
+
+def resume_protocol(session_dir: Path) -> tuple[Protocol, dict[str, Any]]:
+    """The protocol a session was started with, from its session.yaml."""
+    session = load_session(session_dir)
+    meta = session.meta
+    if "protocol" not in meta:
+        raise RunnerError(f"{session_dir}/session.yaml has no protocol: it is not a rig session")
+    protocol = Protocol.from_resolved(meta["protocol"])
+    stored = meta.get("plan")
+    if stored is not None:
+        now = [
+            {"trial": p.trial, "condition": p.condition.index, "repetition": p.repetition,
+             "seed": p.seed}
+            for p in plan_trials(protocol)
+        ]  # fmt: skip
+        if now != stored:
+            raise RunnerError(
+                f"{session_dir}: this software plans the session differently than the one "
+                f"that started it ({meta.get('software_version')}): resume with that version"
+            )
+    return protocol, meta
