@@ -488,7 +488,8 @@ class BoardClient:
         ev = HeelStrikeEvent(
             foot=hs.foot_id + 1,
             t_board_s=board_s,
-            t_host_s=self.clock_fit.to_host(board_s) if self.clock_fit.n else t,
+            # never later than its own arrival, whatever the fit says
+            t_host_s=min(self.clock_fit.to_host(board_s), t) if self.clock_fit.n else t,
             t_rx_s=t,
             event_count=hs.event_count,
         )

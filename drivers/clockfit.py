@@ -1,11 +1,13 @@
 """Board time to host time: a running linear fit, so heel-strike times are board-accurate.
 
 Each HEARTBEAT gives a pair (board uptime, host receive time). The board's crystal
-runs fast or slow by tens of ppm and the bus adds a small, varying latency, so the
-host fits ``host = a + b * board`` by least squares over a sliding window of recent
-pairs. Receive times include the transport latency, so mapped times are late by
-its mean (about 0.2 ms on the virtual robot); differences between board times
-(step periods) carry no latency at all.
+runs fast or slow by tens of ppm, and each arrival is late by a latency that is never
+negative but sometimes long (a busy host, a stalled process), which would drag a
+least-squares line. So the host fits ``host = a + b * board`` along the lower envelope
+of a sliding window of pairs: the slope through the earliest arrival of each half of
+the window, the offset through the earliest arrival of all. Mapped
+times are then late by the smallest latency seen, not by the mean or by a stall;
+differences between board times (step periods) carry no latency at all.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from collections import deque
 
 #: Board timestamps in HEEL_STRIKE are 32-bit microseconds: they wrap every 71.6 min.
 WRAP_US = 1 << 32
+#: A crystal is off by tens of ppm; a fitted slope beyond this is a disturbed fit.
+MAX_DRIFT = 5e-4
 
 
 class ClockFit:
@@ -28,7 +32,7 @@ class ClockFit:
 
     @property
     def drift_ppm(self) -> float:
-        """Host seconds per board second, minus one, in ppm (the board crystal's error)."""
+        """How fast the board's clock runs against the host's, in ppm (positive: fast)."""
         return (1.0 / self._b - 1.0) * 1e6 if self._b else 0.0
 
     def reset(self) -> None:
@@ -37,22 +41,22 @@ class ClockFit:
         self._a, self._b = 0.0, 1.0
 
     def add(self, board_s: float, host_s: float) -> None:
-        self._pairs.append((board_s, host_s))
-        n = len(self._pairs)
-        if n == 1:
-            self._a, self._b = host_s - board_s, 1.0
-            return
-        mx = sum(p[0] for p in self._pairs) / n
-        my = sum(p[1] for p in self._pairs) / n
-        sxx = sum((p[0] - mx) ** 2 for p in self._pairs)
-        if sxx < 1e-9:  # all pairs at one board time: offset only
-            self._a, self._b = my - mx, 1.0
-            return
-        sxy = sum((p[0] - mx) * (p[1] - my) for p in self._pairs)
-        b = sxy / sxx
-        if not 0.99 < b < 1.01:  # a 1 % crystal error is not a crystal: keep offset only
-            b = 1.0
-        self._a, self._b = my - b * mx, b
+        pairs = self._pairs
+        pairs.append((board_s, host_s))
+        n = len(pairs)
+        b = 1.0
+        if n >= 16:
+            # slope through the earliest arrival of each half of the window
+            half = n // 2
+            p0 = min(list(pairs)[:half], key=lambda p: p[1] - p[0])
+            p1 = min(list(pairs)[half:], key=lambda p: p[1] - p[0])
+            if p1[0] - p0[0] > 0.5:
+                b = (p1[1] - p0[1]) / (p1[0] - p0[0])
+            if not 1 - MAX_DRIFT < b < 1 + MAX_DRIFT:
+                b = 1.0
+        # latency is never negative: the line runs along the earliest arrivals
+        self._a = min(p[1] - b * p[0] for p in pairs)
+        self._b = b
 
     def to_host(self, board_s: float) -> float:
         return self._a + self._b * board_s

@@ -136,7 +136,7 @@ class VirtualBoard:
 
     def uptime_s(self, t: float) -> float:
         """The board's own clock: it restarts at a reboot and drifts."""
-        base = self.realism.clock_offset_s if self._boot_t == 0.0 else 0.0
+        base = 0.0 if self._reset_done else self.realism.clock_offset_s
         return base + (t - self._boot_t) * (1.0 + self.realism.clock_drift_ppm * 1e-6)
 
     # --- one period --------------------------------------------------------------------

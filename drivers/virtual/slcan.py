@@ -173,19 +173,21 @@ class SlcanBoardBus(can.BusABC):
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if not self._rx:
-            self._pump()
+            self.poll()
         if not self._rx and timeout != 0:
             if self.connected:
                 if self.port.wait_readable(timeout):
-                    self._pump()
+                    self.poll()
             else:
-                time.sleep(DISCONNECTED_POLL_S if timeout is None else min(timeout, 0.02))
-                self._pump()
+                time.sleep(
+                    DISCONNECTED_POLL_S if timeout is None else min(timeout, DISCONNECTED_POLL_S)
+                )
+                self.poll()
         return (self._rx.popleft() if self._rx else None), False
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Write ``msg`` to the host; dropped (and counted) when no host is listening."""
-        self._pump()
+        self.poll()
         if not self._passing():
             self.stats.tx_dropped += 1
             return
@@ -221,7 +223,7 @@ class SlcanBoardBus(can.BusABC):
     def _passing(self) -> bool:
         return self.connected and self.is_open and self.bitrate == BUS_BITRATE
 
-    def _pump(self) -> None:
+    def poll(self) -> None:
         """Read what the host has written (never blocks) and act on every whole line."""
         if self.port.fd is None:
             return

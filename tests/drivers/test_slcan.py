@@ -1,0 +1,321 @@
+"""The out-of-process virtual robot over slcan, end to end on a real pseudo-terminal.
+
+``rig virtual-board --slcan`` runs as a subprocess; the host side is python-can's own
+``slcan`` interface (pyserial on the pty), ``BoardClient`` and the gait controller,
+exactly as with a USB-CAN adapter. Unit tests of the board side of the link speak raw
+slcan on the pty, to check what python-can never sends (garbage, partial lines).
+
+Timing: a shared CI virtual machine stalls whole processes for tens of milliseconds
+now and then, which the board's 20 ms command watchdog and the host's 50 ms silence
+rule would rightly call faults. These tests check the link, not those rules (the
+lockstep tests do, deterministically), so they run with the timeouts relaxed.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from itertools import pairwise
+from pathlib import Path
+
+import can
+import pytest
+
+from drivers.board_client import BoardClient, HeelStrikeEvent
+from drivers.clock import RealClock
+from drivers.codec import RejectReason, default_codec
+from drivers.virtual.realtime import RESYNC_S, realism_from_items, run_realtime
+from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
+from rig.cli import main
+from rig.controller import GaitController
+from sim_model.params import MODEL2
+
+READY_TIMEOUT_S = 180.0
+"""A fresh checkout compiles the model before the board says it is ready."""
+RELAXED_BOARD = ["--realism", "watchdog_s=0.25"]
+RELAXED_HOST = dict(silence_timeout_s=0.25, heartbeat_timeout_s=0.5)
+ROOT = Path(__file__).resolve().parents[2]
+
+
+# --- the subprocess --------------------------------------------------------------------
+
+
+@contextmanager
+def virtual_board(tmp_path: Path, *args: str):
+    """``rig virtual-board --slcan ARGS`` running; yields (process, pty path). Always reaped."""
+    err = (tmp_path / "board.stderr").open("wb")
+    cmd = [sys.executable, "-m", "rig.cli", "virtual-board", "--slcan", *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, cwd=ROOT)
+    try:
+        line = _read_line(proc, READY_TIMEOUT_S)
+        m = re.fullmatch(r"slcan: (/dev/pts/\d+)", line)
+        assert m, f"first line {line!r}; stderr: {_stderr(tmp_path)}"
+        yield proc, m.group(1)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        proc.stdout.close()
+        err.close()
+
+
+def _read_line(proc: subprocess.Popen, timeout_s: float) -> str:
+    fd = proc.stdout.fileno()
+    buf = b""
+    deadline = time.monotonic() + timeout_s
+    while not buf.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        assert left > 0, f"no line from the board within {timeout_s:g} s (got {buf!r})"
+        r, _, _ = select.select([fd], [], [], left)
+        if r:
+            chunk = os.read(fd, 1)
+            assert chunk, f"board exited ({proc.poll()}) before its first line"
+            buf += chunk
+    return buf.decode().strip()
+
+
+def _stderr(tmp_path: Path) -> str:
+    return (tmp_path / "board.stderr").read_text(errors="replace")[-2000:]
+
+
+def stop_board(proc: subprocess.Popen, sig: int, tmp_path: Path) -> dict[str, str]:
+    """Signal the board, expect exit 0 within 3 s; returns its summary line's fields."""
+    proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=3.0)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the board did not exit within 3 s of {signal.Signals(sig).name}")
+    assert proc.returncode == 0, _stderr(tmp_path)
+    lines = out.decode().strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("summary: "), lines
+    return dict(re.findall(r"(\w+)=(\S+)", lines[0]))
+
+
+@contextmanager
+def host(path: str, **client_kw):
+    """python-can's real slcan interface on ``path``, with a BoardClient on it."""
+    default_codec()  # load the DBC before the board's frames start to pile up
+    bus = can.Bus(interface="slcan", channel=path, bitrate=1_000_000, sleep_after_open=0)
+    client = BoardClient(bus, RealClock(), stroke_m=(MODEL2.l_2min_m, MODEL2.l_2max_m), **client_kw)
+    try:
+        yield client
+    finally:
+        client.close()
+        bus.shutdown()
+
+
+# --- end to end ------------------------------------------------------------------------
+
+
+def test_walks_six_steps_over_slcan_and_stops_on_sigterm(tmp_path):
+    args = ["--preset", "model2", "--launch-spread", "none", "--seed", "3", *RELAXED_BOARD]
+    with virtual_board(tmp_path, *args) as (proc, path):
+        ctl = GaitController(MODEL2)
+        accepted: list[HeelStrikeEvent] = []
+
+        def on_strike(ev: HeelStrikeEvent) -> None:
+            if ctl.on_heel_strike(ev).accepted:
+                accepted.append(ev)
+
+        with host(path, source=ctl.setpoint, on_heel_strike=on_strike, **RELAXED_HOST) as c:
+            c.connect(timeout_s=2.0)
+            assert c.wait_for(lambda: c.heartbeat.state.name == "IDLE", 1.0)
+            c.arm()
+            assert c.wait_for(lambda: c.heartbeat.state.name == "ARMED", 0.5)
+            ctl.launch(c.clock.now())
+            c.wait_for(lambda: len(accepted) >= 6 or c.fault is not None, 10.0)
+            assert c.fault is None, c.fault
+            assert len(accepted) >= 6, f"{len(accepted)} heel strikes in 10 s"
+            periods = [b.t_board_s - a.t_board_s for a, b in pairwise(accepted)]
+            assert all(0.4 <= p <= 0.6 for p in periods), periods
+            assert [ev.foot for ev in accepted[:4]] == [2, 1, 2, 1]
+            c.disarm()
+            assert c.wait_for(lambda: c.heartbeat.state.name == "IDLE", 0.5)
+            assert sum(c.decoder.stats.values()) == 0, dict(c.decoder.stats)
+            assert c.decoder.accepted["HEEL_STRIKE"] >= 6
+        summary = stop_board(proc, signal.SIGTERM, tmp_path)
+    assert summary["stopped_by"] == "SIGTERM"
+    assert summary["rejected"] == "0" and summary["garbage"] == "0"
+    assert int(summary["received"]) > 1000 and int(summary["sent"]) > 2000
+
+
+def test_sigint_exits_cleanly_and_a_host_can_reconnect(tmp_path):
+    with virtual_board(tmp_path, "--seed", "1") as (proc, path):
+        boot_ids = []
+        for _ in range(2):
+            with host(path, **RELAXED_HOST) as c:
+                boot_ids.append(c.connect(timeout_s=2.0).boot_id)
+            time.sleep(0.1)  # long enough for the board to notice the host has gone
+        summary = stop_board(proc, signal.SIGINT, tmp_path)
+    assert boot_ids[0] == boot_ids[1]  # the same board, still running
+    assert summary["stopped_by"] == "SIGINT"
+    assert summary["connects"] == "2"
+
+
+def test_injected_drops_show_as_counter_skips_on_the_host(tmp_path):
+    with virtual_board(tmp_path, "--inject", "drop=0.05", "--seed", "2") as (proc, path):
+        with host(path, **RELAXED_HOST) as c:
+            c.connect(timeout_s=2.0)
+            time.sleep(0.5)
+            skips = c.decoder.stats[RejectReason.COUNTER_SKIP]
+            assert skips > 10, dict(c.decoder.stats)
+            assert c.decoder.accepted["BOARD_STATE"] > 300
+        summary = stop_board(proc, signal.SIGTERM, tmp_path)
+    assert int(summary["fault_dropped"]) > 10
+
+
+# --- the command line --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        ([], "virtual-board needs --slcan"),
+        (["--slcan", "--inject", "drop=2"], "drop=2.0 is a probability"),
+        (["--slcan", "--inject", "nonsense=1"], "unknown fault 'nonsense'"),
+        (["--slcan", "--realism", "watchdog=1"], "unknown setting 'watchdog'"),
+        (["--slcan", "--set", "m_c"], "needs the form name=value"),
+    ],
+)
+def test_bad_arguments_are_one_line_and_exit_2(capsys, argv, message):
+    assert main(["virtual-board", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+
+
+def test_realism_items():
+    r = realism_from_items(["switch_bounces=0,can_latency_s=5e-4", "force_limit_n=inf"])
+    assert (r.switch_bounces, r.can_latency_s, r.force_limit_n) == (0, 5e-4, float("inf"))
+    with pytest.raises(ValueError, match="not a number"):
+        realism_from_items(["switch_bounces=x"])
+
+
+# --- the board side of the link, raw ------------------------------------------------------
+
+
+@contextmanager
+def raw_link():
+    """The board's bus on a new pty, and a raw host fd on its slave side."""
+    port = PtySlcanPort()
+    bus = SlcanBoardBus(port)
+    fd = os.open(port.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        yield bus, fd
+    finally:
+        os.close(fd)
+        bus.shutdown()
+
+
+def _host_write(bus: SlcanBoardBus, fd: int, data: bytes) -> bytes:
+    """Write ``data`` as the host, let the board read it, return what the board answered."""
+    os.write(fd, data)
+    time.sleep(0.005)
+    bus.poll()
+    time.sleep(0.005)
+    try:
+        return os.read(fd, 4096)
+    except BlockingIOError:
+        return b""
+
+
+def test_raw_commands_frames_and_garbage():
+    with raw_link() as (bus, fd):
+        assert _host_write(bus, fd, b"C\rS8\r\rV\rN\r") == b"\r\rV1013\rNWB01\r"
+        assert _host_write(bus, fd, b"t1231AA\r") == b"\a"  # channel closed
+        assert bus.stats.rx_closed == 1
+        assert _host_write(bus, fd, b"O\r") == b"\r"
+        # one frame in three pieces, a garbage line, a bad frame, then a good frame
+        assert _host_write(bus, fd, b"t12") == b""
+        assert _host_write(bus, fd, b"38112233") == b""
+        assert _host_write(bus, fd, b"4455667788\rhello\rt1232AA\rT000001231BB\r") == b"\a\a"
+        msgs = [bus.recv(0.0), bus.recv(0.0), bus.recv(0.0)]
+        assert msgs[2] is None
+        assert msgs[0].arbitration_id == 0x123 and msgs[0].data.hex() == "1122334455667788"
+        assert msgs[1].is_extended_id and msgs[1].arbitration_id == 0x123
+        assert bus.stats.garbage == 2 and bus.stats.rx_frames == 2
+        assert _host_write(bus, fd, b"\xff\xfe\r" + b"x" * 100) == b"\a\a"
+        assert bus.stats.garbage == 4
+        bus.send(can.Message(arbitration_id=0x7A, data=b"\x01\x02", is_extended_id=False))
+        time.sleep(0.005)
+        assert os.read(fd, 100) == b"t07A20102\r"
+        assert bus.tx_by_id == {0x7A: 1}
+
+
+def test_wrong_bitrate_hears_nothing():
+    with raw_link() as (bus, fd):
+        assert _host_write(bus, fd, b"S6\rO\rt1231AA\r") == b"\r\r"
+        assert bus.recv(0.0) is None
+        bus.send(can.Message(arbitration_id=0x7A, data=b"\x01", is_extended_id=False))
+        assert bus.stats.tx_dropped == 1
+
+
+def test_host_closing_the_port_is_a_disconnect_and_a_new_host_is_accepted():
+    port = PtySlcanPort()
+    bus = SlcanBoardBus(port)
+    try:
+        assert bus.recv(0.0) is None and not bus.connected  # nobody there yet: no error
+        for n in (1, 2):
+            fd = os.open(port.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+            try:
+                assert _host_write(bus, fd, b"O\r") == b"\r"
+                assert bus.connected and bus.is_open and bus.stats.connects == n
+            finally:
+                os.close(fd)
+            t0 = time.monotonic()
+            assert bus.recv(0.05) is None  # sleeps, not spins, while nobody is there
+            assert time.monotonic() - t0 >= 0.04
+            assert not bus.connected and bus.stats.disconnects == n
+            bus.send(can.Message(arbitration_id=0x7A, data=b"\x01", is_extended_id=False))
+            assert bus.stats.tx_dropped == n
+    finally:
+        bus.shutdown()
+
+
+# --- real time -----------------------------------------------------------------------------
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.t: list[float] = []
+
+    def tick(self, t: float) -> None:
+        self.t.append(t)
+
+
+def test_run_realtime_ticks_on_real_time():
+    rec, stop = _Recorder(), threading.Event()
+    timer = threading.Timer(0.3, stop.set)
+    timer.start()
+    stats = run_realtime(rec, stop, 0.001)
+    timer.join()
+    assert rec.t[0] == 0.0 and all(b > a for a, b in pairwise(rec.t))
+    assert 200 <= stats.ticks <= 310  # a stalled CI machine loses ticks, never gains them
+    assert stats.late_p50_s <= stats.late_p99_s <= stats.late_max_s
+
+
+def test_run_realtime_resynchronises_when_far_behind():
+    now = [0.0]
+    stop = threading.Event()
+
+    def sleep(dt: float) -> None:
+        now[0] += dt
+
+    class Stalling(_Recorder):
+        def tick(self, t: float) -> None:
+            super().tick(t)
+            now[0] += 0.0001 if len(self.t) != 5 else 0.5  # the 5th tick stalls for 0.5 s
+            if len(self.t) >= 20:
+                stop.set()
+
+    rec = Stalling()
+    stats = run_realtime(rec, stop, 0.001, clock=lambda: now[0], sleep=sleep)
+    assert stats.resyncs == 1 and stats.ticks == 20
+    assert stats.late_max_s < RESYNC_S
+    assert rec.t[5] == pytest.approx(0.504)  # back on real time, not catching up 500 ticks

@@ -1,0 +1,211 @@
+"""The session runner on the virtual robot: outcomes, recording, retries, Ctrl-C, resume."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rig.backends import VirtualBackend
+from rig.live import LiveDashboard, SinkSpec
+from rig.protocol import parse_protocol
+from rig.runner import Operator, SessionRunner
+from rig.session import COLUMNS, load_session, read_trial
+
+PROTOCOL = """
+name: runner-test
+robot: {preset: model2}
+controller: {A: 0.08, T_set: 0.55, rate_hz: 1000}
+success: {min_steps: 4, track_length_m: 4.0, step_timeout_s: 1.0, max_steps: 5}
+conditions:
+  list:
+    - {m_c: 0.05, l_6: 0.17, label: walks}
+    - {m_c: 1.0, l_6: 0.3, label: falls}
+repetitions: 2
+order: sequential
+seed: 3
+launch: {spread: small}
+virtual: {length_noise_m: 0.0, angle_noise_rad: 0.0, rate_noise_rad_s: 0.0}
+"""
+
+
+def run_session(tmp_path: Path, text: str = PROTOCOL) -> tuple[Path, object]:
+    protocol = parse_protocol(text, file="test.yaml")
+    d = tmp_path / "session"
+    runner = SessionRunner(
+        protocol,
+        VirtualBackend(protocol),
+        d,
+        operator=Operator(auto=True),
+        dashboard=LiveDashboard(SinkSpec.off()),
+        software_version="test",
+    )
+    return d, runner.run()
+
+
+def rows(d: Path) -> list[dict]:
+    with open(d / "trials.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_session_records_every_trial_with_an_explicit_outcome(tmp_path: Path) -> None:
+    d, summary = run_session(tmp_path)
+    got = rows(d)
+    assert list(got[0])[: len(COLUMNS[:14])] == list(COLUMNS[:14])
+    assert [r["trial"] for r in got] == ["1", "2", "3", "4"]
+    walks = [r for r in got if r["condition_label"] == "walks"]
+    falls = [r for r in got if r["condition_label"] == "falls"]
+    assert all(r["outcome"] == "success" and r["reason"] == "max_steps" for r in walks)
+    assert all(r["steps"] == "5" for r in walks)
+    assert all(r["outcome"] == "fall" for r in falls)
+    assert all(r["reason"] in ("step_timeout", "leg_angle_limit", "hip_too_low") for r in falls)
+    assert summary.tally.as_dict() == {"walks": (2, 2), "falls": (0, 2)}
+    # each MCAP holds the trial: metadata, result, heel strikes and steps agreeing with the row
+    for r in got:
+        log = read_trial(d / r["mcap"])
+        assert log.result is not None and log.result.outcome == r["outcome"]
+        assert log.info.trial == int(r["trial"]) and log.info.seed == int(r["seed"])
+        assert len(log.steps) == len(log.heel_strikes) == int(r["steps"])
+        assert len(log.states) > 500 and len(log.commands) > 500
+        assert {f.direction for f in log.frames} == {"tx", "rx"}
+        kinds = [e.kind for e in log.events]
+        assert kinds[:2] == ["arm", "launch"] and kinds[-1] == r["outcome"]
+    meta = load_session(d).meta
+    assert meta["protocol"]["name"] == "runner-test" and len(meta["plan"]) == 4
+
+
+def test_walking_trial_steps_match_the_heel_strikes(tmp_path: Path) -> None:
+    d, _ = run_session(tmp_path)
+    log = read_trial(d / "trials/0001.mcap")
+    periods = [s.period_s for s in log.steps[1:]]
+    assert all(0.42 < p < 0.55 for p in periods), periods
+    strides = [s.stride_m for s in log.steps[1:]]
+    assert all(0.38 < s < 0.48 for s in strides), strides  # the model's step is 0.435 m
+    assert abs(log.result.distance_m - sum(s.stride_m for s in log.steps)) < 1e-6
+
+
+FAULTY = PROTOCOL.replace("repetitions: 2", "repetitions: 1").replace(
+    "virtual: {", "retry_aborted: 1\nfaults: {silent_at_s: 0.4}\nvirtual: {"
+)
+
+
+def test_rig_fault_aborts_and_the_trial_is_repeated(tmp_path: Path) -> None:
+    d, summary = run_session(tmp_path, FAULTY)
+    got = rows(d)
+    assert [(r["trial"], r["attempt"]) for r in got] == [("1", "1"), ("1", "2"), ("2", "1"),
+                                                         ("2", "2")]  # fmt: skip
+    assert all(r["outcome"] == "abort" and r["reason"] == "board_silent" for r in got)
+    assert got[0]["seed"] != got[1]["seed"]  # a repeat draws a new launch
+    assert got[1]["mcap"] == "trials/0001-2.mcap"
+    assert summary.tally.as_dict() == {"walks": (0, 0), "falls": (0, 0)}  # aborts are not walks
+
+
+# --- the command line: validation, Ctrl-C, kill -9 and resume ------------------------
+
+RESUMABLE = PROTOCOL.replace("repetitions: 2", "repetitions: 3").replace(
+    "spread: small", "spread: nominal"
+)
+
+
+def rig(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "rig.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
+
+
+def wait_for_file(path: Path, proc: subprocess.Popen, timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+def outcomes(d: Path) -> dict[str, tuple]:
+    """Per planned trial, the finished (non-operator) attempt's outcome, steps and seed."""
+    return {
+        r["trial"]: (r["outcome"], r["reason"], r["steps"], r["seed"], r["distance_m"])
+        for r in rows(d)
+        if r["reason"] != "operator"
+    }
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> dict:
+    tmp = tmp_path_factory.mktemp("reference")
+    (tmp / "p.yaml").write_text(RESUMABLE)
+    p = rig("run", str(tmp / "p.yaml"), "--out", str(tmp / "logs"))
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    return outcomes(Path(out.strip()))
+
+
+def _session_dir(out: Path) -> Path:
+    (d,) = list(out.iterdir())
+    return d
+
+
+def test_bad_protocol_is_refused_and_nothing_is_written(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PROTOCOL.replace("repetitions: 2", "repetitions: 0"))
+    p = rig("run", str(bad), "--out", str(tmp_path / "logs"))
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 2
+    assert "bad.yaml:" in err and "repetitions" in err
+    assert not (tmp_path / "logs").exists()
+
+
+def test_ctrl_c_records_the_trial_as_operator_abort_then_resume_completes(
+    tmp_path: Path, reference: dict
+) -> None:
+    (tmp_path / "p.yaml").write_text(RESUMABLE)
+    out = tmp_path / "logs"
+    p = rig("run", str(tmp_path / "p.yaml"), "--out", str(out))
+    wait_for_file(out, p)
+    d = _session_dir(out)
+    wait_for_file(d / "trials/0003.mcap", p)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "resume" in err
+    got = rows(d)
+    assert got[-1]["outcome"] == "abort" and got[-1]["reason"] == "operator"
+    assert read_trial(d / got[-1]["mcap"]).result is not None  # the file was finished
+    r = rig("run", "--resume", str(d))
+    _, err = r.communicate(timeout=300)
+    assert r.returncode == 0, err
+    assert outcomes(d) == reference  # exactly the trials an uninterrupted session has
+
+
+def test_kill_9_loses_only_the_running_trial_and_resume_replays_it(
+    tmp_path: Path, reference: dict
+) -> None:
+    (tmp_path / "p.yaml").write_text(RESUMABLE)
+    out = tmp_path / "logs"
+    p = rig("run", str(tmp_path / "p.yaml"), "--out", str(out))
+    wait_for_file(out, p)
+    d = _session_dir(out)
+    wait_for_file(d / "trials/0004.mcap", p)
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=30)
+    before = rows(d)
+    assert [r["trial"] for r in before] == ["1", "2", "3"]
+    partial = read_trial(d / "trials/0004.mcap")  # what the killed trial had written
+    assert partial.result is None
+    r = rig("run", "--resume", str(d))
+    _, err = r.communicate(timeout=300)
+    assert r.returncode == 0, err
+    after = rows(d)
+    assert [r["trial"] for r in after] == [str(k) for k in range(1, 7)]  # none twice, none lost
+    assert (d / "trials/0004.killed.mcap").exists()
+    assert outcomes(d) == reference
