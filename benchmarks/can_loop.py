@@ -83,7 +83,8 @@ def _pct_ms(xs: list[float]) -> dict:
 class Walk:
     """A GaitController and a BoardClient on ``bus``; records accepted strikes and latency."""
 
-    def __init__(self, bus: can.BusABC, clock, **client_kw) -> None:
+    def __init__(self, bus: can.BusABC, clock, instrument: bool = True, **client_kw) -> None:
+        """``instrument``: watch every frame (latency, gaps); off for the pure loop speed."""
         self.ctl = GaitController(PARAMS)
         self.accepted: list[HeelStrikeEvent] = []
         self.latency: list[tuple[float, float]] = []
@@ -102,7 +103,7 @@ class Walk:
             stroke_m=(PARAMS.l_2min_m, PARAMS.l_2max_m),
             source=self.ctl.setpoint,
             on_heel_strike=self._on_strike,
-            on_frame=self._on_frame,
+            on_frame=self._on_frame if instrument else None,
             **client_kw,
         )
 
@@ -152,7 +153,7 @@ class Walk:
 
 def lockstep_walk(seconds: float, seed: int) -> dict:
     with open_lockstep(PARAMS, realism=Realism(), launch=SPREADS["small"], seed=seed) as ls:
-        w = Walk(ls.host_bus, ls.clock)
+        w = Walk(ls.host_bus, ls.clock, instrument=False)
         t_wall = time.perf_counter()
         w.start()
         t_sim0 = ls.clock.now()
@@ -179,9 +180,14 @@ def lockstep(seconds: float, seed: int) -> dict:
     log("lockstep: warm-up walk (loads or compiles the model)")
     t = time.perf_counter()
     lockstep_walk(1.0, seed)
-    log(f"  warm-up {time.perf_counter() - t:.1f} s; timed walk of {seconds:g} simulated s")
-    out = lockstep_walk(seconds, seed)
-    log(f"  {out['simulated_s']:.1f} s in {out['wall_s']:.2f} s: {out['speedup']}x real time")
+    log(f"  warm-up {time.perf_counter() - t:.1f} s; 3 timed walks of {seconds:g} simulated s")
+    runs = [lockstep_walk(seconds, seed) for _ in range(3)]
+    speedups = sorted(r["speedup"] for r in runs)
+    out = dict(runs[0])
+    out["speedup_runs"] = [r["speedup"] for r in runs]
+    out["speedup"] = speedups[1]  # the median of three: the VM stalls now and then
+    out["speedup_ok"] = out["speedup"] >= 10.0
+    log(f"  {out['simulated_s']:.1f} s each: {out['speedup_runs']}x real time")
     return out
 
 

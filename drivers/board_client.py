@@ -184,7 +184,7 @@ class BoardClient:
         self.tx_counts: Counter[str] = Counter()
         self.clamped_count = 0
         self._lock = threading.RLock()
-        self._counters: dict[int, int] = {}
+        self._counters: dict[str, int] = {}
         self._setpoint: Setpoint | None = None
         self._pending_ctrl: tuple[Command, float, float] | None = None
         self._engaged = False
@@ -541,10 +541,10 @@ class BoardClient:
             self._send(HostCtrl(command, self.session_id))
 
     def _send(self, frame) -> bool:
-        fid = self.codec.frame_id(frame)
-        counter = self._counters.get(fid, 0)
+        name = type(frame).__name__
+        counter = self._counters.get(name, 0)
         fid, data = self.codec.encode(frame, counter)
-        self._counters[fid] = (counter + 1) % 16
+        self._counters[name] = (counter + 1) % 16
         t = self.clock.now()
         msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False, timestamp=t)
         try:

@@ -48,7 +48,7 @@ from typing import Any, ClassVar
 import cantools
 from cantools.database.can import Database, Message, Signal
 
-from .crc import crc8_sae_j1850
+from .crc import crc8_after, crc8_continue, crc8_sae_j1850
 
 DEFAULT_DBC_PATH = Path(__file__).with_name("walker_board.dbc")
 
@@ -189,8 +189,9 @@ class RejectReason(enum.StrEnum):
     DECODE_ERROR = "decode_error"
 
 
-@dataclasses.dataclass(frozen=True)
-class Decoded:
+class Decoded(typing.NamedTuple):
+    """An accepted frame (a named tuple: built for every frame at 3 kHz, so kept cheap)."""
+
     arbitration_id: int
     name: str
     counter: int | None
@@ -267,6 +268,8 @@ class _Spec:
     counter_bits: _Bits | None
     id_byte: bytes
     """The frame id's low byte, the first byte the CRC covers."""
+    crc_state: int = 0
+    """The CRC register after the id byte."""
     fast_encode: Any = None
     fast_decode: Any = None
 
@@ -344,6 +347,7 @@ class WalkerCodec:
             any_length=not protected and name == "HOST_ESTOP",
             counter_bits=counter_bits,
             id_byte=bytes([msg.frame_id & 0xFF]),
+            crc_state=crc8_after(bytes([msg.frame_id & 0xFF])),
         )
 
     # --- lookup ---
@@ -453,7 +457,8 @@ def _compile(spec: _Spec) -> dict[str, Any]:
     produces the error or the saturation; the decoder is complete.
     """
     msg = spec.message
-    ns: dict[str, Any] = {"_SlowPath": _SlowPath, "_crc8": crc8_sae_j1850, "cls": spec.cls}
+    ns: dict[str, Any] = {"_SlowPath": _SlowPath, "_crc8": crc8_continue, "cls": spec.cls}
+    ns["_crc0"] = crc8_after(spec.id_byte)
     enc = ["def encode(m, counter):", "    try:", "        w = 0"]
     dec = ["def decode(w):"]
     args = []
@@ -497,7 +502,9 @@ def _compile(spec: _Spec) -> dict[str, Any]:
         "    except TypeError:",
         "        raise _SlowPath from None",
         f"    d = bytearray(w.to_bytes({msg.length}, 'little'))",
-        f"    d[{c}] = _crc8({spec.id_byte!r} + bytes(d[:{c}]) + bytes(d[{c + 1}:]))",
+        f"    d[{c}] = _crc8(_crc0, bytes(d[:{c}]) + bytes(d[{c + 1}:]))"
+        if c
+        else "    d[0] = _crc8(_crc0, memoryview(d)[1:])",
         "    return bytes(d)",
     ]
     dec += [f"    return cls({', '.join(args)})"]
@@ -568,13 +575,14 @@ class FrameDecoder:
             )
         c = spec.crc_byte
         assert c is not None and spec.counter_bits is not None
-        want = crc8_sae_j1850(spec.id_byte + payload[:c] + payload[c + 1 :])
+        covered = payload[1:] if c == 0 else payload[:c] + payload[c + 1 :]
+        want = crc8_continue(spec.crc_state, covered)
         if payload[c] != want:
             return self._reject(
                 arbitration_id, R.BAD_CRC, f"{msg.name}: {payload[c]:#04x} != {want:#04x}"
             )
         word = int.from_bytes(payload, "little")
-        counter = spec.counter_bits.extract(word)
+        counter = (word >> spec.counter_bits.start) & 0xF
         last = self._last_counter.get(arbitration_id)
         self._last_counter[arbitration_id] = counter  # first frame, in sequence, or resync
         if last is not None and (counter - last) % COUNTER_MODULO != 1:

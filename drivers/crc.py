@@ -38,3 +38,20 @@ def crc8_sae_j1850(data: bytes | bytearray | memoryview) -> int:
     for byte in bytes(data):
         crc = _TABLE[crc ^ byte]
     return crc ^ XOROUT
+
+
+def crc8_after(prefix: bytes) -> int:
+    """The CRC register after ``prefix``: start ``crc8_continue`` from it."""
+    crc = INIT
+    for byte in prefix:
+        crc = _TABLE[crc ^ byte]
+    return crc
+
+
+def crc8_continue(state: int, data: bytes | bytearray | memoryview) -> int:
+    """``crc8_sae_j1850(prefix + data)`` given ``state = crc8_after(prefix)``: the frame id
+    byte is the same for every frame of an id, so its step is done once."""
+    crc = state
+    for byte in data:
+        crc = _TABLE[crc ^ byte]
+    return crc ^ XOROUT

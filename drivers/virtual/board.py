@@ -59,9 +59,6 @@ STROKE_MARGIN_M = 0.005
 """Beyond the stroke by this much, the board latches STROKE_LIMIT."""
 
 
-_ZERO2 = np.zeros(2)
-
-
 @dataclass
 class _Switch:
     """One heel microswitch: closed at ``t_close_s``; confirmed after the debounce."""
@@ -87,7 +84,14 @@ class VirtualBoard:
         self.realism = realism or Realism()
         self.faults = faults or FaultPlan()
         self.launch_distribution = launch or SPREADS["nominal"]
-        self.rng = np.random.default_rng(np.random.SeedSequence(seed))
+        seq = np.random.SeedSequence(seed)
+        board_seq, noise_seq = seq.spawn(2)
+        self.rng = np.random.default_rng(board_seq)
+        """Launches, boot ids and faults."""
+        self._noise_rng = np.random.default_rng(noise_seq)
+        """Sensor noise, drawn in blocks (its own stream, so blocks change no other draw)."""
+        self._noise_block = np.empty((0, 2, 4))
+        self._noise_i = 0
         self.codec = codec or default_codec()
         self.decoder = FrameDecoder(self.codec)
         self.dt = self.realism.control_period_s
@@ -99,10 +103,11 @@ class VirtualBoard:
         r = self.realism
         noise = (r.length_noise_m, r.length_noise_m * 25.0, r.angle_noise_rad, r.rate_noise_rad_s)
         self._noise = np.array(noise) if any(noise) else None
-        self._force_limit = self.realism.force_limit_n
-        self._ld, self._vd, self._ad = np.zeros(2), np.zeros(2), np.zeros(2)
         """1-sigma noise of (l, l', theta, theta'); the length rate is the encoder's filtered
         derivative, hence 25/s times the length noise."""
+        self._force_limit = self.realism.force_limit_n
+        f = self.faults
+        self._faulty = bool(f.drop or f.delay or f.corrupt or f.duplicate)
         self._t_created: float | None = None
         self._outbox: list[tuple[float, int, int, bytes]] = []
         self._inbox: list[tuple[float, int, int, bytes, bool]] = []
@@ -174,7 +179,8 @@ class VirtualBoard:
             if msg is None:
                 return
             data = bytes(msg.data)
-            for arrival, d in self._faulted(t + lat, data):
+            deliveries = self._faulted(t + lat, data) if self._faulty else ((t + lat, data),)
+            for arrival, d in deliveries:
                 self._seq += 1
                 heapq.heappush(
                     self._inbox, (arrival, self._seq, msg.arbitration_id, d, msg.is_extended_id)
@@ -252,7 +258,11 @@ class VirtualBoard:
         r = self.realism
         m = self._legs
         if self._noise is not None:
-            m = m + self._noise * self.rng.standard_normal((2, 4))
+            if self._noise_i >= len(self._noise_block):
+                self._noise_block = self._noise * self._noise_rng.standard_normal((1024, 2, 4))
+                self._noise_i = 0
+            m = m + self._noise_block[self._noise_i]
+            self._noise_i += 1
         self._measured = m
         (l1, _, th1, w1), (l2, _, th2, w2) = m.tolist()
         u1, u2 = self._u.tolist()
@@ -300,45 +310,42 @@ class VirtualBoard:
             plant.advance(self.dt, u)
             return
         cmd = self._cmd
+        passive = False
         if self.state in (S.FAULT, S.ESTOP) or (cmd is not None and cmd.mode == Mode.HOLD):
             if self._hold_l is None:
                 self._hold_l = self._legs[:, 0].copy()
-            u_cmd = self._loop(self._hold_l, _ZERO2, _ZERO2)
+            ld = (float(self._hold_l[0]), float(self._hold_l[1]))
+            vd = ad = (0.0, 0.0)
         elif cmd is None or cmd.mode == Mode.IDLE:
-            u_cmd = _ZERO2  # passive
+            passive = True
+            ld = vd = ad = (0.0, 0.0)
         else:
             self._hold_l = None
-            ld, vd, ad = self._ld, self._vd, self._ad
-            ld[0], ld[1] = cmd.l1_d_m, cmd.l2_d_m
-            vd[:] = 0.0
-            ad[:] = 0.0
+            ld = (cmd.l1_d_m, cmd.l2_d_m)
+            v = [0.0, 0.0]
+            a = [0.0, 0.0]
             sw = 1 - cmd.stance_leg
-            vd[sw] = cmd.swing_vel_ff_m_s
+            v[sw] = cmd.swing_vel_ff_m_s
             prev = self._prev_cmd
             if prev is not None and prev.stance_leg == cmd.stance_leg and prev.mode == Mode.TRACK:
                 # the board differentiates what the host does not send: the stance leg's
                 # rate, and the swing leg's acceleration (smoothed)
                 st = cmd.stance_leg
-                vd[st] = (ld[st] - (prev.l1_d_m, prev.l2_d_m)[st]) / self.dt
-                a = (cmd.swing_vel_ff_m_s - prev.swing_vel_ff_m_s) / self.dt
-                self._a_ff += 0.5 * (a - self._a_ff)
+                v[st] = (ld[st] - (prev.l1_d_m, prev.l2_d_m)[st]) / self.dt
+                acc = (cmd.swing_vel_ff_m_s - prev.swing_vel_ff_m_s) / self.dt
+                self._a_ff += 0.5 * (acc - self._a_ff)
             else:
                 self._a_ff = 0.0
-            ad[sw] = self._a_ff
-            u_cmd = self._loop(ld, vd, ad)
-        lim = self._force_limit
-        a = self._alpha
-        for k in range(2):
-            uk = u[k] + a * (u_cmd[k] - u[k])
-            u[k] = lim if uk > lim else -lim if uk < -lim else uk
+            a[sw] = self._a_ff
+            vd, ad = (v[0], v[1]), (a[0], a[1])
+        board_actuation(
+            plant.y, plant.stance, self._measured, ld, vd, ad, self._p_ctrl,
+            u, self._alpha, self._force_limit, passive,
+        )  # fmt: skip
         t_plant = plant.t
         for ev in plant.advance(self.dt, u):
             if ev.kind == "strike":
                 self._on_strike(t + (ev.t_s - t_plant), ev.foot)
-
-    def _loop(self, ld: np.ndarray, vd: np.ndarray, ad: np.ndarray) -> np.ndarray:
-        p = self.plant
-        return board_actuation(p.y, p.stance, self._measured, ld, vd, ad, self._p_ctrl)
 
     # --- transmit ------------------------------------------------------------------------
 
@@ -347,9 +354,8 @@ class VirtualBoard:
         c = self._counters.get(name, 0)
         self._counters[name] = (c + 1) % 16
         fid, data = self.codec.encode(frame, c)
-        f = self.faults
         arrival = t + self.realism.can_latency_s
-        if not (f.drop or f.delay or f.corrupt or f.duplicate):
+        if not self._faulty:
             self._seq += 1
             heapq.heappush(self._outbox, (arrival, self._seq, fid, data))
             return

@@ -10,7 +10,7 @@ import queue
 from dataclasses import dataclass
 
 import can
-from can.interfaces.virtual import VirtualBus
+from can.interfaces.virtual import VirtualBus, channels_lock
 
 from drivers.clock import SimClock
 from drivers.virtual.board import VirtualBoard
@@ -23,31 +23,45 @@ _channels = itertools.count(1)
 
 
 class LockstepBus(VirtualBus):
-    """python-can's VirtualBus, with ``send`` copying a frame by its constructor, and a
-    non-blocking ``recv(0)`` that does not wait on the queue's condition variable.
+    """python-can's VirtualBus (its channel registry and message semantics), made cheap
+    for a loop that passes three frames per simulated millisecond:
 
-    The stock ``send`` deep-copies every message (about 5 us of the 7 us a send
-    costs); at three frames per simulated millisecond that alone would cap the
-    lockstep speed-up. The channel registry, the queues and ``recv`` are python-can's.
+    - the receive queue is a ``queue.SimpleQueue`` (C-implemented) instead of a
+      ``queue.Queue`` with its condition variables;
+    - ``send`` hands a frame to a single receiver without the stock ``deepcopy`` (the
+      sender built it for this one send; it is marked rx for the receiver), and copies
+      it by constructor when several buses listen;
+    - ``recv(0)`` without filters takes the next frame directly.
+
     Timestamps are preserved: in lockstep they are simulated time.
     """
 
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        if timeout == 0:  # lockstep polls: skip the queue's condition-variable wait
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        with channels_lock:
+            fast: queue.SimpleQueue = queue.SimpleQueue()
+            self.channel[self.channel.index(self.queue)] = fast
+            self.queue = fast  # type: ignore[assignment]
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if timeout == 0 and self._filters is None:
             try:
-                return self.queue.get_nowait(), False
+                return self.queue.get_nowait()
             except queue.Empty:
-                return None, False
-        return super()._recv_internal(timeout)
+                return None
+        return super().recv(timeout)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._check_if_open()
+        receivers = [q for q in self.channel if q is not self.queue or self.receive_own_messages]
         data = bytes(msg.data)
-        for bus_queue in self.channel:
-            if bus_queue is self.queue and not self.receive_own_messages:
-                continue
-            bus_queue.put_nowait(
-                can.Message(
+        for bus_queue in receivers:
+            if len(receivers) == 1 and bus_queue is not self.queue:
+                out = msg
+                out.channel = self.channel_id
+                out.is_rx = True
+            else:
+                out = can.Message(
                     timestamp=msg.timestamp,
                     arbitration_id=msg.arbitration_id,
                     is_extended_id=msg.is_extended_id,
@@ -59,7 +73,7 @@ class LockstepBus(VirtualBus):
                     is_rx=bus_queue is not self.queue,
                     check=False,
                 )
-            )
+            bus_queue.put_nowait(out)
 
 
 @dataclass

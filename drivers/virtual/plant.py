@@ -199,28 +199,33 @@ def plant_legs(y, stance):
 
 
 @jit
-def board_actuation(y, stance, meas, l_d, v_d, a_d, p):
-    """The board's eqs. 14-20 at the measured state, in physical leg order.
+def board_actuation(y, stance, meas, l_d, v_d, a_d, p, u, alpha, limit, passive):
+    """One period of the board's actuator loop, in physical leg order; updates ``u``.
 
-    ``meas`` has the measured rows (l, l', theta, theta') by physical leg; the rest of
-    the state (foot positions) the board takes from the constraints, here the plant's
-    own. ``l_d``, ``v_d``, ``a_d`` are the setpoints by physical leg.
+    Eqs. 14-20 at the measured state give the commanded forces (zero when ``passive``);
+    the actuators deliver them through a first-order lag (``alpha`` per period) and
+    saturate at +-``limit``. ``meas`` has the measured rows (l, l', theta, theta') by
+    physical leg; the rest of the state (foot positions) the board takes from the
+    constraints, here the plant's own. ``l_d``, ``v_d``, ``a_d``: setpoints by leg.
     """
-    q = y[0:N_Q].copy()
-    qd = y[N_Q : 2 * N_Q].copy()
-    sp = np.empty(6)
-    for model_leg in range(2):
-        phys = stance if model_leg == 0 else 1 - stance
-        o = 4 * model_leg
-        q[o + 3] = meas[phys, 0]
-        qd[o + 3] = meas[phys, 1]
-        q[o + 2] = meas[phys, 2]
-        qd[o + 2] = meas[phys, 3]
-        sp[3 * model_leg] = l_d[phys]
-        sp[3 * model_leg + 1] = v_d[phys]
-        sp[3 * model_leg + 2] = a_d[phys]
-    u_model = board_force(q, qd, p, sp)
-    u = np.empty(2)
-    u[stance] = u_model[0]
-    u[1 - stance] = u_model[1]
-    return u
+    u_cmd = np.zeros(2)
+    if not passive:
+        q = y[0:N_Q].copy()
+        qd = y[N_Q : 2 * N_Q].copy()
+        sp = np.empty(6)
+        for model_leg in range(2):
+            phys = stance if model_leg == 0 else 1 - stance
+            o = 4 * model_leg
+            q[o + 3] = meas[phys, 0]
+            qd[o + 3] = meas[phys, 1]
+            q[o + 2] = meas[phys, 2]
+            qd[o + 2] = meas[phys, 3]
+            sp[3 * model_leg] = l_d[phys]
+            sp[3 * model_leg + 1] = v_d[phys]
+            sp[3 * model_leg + 2] = a_d[phys]
+        u_model = board_force(q, qd, p, sp)
+        u_cmd[stance] = u_model[0]
+        u_cmd[1 - stance] = u_model[1]
+    for k in range(2):
+        uk = u[k] + alpha * (u_cmd[k] - u[k])
+        u[k] = min(limit, max(-limit, uk))
