@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean clean-cache
 
 $(BIN)/rig: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -11,10 +11,9 @@ $(BIN)/rig: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(BIN)/rig
 
-## demo: set up, then run the main job (the steady gait of both presets, until the runner lands)
+## demo: set up, then run the main job: the demo protocol on the virtual robot, and its report
 demo: $(BIN)/rig
-	$(BIN)/rig sim --preset model1
-	$(BIN)/rig sim --preset model2
+	$(BIN)/rig run protocols/demo.yaml --report
 
 ## test: set up if needed, then run the whole test suite
 test: $(BIN)/rig
@@ -24,6 +23,12 @@ test: $(BIN)/rig
 
 bench: $(BIN)/rig
 	$(BIN)/python benchmarks/sim_speed.py
+	$(BIN)/python benchmarks/can_loop.py
+	$(BIN)/python benchmarks/dashboard_jitter.py
+
+## clean-cache: drop numba's compiled-function cache (it does not notice edits to callees)
+clean-cache:
+	find . -path ./$(VENV) -prune -o \( -name '*.nbi' -o -name '*.nbc' \) -print -exec rm -f {} +
 
 clean:
 	rm -rf $(VENV) build *.egg-info

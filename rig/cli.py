@@ -334,10 +334,13 @@ def cmd_run(args) -> int:
         backend_name=backend_name,
         channel=channel,
         resume=bool(args.resume),
+        pace=args.pace,
     )
     try:
         with progress:
             summary = runner.run()
+        if sinks.serve_address() is not None and not summary.interrupted:
+            _keep_serving(err, sinks, dash)
     except (SessionError, RunnerError) as e:
         raise RigError(str(e)) from None
     finally:
@@ -355,6 +358,45 @@ def cmd_run(args) -> int:
             test="fisher", jeffreys=False, trial=None, no_model=False,
         )  # fmt: skip
         return cmd_report(report_args)
+    return 0
+
+
+def _keep_serving(err, sinks, dash) -> None:
+    """After the session, the served dashboard stays up until Ctrl-C or SIGTERM."""
+    import signal
+    import threading
+
+    stop = threading.Event()
+    old = signal.signal(signal.SIGTERM, lambda *a: stop.set())
+    err.print(f"session done; still serving the dashboard ({sinks.describe()}): Ctrl-C to quit")
+    try:
+        while not stop.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        dash.flush()
+
+
+def cmd_replay(args) -> int:
+    """Stream recorded trials (MCAP files or session directories) into the dashboard."""
+    from rig.live import from_args
+    from rig.live.replay import replay
+    from rig.live.sinks import SinkError
+    from rig.session import SessionError
+
+    for p in args.paths:
+        if not Path(p).exists():
+            raise RigError(f"{p}: no such file or session directory", EXIT_USAGE)
+    try:
+        sinks = from_args(args)
+        if not sinks.enabled:
+            raise RigError("replay needs a dashboard: --rerun spawn|serve|connect|save", EXIT_USAGE)
+        n = replay([Path(p) for p in args.paths], sinks, realtime=not args.fast)
+    except (SinkError, SessionError) as e:
+        raise RigError(str(e)) from None
+    print(f"replayed {n} trial{'s' if n != 1 else ''} into {sinks.describe()}", file=sys.stderr)
     return 0
 
 
@@ -462,10 +504,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--yes", action="store_true", help="answer every operator prompt")
     run.add_argument("--resume", metavar="DIR", help="continue a session after its last trial")
     run.add_argument("--report", action="store_true", help="write the report at the end")
+    run.add_argument(
+        "--pace",
+        type=float,
+        metavar="FACTOR",
+        help="virtual robot: run at FACTOR x real time (1: real time) instead of flat out",
+    )
     from rig.live import add_arguments as rerun_arguments
 
     rerun_arguments(run)
     run.set_defaults(func=cmd_run)
+
+    rpl = sub.add_parser("replay", help="stream recorded trials into the live dashboard")
+    rpl.add_argument("paths", nargs="+", help="trial .mcap files or session directories")
+    rpl.add_argument("--fast", action="store_true", help="as fast as possible, not real time")
+    rerun_arguments(rpl, default="spawn")
+    rpl.set_defaults(func=cmd_replay)
 
     vb = sub.add_parser(
         "virtual-board", help="the virtual robot in real time, on an slcan pseudo-terminal"

@@ -156,8 +156,11 @@ class SessionRunner:
         backend_name: str = "virtual",
         channel: str | None = None,
         resume: bool = False,
+        pace: float | None = None,
     ) -> None:
         self.protocol = protocol
+        self.pace = pace
+        """Virtual robot: simulated seconds per wall second (None: as fast as it goes)."""
         self.backend = backend
         self.dir = Path(session_dir)
         self.operator = operator
@@ -413,8 +416,14 @@ class _TrialRun:
         self.mon.launch(t_launch)
         self.ctl.launch(t_launch)
         self.event("launch")
+        pace = self.r.pace if self.clock.simulated else None
+        wall0, sim0 = time.monotonic(), self.clock.now()
         while True:
             self.clock.sleep(MONITOR_PERIOD_S)
+            if pace:
+                ahead = (self.clock.now() - sim0) / pace - (time.monotonic() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
             self._drain()
             now = self.clock.now()
             if self.r.sigint.count:

@@ -1,8 +1,8 @@
 """The dashboard in a real browser: Rerun's bundled web viewer in headless Chromium.
 
-The feeder (``feeder_command``) is a separate process serving the dashboard over gRPC;
-any command that serves it on the given port will do (later: ``rig run --rerun serve``
-on the virtual robot). The screenshot is kept as docs/dashboard.png.
+The feeder (``feeder_command``) is ``rig run protocols/demo.yaml --rerun serve`` on the
+virtual robot, paced to real time, serving the dashboard over gRPC. The screenshot is
+kept as docs/dashboard.png.
 """
 
 from __future__ import annotations
@@ -50,9 +50,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def feeder_command(grpc_port: int) -> list[str]:
-    """What serves the dashboard on 127.0.0.1:grpc_port (replaceable)."""
-    return [sys.executable, "-m", "rig.live.synthetic", "--rerun", f"serve=127.0.0.1:{grpc_port}"]
+def feeder_command(grpc_port: int, out: Path) -> list[str]:
+    """What serves the dashboard on 127.0.0.1:grpc_port: a real session, in real time."""
+    return [
+        sys.executable, "-m", "rig.cli", "run", str(ROOT / "protocols" / "demo.yaml"),
+        "--out", str(out), "--pace", "1", "--rerun", f"serve=127.0.0.1:{grpc_port}",
+    ]  # fmt: skip
 
 
 def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> None:
@@ -103,7 +106,7 @@ def save_small_png(png: bytes, path: Path) -> None:
         img.quantize(colors=128).save(path, optimize=True)
 
 
-def test_dashboard_in_headless_chromium():
+def test_dashboard_in_headless_chromium(tmp_path):
     from PIL import Image
 
     grpc_port, web_port = free_port(), free_port()
@@ -112,7 +115,7 @@ def test_dashboard_in_headless_chromium():
     feeder = viewer = None
     try:
         feeder = subprocess.Popen(
-            feeder_command(grpc_port),
+            feeder_command(grpc_port, tmp_path / "logs"),
             cwd=ROOT,
             env=env,
             stdout=subprocess.DEVNULL,
