@@ -18,5 +18,5 @@ conditions:
 repetitions: 3
 order: randomized-blocks
 seed: 7
-launch: {spread: small}          # a careful hand launch
+launch: {spread: nominal}        # a hand launch: most walk, some fall
 model: {trials: 200}             # a quick prediction for the report

@@ -339,7 +339,7 @@ def cmd_run(args) -> int:
     try:
         with progress:
             summary = runner.run()
-        if sinks.serve_address() is not None and not summary.interrupted:
+        if sinks.serve_address is not None and not summary.interrupted:
             _keep_serving(err, sinks, dash)
     except (SessionError, RunnerError) as e:
         raise RigError(str(e)) from None

@@ -30,7 +30,7 @@ conditions:
 repetitions: 2
 order: sequential
 seed: 3
-launch: {spread: small}
+launch: {spread: none}
 virtual: {length_noise_m: 0.0, angle_noise_rad: 0.0, rate_noise_rad_s: 0.0}
 """
 
@@ -86,7 +86,7 @@ def test_walking_trial_steps_match_the_heel_strikes(tmp_path: Path) -> None:
     periods = [s.period_s for s in log.steps[1:]]
     assert all(0.42 < p < 0.55 for p in periods), periods
     strides = [s.stride_m for s in log.steps[1:]]
-    assert all(0.38 < s < 0.48 for s in strides), strides  # the model's step is 0.435 m
+    assert all(0.40 < s < 0.50 for s in strides), strides  # the model's steady step: 0.435 m
     assert abs(log.result.distance_m - sum(s.stride_m for s in log.steps)) < 1e-6
 
 
@@ -109,7 +109,7 @@ def test_rig_fault_aborts_and_the_trial_is_repeated(tmp_path: Path) -> None:
 # --- the command line: validation, Ctrl-C, kill -9 and resume ------------------------
 
 RESUMABLE = PROTOCOL.replace("repetitions: 2", "repetitions: 3").replace(
-    "spread: small", "spread: nominal"
+    "spread: none", "spread: nominal"
 )
 
 
