@@ -44,13 +44,21 @@ class Backend(TypingProtocol):
     def close(self) -> None: ...
 
 
-def _client(bus: can.BusABC, clock: Clock, params: WalkerParams, protocol: Protocol, sid: int):
+#: The host's silence rules (DESIGN.md section 3): no board frame for 50 ms, no
+#: HEARTBEAT for 150 ms. ``rig run --silence-ms`` raises them for a host that stalls.
+SILENCE_S = 0.050
+
+
+def _client(bus: can.BusABC, clock: Clock, params: WalkerParams, protocol: Protocol, sid: int,
+            silence_s: float = SILENCE_S) -> BoardClient:  # fmt: skip
     return BoardClient(
         bus,
         clock,
         rate_hz=protocol.controller.rate_hz,
         stroke_m=(params.l_2min_m, params.l_2max_m),
         session_id=sid,
+        silence_timeout_s=silence_s,
+        heartbeat_timeout_s=3 * silence_s,
     )
 
 
@@ -104,8 +112,9 @@ class BusBackend:
     simulated = False
 
     def __init__(self, protocol: Protocol, backend: str, channel: str | None, bitrate: int,
-                 session_id: int = 0) -> None:  # fmt: skip
+                 session_id: int = 0, silence_s: float = SILENCE_S) -> None:  # fmt: skip
         self.protocol = protocol
+        self.silence_s = silence_s
         self.description = f"{backend} {channel or ''}".strip()
         self.bus = open_bus(backend, channel, bitrate)
         self.clock = RealClock()
@@ -114,7 +123,9 @@ class BusBackend:
 
     def open_trial(self, params: WalkerParams, seed: int) -> Link:
         if self.client is None:
-            self.client = _client(self.bus, self.clock, params, self.protocol, self.session_id)
+            self.client = _client(
+                self.bus, self.clock, params, self.protocol, self.session_id, self.silence_s
+            )
             self.client.connect(timeout_s=1.0)
         else:
             self.client.stroke_m = (params.l_2min_m, params.l_2max_m)
@@ -130,8 +141,13 @@ class BusBackend:
 
 
 def make_backend(
-    protocol: Protocol, backend: str, channel: str | None, bitrate: int, session_id: int = 0
+    protocol: Protocol,
+    backend: str,
+    channel: str | None,
+    bitrate: int,
+    session_id: int = 0,
+    silence_s: float = SILENCE_S,
 ) -> Backend:
     if backend == "virtual":
         return VirtualBackend(protocol, session_id)
-    return BusBackend(protocol, backend, channel, bitrate, session_id)
+    return BusBackend(protocol, backend, channel, bitrate, session_id, silence_s)

@@ -306,7 +306,9 @@ def cmd_run(args) -> int:
             EXIT_USAGE,
         )
     try:
-        backend = make_backend(protocol, backend_name, channel, args.bitrate)
+        backend = make_backend(
+            protocol, backend_name, channel, args.bitrate, silence_s=args.silence_ms / 1e3
+        )
     except BackendError as e:
         raise RigError(str(e)) from None
     if session_dir is None:
@@ -499,6 +501,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--channel", help="the interface's channel: can0, /dev/pts/3, PCAN_USBBUS1")
     run.add_argument("--bitrate", type=int, default=1_000_000, help="default 1000000")
+    run.add_argument(
+        "--silence-ms",
+        type=float,
+        default=50.0,
+        help="real board: abort after this long without a board frame (default 50, the "
+        "design's; HEARTBEAT: 3x); raise it only on a host that stalls",
+    )
     run.add_argument("--out", default="logs", help="where sessions go (default logs/)")
     run.add_argument("--seed", type=int, help="override the protocol's seed")
     run.add_argument("--yes", action="store_true", help="answer every operator prompt")

@@ -82,7 +82,7 @@ def test_demo_is_small_and_walks():
     assert p.n_trials <= 8
     assert p.success.max_steps is not None and p.success.max_steps <= 12
     assert p.success.min_steps == 8 and p.success.track_length_m == 4.0
-    assert p.launch_spread == "small"
+    assert p.launch_spread == "nominal"  # a hand launch: most walk, some fall
     for c in p.conditions:  # only conditions that have a gait in the model
         w = p.params_for(c)
         assert (w.A_m, w.T_set_s) == (0.08, 0.55)
@@ -621,3 +621,51 @@ def test_rig_validate_writes_nothing(tmp_path, good):
             "seed, retry_aborted, launch, model, virtual, faults"
         ]
     assert sorted(os.walk(tmp_path)) == before
+
+
+# --- rig validate on sixteen distinct bad files: the message, exit 2, nothing written --
+
+BAD_FILES = [
+    (BASE.replace("repetitions: 2", "repetitions: three"),
+     "p.yaml:5: repetitions: expected an integer, got the string 'three'"),
+    (BASE.replace("repetitions: 2", "repetitions: 0"), "p.yaml:5: repetitions:"),
+    (BASE.replace("[0.10, 0.17]", "[0.10, 0.17, -0.1]"),
+     "p.yaml:4: conditions.grid.l_6[2]: -0.1 is below 0.0 m"),
+    (BASE + "model: {zzz: 1}\n", "p.yaml:6: model.zzz: unknown key; valid keys: trials"),
+    (BASE + "controller: {A: big}\n",
+     "p.yaml:6: controller.A: expected a number in m, got the string 'big'"),
+    (BASE.replace("{preset: model2}", "{preset: model2, m_l: 4.0}"),
+     "p.yaml:2: robot.m_l: 4.0 is above 3.5 kg"),
+    (BASE.replace("{preset: model2}", "{preset: model2, theta_c: 4}"),
+     "p.yaml:2: robot.theta_c: 4 is above pi rad"),
+    (BASE.replace("{preset: model2}", "{preset: model2, stroke_m: 0.2}"),
+     "p.yaml:2: robot.stroke_m: 0.2 is above 0.12 m"),
+    (BASE.replace("{preset: model2}", "{preset: model2, m_c: .nan}"),
+     "p.yaml:2: robot.m_c: nan is not a number"),
+    (BASE.replace("{preset: model2}", "{preset: model2, stance_rule: wait}"),
+     "p.yaml:2: robot.stance_rule: 'wait' is not one of finish, hold"),
+    (BASE.replace("{preset: model2}", "{preset: model2, A: 0.1}"),
+     "p.yaml:2: robot.A: not a robot parameter: set it under controller:"),
+    (BASE.replace("{preset: model2}", "{preset: model2, R: 0}"),
+     "p.yaml:2: robot.R: 0 must be above 0.0 m"),
+    (BASE + "order: shuffled\n", "p.yaml:6: order:"),
+    (BASE + "faults: {drop: 1.5}\n", "p.yaml:6: faults"),
+    (BASE + "virtual: {watchdog: 0.1}\n", "p.yaml:6: virtual.watchdog: unknown key"),
+    (BASE.replace("repetitions: 2", "repetitions: [2"), "p.yaml:"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("text, expected", BAD_FILES, ids=[str(i) for i in range(len(BAD_FILES))])
+def test_rig_validate_rejects_each_bad_file_and_writes_nothing(write, text, expected, capsys):
+    from rig.cli import main
+
+    path = write(text)
+    before = sorted(p.name for p in Path(".").iterdir())
+    assert main(["validate", path]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert any(line.startswith(expected) for line in err), err
+    assert sorted(p.name for p in Path(".").iterdir()) == before
+
+
+def test_sixteen_distinct_bad_files() -> None:
+    assert len({t for t, _ in BAD_FILES}) >= 16

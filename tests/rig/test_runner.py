@@ -209,3 +209,31 @@ def test_kill_9_loses_only_the_running_trial_and_resume_replays_it(
     assert [r["trial"] for r in after] == [str(k) for k in range(1, 7)]  # none twice, none lost
     assert (d / "trials/0004.killed.mcap").exists()
     assert outcomes(d) == reference
+
+
+# --- the same run over the slcan pseudo-terminal backend ----------------------------
+
+SLCAN_PROTOCOL = PROTOCOL.replace("repetitions: 2", "repetitions: 1").replace(
+    "    - {m_c: 1.0, l_6: 0.3, label: falls}\n", ""
+)
+
+
+def test_the_same_run_over_the_slcan_backend(tmp_path: Path) -> None:
+    """rig run against ``rig virtual-board --slcan`` in real time, via python-can's slcan."""
+    from tests.drivers.test_slcan import RELAXED_BOARD, virtual_board
+
+    (tmp_path / "p.yaml").write_text(SLCAN_PROTOCOL)
+    board_args = ["--preset", "model2", "--launch-spread", "none", "--seed", "3", *RELAXED_BOARD]
+    with virtual_board(tmp_path, *board_args) as (_, pty):
+        p = rig(
+            "run", str(tmp_path / "p.yaml"), "--backend", "slcan", "--channel", pty, "--yes",
+            "--out", str(tmp_path / "logs"), "--silence-ms", "250",
+        )  # fmt: skip
+        out, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    d = Path(out.strip())
+    (row,) = rows(d)
+    assert (row["outcome"], row["reason"], row["steps"]) == ("success", "max_steps", "5")
+    log = read_trial(d / row["mcap"])
+    assert len(log.heel_strikes) == 5 and all(0.4 < s.period_s < 0.6 for s in log.steps[1:])
+    assert load_session(d).meta["backend"] == "slcan"
