@@ -33,7 +33,6 @@ import json
 import os
 import platform
 import re
-import select
 import signal
 import subprocess
 import sys
@@ -51,6 +50,7 @@ from drivers.clock import RealClock
 from drivers.codec import HostCmd, default_codec
 from drivers.virtual.lockstep import open_lockstep
 from drivers.virtual.realism import Realism
+from drivers.virtual.slcan import read_first_line
 from rig.controller import GaitController
 from sim_model.montecarlo import SPREADS
 from sim_model.params import MODEL2
@@ -194,22 +194,6 @@ def lockstep(seconds: float, seed: int) -> dict:
 # --- real time over slcan --------------------------------------------------------------
 
 
-def _read_line(proc: subprocess.Popen, timeout_s: float) -> str:
-    fd = proc.stdout.fileno()
-    buf = b""
-    deadline = time.monotonic() + timeout_s
-    while not buf.endswith(b"\n"):
-        left = deadline - time.monotonic()
-        if left <= 0:
-            raise RuntimeError(f"the virtual board said nothing within {timeout_s:g} s")
-        if select.select([fd], [], [], left)[0]:
-            chunk = os.read(fd, 1)
-            if not chunk:
-                raise RuntimeError(f"the virtual board exited ({proc.wait()})")
-            buf += chunk
-    return buf.decode().strip()
-
-
 def _summary_fields(line: str) -> dict[str, str]:
     return dict(re.findall(r"(\w+)=(\S+)", line))
 
@@ -229,7 +213,7 @@ def realtime_slcan(seconds: float, seed: int, strict: bool = False) -> dict:
     log("realtime: starting rig virtual-board --slcan")
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        line = _read_line(proc, READY_TIMEOUT_S)
+        line = read_first_line(proc, READY_TIMEOUT_S)
         path = line.split()[-1]
         log(f"  board ready on {path}; walking {seconds:g} s over python-can slcan")
         codec = default_codec()

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import re
-import select
 import signal
 import subprocess
 import sys
@@ -32,7 +31,7 @@ from drivers.board_client import BoardClient, HeelStrikeEvent
 from drivers.clock import RealClock
 from drivers.codec import RejectReason, default_codec
 from drivers.virtual.realtime import RESYNC_S, realism_from_items, run_realtime
-from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
+from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus, read_first_line
 from rig.cli import main
 from rig.controller import GaitController
 from sim_model.params import MODEL2
@@ -54,7 +53,7 @@ def virtual_board(tmp_path: Path, *args: str):
     cmd = [sys.executable, "-m", "rig.cli", "virtual-board", "--slcan", *args]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, cwd=ROOT)
     try:
-        line = _read_line(proc, READY_TIMEOUT_S)
+        line = read_first_line(proc, READY_TIMEOUT_S)
         m = re.fullmatch(r"slcan: (/dev/pts/\d+)", line)
         assert m, f"first line {line!r}; stderr: {_stderr(tmp_path)}"
         yield proc, m.group(1)
@@ -64,21 +63,6 @@ def virtual_board(tmp_path: Path, *args: str):
             proc.wait(timeout=10)
         proc.stdout.close()
         err.close()
-
-
-def _read_line(proc: subprocess.Popen, timeout_s: float) -> str:
-    fd = proc.stdout.fileno()
-    buf = b""
-    deadline = time.monotonic() + timeout_s
-    while not buf.endswith(b"\n"):
-        left = deadline - time.monotonic()
-        assert left > 0, f"no line from the board within {timeout_s:g} s (got {buf!r})"
-        r, _, _ = select.select([fd], [], [], left)
-        if r:
-            chunk = os.read(fd, 1)
-            assert chunk, f"board exited ({proc.poll()}) before its first line"
-            buf += chunk
-    return buf.decode().strip()
 
 
 def _stderr(tmp_path: Path) -> str:

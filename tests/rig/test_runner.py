@@ -150,9 +150,15 @@ def reference(tmp_path_factory) -> dict:
     return outcomes(Path(out.strip()))
 
 
-def _session_dir(out: Path) -> Path:
+def start_session(tmp_path: Path, until: str) -> tuple[subprocess.Popen, Path]:
+    """``rig run`` of RESUMABLE, returned once the session has started file ``until``."""
+    (tmp_path / "p.yaml").write_text(RESUMABLE)
+    out = tmp_path / "logs"
+    p = rig("run", str(tmp_path / "p.yaml"), "--out", str(out))
+    wait_for_file(out, p)
     (d,) = list(out.iterdir())
-    return d
+    wait_for_file(d / until, p)
+    return p, d
 
 
 def test_bad_protocol_is_refused_and_nothing_is_written(tmp_path: Path) -> None:
@@ -168,12 +174,7 @@ def test_bad_protocol_is_refused_and_nothing_is_written(tmp_path: Path) -> None:
 def test_ctrl_c_records_the_trial_as_operator_abort_then_resume_completes(
     tmp_path: Path, reference: dict
 ) -> None:
-    (tmp_path / "p.yaml").write_text(RESUMABLE)
-    out = tmp_path / "logs"
-    p = rig("run", str(tmp_path / "p.yaml"), "--out", str(out))
-    wait_for_file(out, p)
-    d = _session_dir(out)
-    wait_for_file(d / "trials/0003.mcap", p)
+    p, d = start_session(tmp_path, until="trials/0003.mcap")
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
@@ -190,12 +191,7 @@ def test_ctrl_c_records_the_trial_as_operator_abort_then_resume_completes(
 def test_kill_9_loses_only_the_running_trial_and_resume_replays_it(
     tmp_path: Path, reference: dict
 ) -> None:
-    (tmp_path / "p.yaml").write_text(RESUMABLE)
-    out = tmp_path / "logs"
-    p = rig("run", str(tmp_path / "p.yaml"), "--out", str(out))
-    wait_for_file(out, p)
-    d = _session_dir(out)
-    wait_for_file(d / "trials/0004.mcap", p)
+    p, d = start_session(tmp_path, until="trials/0004.mcap")
     os.kill(p.pid, signal.SIGKILL)
     p.communicate(timeout=30)
     before = rows(d)
