@@ -87,12 +87,23 @@ class VirtualBackend:
 
 
 def open_bus(backend: str, channel: str | None, bitrate: int) -> can.BusABC:
-    """A python-can bus. ``config`` uses python-can's own configuration (can.ini,
-    ~/.canrc, CAN_INTERFACE/CAN_CHANNEL); ``slcan`` on a pseudo-terminal skips the 2 s
-    wait python-can makes for adapters that reset when their port opens."""
+    """A python-can bus. ``config`` uses python-can's own configuration (~/.canrc,
+    ~/can.conf, /etc/can.conf, or CAN_INTERFACE/CAN_CHANNEL); ``slcan`` on a
+    pseudo-terminal skips the 2 s wait python-can makes for adapters that reset when
+    their port opens."""
     kw: dict = {"bitrate": bitrate}
     try:
         if backend == "config":
+            try:
+                configured = bool(can.util.load_config().get("interface"))
+            except can.CanInterfaceNotImplementedError:
+                configured = False
+            if not configured:
+                raise BackendError(
+                    "--backend config: no python-can configuration found; set CAN_INTERFACE "
+                    "and CAN_CHANNEL, or write an interface and channel into ~/.canrc "
+                    "(or ~/can.conf, /etc/can.conf)"
+                )
             return can.Bus(channel=channel, **kw) if channel else can.Bus(**kw)
         if channel is None:
             raise BackendError(f"--backend {backend} needs --channel (e.g. can0, /dev/ttyACM0)")

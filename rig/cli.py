@@ -496,7 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("protocol", nargs="?", help="protocol YAML (not needed with --resume)")
     run.add_argument(
         "--backend",
-        help="virtual (default), slcan, config (python-can's can.ini/~/.canrc), or any "
+        help="virtual (default), slcan, config (python-can's ~/.canrc or CAN_INTERFACE), or any "
         "python-can interface: socketcan, pcan, gs_usb, kvaser, ...",
     )
     run.add_argument("--channel", help="the interface's channel: can0, /dev/pts/3, PCAN_USBBUS1")
