@@ -390,6 +390,8 @@ class _TrialRun:
         c = self.client
         if c.fault is not None:
             return self._end("abort", c.fault.reason, c.fault.detail)
+        c.reset_jitter()
+        self._rejected0 = collections.Counter(c.decoder.stats)
         c.arm()
         self.event("arm")
         ok = c.wait_for(
@@ -465,9 +467,25 @@ class _TrialRun:
             mean_stride_m=m.mean_stride_m(),
             detail=detail,
         )
+        self.event("link", "", self._link_summary())
         self.event(kind, reason, detail)
         self.dash.flush()
         return result
+
+    def _link_summary(self) -> str:
+        """The trial's command jitter and rejected frames, logged with its events."""
+        c = self.client
+        j = c.jitter()
+        rejected = collections.Counter(c.decoder.stats)
+        rejected.subtract(getattr(self, "_rejected0", {}))
+        bad = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items()) if v) or "none"
+        if j.n == 0:
+            return f"no commands sent; rejected frames: {bad}"
+        return (
+            f"{j.n} commands, period {j.mean_period_s * 1e3:.4f} ms, error p50 "
+            f"{j.p50_s * 1e3:.3f} p99 {j.p99_s * 1e3:.3f} max {j.max_s * 1e3:.3f} ms; "
+            f"rejected frames: {bad}"
+        )
 
     def _drain(self) -> None:
         inbox = self.inbox

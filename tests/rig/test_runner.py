@@ -75,7 +75,9 @@ def test_session_records_every_trial_with_an_explicit_outcome(tmp_path: Path) ->
         assert len(log.states) > 500 and len(log.commands) > 500
         assert {f.direction for f in log.frames} == {"tx", "rx"}
         kinds = [e.kind for e in log.events]
-        assert kinds[:2] == ["arm", "launch"] and kinds[-1] == r["outcome"]
+        assert kinds[:2] == ["arm", "launch"] and kinds[-2:] == ["link", r["outcome"]]
+        link = log.events[-2].detail  # the command stream's jitter, logged with the trial
+        assert "commands, period 1.0000 ms" in link and "rejected frames: none" in link
     meta = load_session(d).meta
     assert meta["protocol"]["name"] == "runner-test" and len(meta["plan"]) == 4
 
