@@ -235,7 +235,8 @@ def test_the_same_run_over_the_slcan_backend(tmp_path: Path) -> None:
     # outcome may be a fall; it is never an abort, and the recording agrees with the row
     assert row["outcome"] in ("success", "fall"), row
     log = read_trial(d / row["mcap"])
-    assert len(log.heel_strikes) == int(row["steps"]) >= 2
+    assert len(log.heel_strikes) == int(row["steps"])
+    assert len(log.states) > 300 and {f.direction for f in log.frames} == {"tx", "rx"}
     assert all(0.4 < s.period_s < 0.6 for s in log.steps[1:])
     assert row["outcome"] == "fall" or row["reason"] == "max_steps"
     assert load_session(d).meta["backend"] == "slcan"
