@@ -64,8 +64,13 @@ FAULT_REASONS = {
     "board_fault": "the board latched a fault",
     "board_estop": "the board is in E-STOP",
     "bus_error": "the CAN interface reported an error",
+    "host_error": "the host's command stream failed (a bug: see the detail)",
+    "board_unresponsive": "the board did not confirm a control command within 0.5 s",
 }
 
+#: An adapter that cannot take a frame for this long has failed (``bus_error``); the
+#: command thread must not block forever on it.
+SEND_TIMEOUT_S = 0.05
 CTRL_RESEND_S = 0.025
 CTRL_GIVE_UP_S = 0.5
 
@@ -165,7 +170,7 @@ class BoardClient:
         self.bus = bus
         self.clock: Clock = clock or RealClock()
         self.period_s = 1.0 / rate_hz
-        self.stroke_m = stroke_m
+        self._stroke_m = stroke_m
         self.session_id = session_id
         self.source = source
         self.on_frame = on_frame
@@ -179,6 +184,11 @@ class BoardClient:
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.codec = codec or default_codec()
         self.decoder = FrameDecoder(self.codec)
+        # the stroke, within what the DBC's setpoint signals can carry
+        sig_l = self.codec.signal_for(HostCmd, "l1_d_m")
+        sig_v = self.codec.signal_for(HostCmd, "swing_vel_ff_m_s")
+        self._l_range = (max(stroke_m[0], sig_l.minimum), min(stroke_m[1], sig_l.maximum))
+        self._v_range = (sig_v.minimum, sig_v.maximum)
         self.heel_strikes: queue.Queue[HeelStrikeEvent] = queue.Queue()
         self.clock_fit = ClockFit()
         self.tx_counts: Counter[str] = Counter()
@@ -204,6 +214,17 @@ class BoardClient:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._started = False
+
+    @property
+    def stroke_m(self) -> tuple[float, float]:
+        return self._stroke_m
+
+    @stroke_m.setter
+    def stroke_m(self, value: tuple[float, float]) -> None:
+        """A new condition's stroke (a bus backend keeps one client for the session)."""
+        sig = self.codec.signal_for(HostCmd, "l1_d_m")
+        self._stroke_m = value
+        self._l_range = (max(value[0], sig.minimum), min(value[1], sig.maximum))
 
     # --- lifecycle ---------------------------------------------------------------------
 
@@ -366,7 +387,11 @@ class BoardClient:
             if now < nxt:
                 self.clock.sleep(nxt - now)
                 continue
-            self._period(self.clock.now())
+            try:
+                self._period(self.clock.now())
+            except Exception as exc:  # a bug in a source or callback must not go unnoticed
+                self._raise_fault("host_error", f"command stream: {exc!r}")
+                self.clock.sleep(self.period_s)
             nxt += self.period_s
             if self.clock.now() - nxt > 0.1:  # far behind (suspended): restart the grid
                 nxt = self.clock.now()
@@ -398,17 +423,18 @@ class BoardClient:
     def _hold(self) -> Setpoint:
         bs = self.board_state
         if bs is None:
-            return Setpoint(Mode.HOLD, self.stroke_m[1], self.stroke_m[1])
+            return Setpoint(Mode.HOLD, self._l_range[1], self._l_range[1])
         stance = self.last_command.cmd.stance_leg + 1 if self.last_command else 1
         return Setpoint(Mode.HOLD, bs.l1_m, bs.l2_m, 0.0, stance)
 
     def _command(self, sp: Setpoint | None) -> tuple[HostCmd, bool]:
-        lo, hi = self.stroke_m
+        lo, hi = self._l_range
         if sp is None:
             return HostCmd(Mode.IDLE, hi, hi, 0.0, 0), False
         l1 = min(hi, max(lo, sp.l1_d_m))
         l2 = min(hi, max(lo, sp.l2_d_m))
-        v = min(3.0, max(-3.0, sp.swing_vel_ff_m_s))
+        v_lo, v_hi = self._v_range
+        v = min(v_hi, max(v_lo, sp.swing_vel_ff_m_s))
         clamped = (l1, l2, v) != (sp.l1_d_m, sp.l2_d_m, sp.swing_vel_ff_m_s)
         if clamped:
             self.clamped_count += 1
@@ -471,7 +497,8 @@ class BoardClient:
         self.heartbeat = hb
         if self.boot_id is None:
             self.boot_id = hb.boot_id
-        elif hb.boot_id != self.boot_id:
+        elif hb.boot_id != self.boot_id or hb.uptime_ms * 1e-3 < self._uptime_s - 0.5:
+            # a new boot id, or the same one drawn again (1 in 256) with the uptime restarted
             self.clock_fit.reset()
             detail = f"boot id {self.boot_id} -> {hb.boot_id} (uptime {hb.uptime_ms} ms)"
             self._raise_fault("board_rebooted", detail)
@@ -536,6 +563,13 @@ class BoardClient:
             return
         if t >= give_up:
             self._pending_ctrl = None
+            if command != Command.ARM:  # an unconfirmed ARM is the caller's to judge
+                state = hb.state.name if hb is not None else "unknown"
+                self._raise_fault(
+                    "board_unresponsive",
+                    f"{command.name} not confirmed in {CTRL_GIVE_UP_S:g} s (board {state})",
+                    t,
+                )
         elif t >= resend:
             self._pending_ctrl = (command, give_up, t + CTRL_RESEND_S)
             self._send(HostCtrl(command, self.session_id))
@@ -548,7 +582,7 @@ class BoardClient:
         t = self.clock.now()
         msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False, timestamp=t)
         try:
-            self.bus.send(msg)
+            self.bus.send(msg, timeout=SEND_TIMEOUT_S)
         except can.CanError as exc:
             self._raise_fault("bus_error", f"send {type(frame).__name__}: {exc}")
             return False

@@ -16,7 +16,7 @@ name: cw-length-sweep
 description: Walking speed and success against counterweight arm length, at three masses.
 robot: {preset: model2}
 controller: {A: 0.08, T_set: 0.55, rate_hz: 1000}
-success: {min_steps: 8, track_length_m: 4.0, step_timeout_s: 1.5}
+success: {min_steps: 8, track_length_m: 6.0, step_timeout_s: 1.5}
 conditions:
   grid:
     m_c: [0.05, 0.5, 1.0]          # kg, each leg

@@ -12,7 +12,7 @@ name: demo
 description: Model 2 at two counterweight arm lengths, 3 repetitions each (virtual robot).
 robot: {preset: model2}
 controller: {A: 0.08, T_set: 0.55, rate_hz: 1000}
-success: {min_steps: 8, track_length_m: 4.0, step_timeout_s: 1.5, max_steps: 12}
+success: {min_steps: 8, track_length_m: 6.0, step_timeout_s: 1.5, max_steps: 12}
 conditions:
   grid: {l_6: [0.17, 0.10]}
 repetitions: 3

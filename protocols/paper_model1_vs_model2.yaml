@@ -15,7 +15,7 @@ name: paper-model1-vs-model2
 description: Success of Model 1 (no counterweight) against Model 2 (Table I counterweights).
 robot: {preset: model2}
 controller: {A: 0.08, T_set: 0.55, rate_hz: 1000}
-success: {min_steps: 8, track_length_m: 4.0, step_timeout_s: 1.5}
+success: {min_steps: 8, track_length_m: 6.0, step_timeout_s: 1.5}
 conditions:
   list:
     - {label: Model 1 (no counterweight), m_c: 0.0}

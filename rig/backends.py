@@ -23,7 +23,39 @@ from sim_model.params import WalkerParams
 
 
 class BackendError(Exception):
-    """The CAN interface could not be opened (one line: what and what to do)."""
+    """The CAN interface could not be opened (one line: what and what to do).
+
+    ``usage`` is True when the command line is at fault (exit status 2)."""
+
+    def __init__(self, message: str, usage: bool = False) -> None:
+        super().__init__(message)
+        self.usage = usage
+
+
+#: What --backend accepts besides python-can's own interface names.
+OWN_BACKENDS = ("virtual", "config")
+
+
+def check_backend(backend: str, channel: str | None) -> None:
+    """Usage errors, before anything is opened or written."""
+    if backend == "virtual":
+        if channel is not None:
+            raise BackendError(
+                "--channel is for a real interface; the virtual robot needs none", usage=True
+            )
+        return
+    if backend not in OWN_BACKENDS and backend not in can.interfaces.VALID_INTERFACES:
+        valid = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
+        raise BackendError(
+            f"unknown CAN interface {backend!r}: use virtual, config or one of python-can's: "
+            f"{valid}",
+            usage=True,
+        )
+    if backend != "config" and channel is None:
+        raise BackendError(
+            f"--backend {backend} needs --channel (e.g. can0, /dev/ttyACM0, PCAN_USBBUS1)",
+            usage=True,
+        )
 
 
 @dataclass
@@ -41,7 +73,7 @@ class Backend(TypingProtocol):
 
     def close_trial(self, link: Link) -> None: ...
 
-    def close(self) -> None: ...
+    def close(self, disarm: bool = True) -> None: ...
 
 
 #: The host's silence rules (DESIGN.md section 3): no board frame for 50 ms, no
@@ -82,7 +114,7 @@ class VirtualBackend:
         if link.lockstep is not None:
             link.lockstep.close()
 
-    def close(self) -> None:
+    def close(self, disarm: bool = True) -> None:
         pass
 
 
@@ -105,8 +137,7 @@ def open_bus(backend: str, channel: str | None, bitrate: int) -> can.BusABC:
                     "(or ~/can.conf, /etc/can.conf)"
                 )
             return can.Bus(channel=channel, **kw) if channel else can.Bus(**kw)
-        if channel is None:
-            raise BackendError(f"--backend {backend} needs --channel (e.g. can0, /dev/ttyACM0)")
+        check_backend(backend, channel)
         if backend == "slcan" and channel.startswith("/dev/pts/"):
             kw["sleep_after_open"] = 0
         return can.Bus(interface=backend, channel=channel, **kw)
@@ -145,9 +176,15 @@ class BusBackend:
     def close_trial(self, link: Link) -> None:
         pass
 
-    def close(self) -> None:
-        if self.client is not None:
-            self.client.close()
+    def close(self, disarm: bool = True) -> None:
+        """End the session: disarm (the operator has the robot), or, after an interrupt,
+        leave it held: the stream stops and the board's watchdog holds the legs."""
+        c = self.client
+        if c is not None:
+            if disarm and c.fault is None and c.engaged:
+                c.disarm()
+                c.wait_for(lambda: c.heartbeat.state.name == "IDLE", 0.5)
+            c.close()
         self.bus.shutdown()
 
 

@@ -173,6 +173,8 @@ def cmd_validate(args) -> int:
         for problem in e.problems:
             print(problem, file=sys.stderr)
         return EXIT_USAGE
+    for w in protocol.warnings():
+        print(f"{args.protocol}: warning: {w}", file=sys.stderr)
     print(f"{args.protocol}: ok: {protocol.summary()}")
     return 0
 
@@ -258,6 +260,8 @@ def cmd_virtual_board(args) -> int:
 def cmd_run(args) -> int:
     """Run a protocol on the robot (or the virtual robot), trial by trial, recording all."""
     import dataclasses
+    import time
+    import zlib
 
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -299,6 +303,12 @@ def cmd_run(args) -> int:
         return EXIT_USAGE
     except (SessionError, RunnerError, SinkError) as e:
         raise RigError(str(e), EXIT_USAGE) from None
+    from rig.backends import check_backend
+
+    try:
+        check_backend(backend_name, channel)
+    except BackendError as e:
+        raise RigError(str(e), EXIT_USAGE) from None
     if backend_name != "virtual" and not args.yes and not sys.stdin.isatty():
         raise RigError(
             "a real robot needs an operator at the terminal to answer the prompts "
@@ -306,14 +316,19 @@ def cmd_run(args) -> int:
             EXIT_USAGE,
         )
     try:
+        dash = LiveDashboard(sinks, track_length_m=protocol.success.track_length_m)
+    except SinkError as e:
+        raise RigError(str(e), EXIT_USAGE) from None
+    board_session = zlib.crc32(f"{protocol.name}:{time.time_ns()}".encode())
+    try:
         backend = make_backend(
-            protocol, backend_name, channel, args.bitrate, silence_s=args.silence_ms / 1e3
+            protocol, backend_name, channel, args.bitrate, board_session, args.silence_ms / 1e3
         )
     except BackendError as e:
-        raise RigError(str(e)) from None
+        dash.close()
+        raise RigError(str(e), EXIT_USAGE if e.usage else 1) from None
     if session_dir is None:
         session_dir = new_session_dir(Path(args.out), protocol.name)
-    dash = LiveDashboard(sinks, track_length_m=protocol.success.track_length_m)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())  # fmt: skip
     progress = Progress(*columns, console=err, transient=False)
@@ -321,10 +336,16 @@ def cmd_run(args) -> int:
         auto=args.yes or backend.simulated, ask=err.input, pause=progress.stop,
         resume=progress.start,
     )  # fmt: skip
+    for w in protocol.warnings():
+        err.print(f"warning: {w}")
     err.print(f"[bold]{protocol.name}[/]: {protocol.summary()} on {backend.description}")
     err.print(f"session: {session_dir}")
     if sinks.enabled:
         err.print(f"dashboard: {sinks.describe()}")
+        if sinks.serve_url:
+            err.print(f"  open it with:  rerun {sinks.serve_url}")
+        if dash.web_url:
+            err.print(f"  or in a browser:  {dash.web_url}")
     runner = SessionRunner(
         protocol,
         backend,
@@ -370,7 +391,7 @@ def _keep_serving(err, sinks, dash) -> None:
 
     stop = threading.Event()
     old = signal.signal(signal.SIGTERM, lambda *a: stop.set())
-    err.print(f"session done; still serving the dashboard ({sinks.describe()}): Ctrl-C to quit")
+    err.print(f"done; still serving the dashboard ({sinks.describe()}): Ctrl-C to quit")
     try:
         while not stop.wait(0.2):
             pass
@@ -383,6 +404,10 @@ def _keep_serving(err, sinks, dash) -> None:
 
 def cmd_replay(args) -> int:
     """Stream recorded trials (MCAP files or session directories) into the dashboard."""
+    import functools
+
+    from rich.console import Console
+
     from rig.live import from_args
     from rig.live.replay import replay
     from rig.live.sinks import SinkError
@@ -395,7 +420,10 @@ def cmd_replay(args) -> int:
         sinks = from_args(args)
         if not sinks.enabled:
             raise RigError("replay needs a dashboard: --rerun spawn|serve|connect|save", EXIT_USAGE)
-        n = replay([Path(p) for p in args.paths], sinks, realtime=not args.fast)
+        keep = None
+        if sinks.serve_address is not None:
+            keep = functools.partial(_keep_serving, Console(stderr=True), sinks)
+        n = replay([Path(p) for p in args.paths], sinks, realtime=not args.fast, keep_serving=keep)
     except (SinkError, SessionError) as e:
         raise RigError(str(e)) from None
     print(f"replayed {n} trial{'s' if n != 1 else ''} into {sinks.describe()}", file=sys.stderr)
@@ -419,7 +447,7 @@ def cmd_report(args) -> int:
     try:
         files = make_report(Path(args.session), options)
     except (ReportError, SessionError) as e:
-        raise RigError(str(e)) from None
+        raise RigError(str(e), getattr(e, "status", EXIT_FAILURE)) from None
     for w in files.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(files.index_html)

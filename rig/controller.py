@@ -30,7 +30,7 @@ _eq13 = getattr(swing_trajectory, "py_func", swing_trajectory)
 class StrikeVerdict:
     accepted: bool
     reason: str = ""
-    """Why a strike was ignored: ``stance_foot`` or ``too_soon``."""
+    """Why a strike was ignored: ``before_launch``, ``stance_foot`` or ``too_soon``."""
 
 
 class GaitController:
@@ -57,6 +57,9 @@ class GaitController:
         return 3 - self.stance
 
     def on_heel_strike(self, ev: HeelStrikeEvent) -> StrikeVerdict:
+        if self.launch_s is None or ev.t_host_s < self.launch_s:
+            self.ignored += 1  # the operator handling the robot before the launch
+            return StrikeVerdict(False, "before_launch")
         if ev.foot != self.swing:
             self.ignored += 1
             return StrikeVerdict(False, "stance_foot")

@@ -14,7 +14,9 @@ separation): the model's ``StepRecord.step_length_m``, so rig and model compare.
 
 A walk ends (``check``) at the track's end, at max_steps, when no heel strike comes
 within step_timeout_s, when a leg angle passes theta_fall, or when the hip drops below
-hip_min. ``outcome`` turns the reason and the step count into the explicit outcome.
+hip_min. ``outcome`` turns the reason and the step count into the explicit outcome. A
+walk that reaches the track's end before min_steps is ``track_too_short``: an abort
+(the rig, not the walker, ended it), so it counts neither as a success nor as a fall.
 """
 
 from __future__ import annotations
@@ -126,6 +128,13 @@ class TrialMonitor:
         c, p = self.success, self.params
         n = len(self.steps)
         if self.distance_m >= c.track_length_m:
+            if n < c.min_steps:  # the rig cut the walk short: no verdict on walking
+                return WalkEnd(
+                    "track_too_short",
+                    f"the track's end ({c.track_length_m:g} m) came after {n} of "
+                    f"{c.min_steps} steps",
+                    t_host_s,
+                )
             return WalkEnd("track_end", f"{self.distance_m:.2f} m walked", t_host_s)
         if c.max_steps is not None and n >= c.max_steps:
             return WalkEnd("max_steps", f"{n} steps", t_host_s)

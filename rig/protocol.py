@@ -308,6 +308,19 @@ class Protocol:
             f"{_plural(self.n_trials, 'trial')} ({self.order}, seed {self.seed})"
         )
 
+    def warnings(self) -> list[str]:
+        """Legal but likely unintended settings, one line each (printed, not errors)."""
+        out = []
+        s = self.success
+        longest = MAX_STEP_M * s.min_steps
+        if s.track_length_m < longest and (s.max_steps is None or s.max_steps >= s.min_steps):
+            out.append(
+                f"success.track_length_m: {s.track_length_m:g} m may end a walk before "
+                f"min_steps {s.min_steps} (steps reach {MAX_STEP_M} m, so {longest:.1f} m can "
+                "be needed); such trials abort as track_too_short and are repeated"
+            )
+        return out
+
     def resolved(self) -> dict[str, Any]:
         """Every default filled in, as plain YAML-able data (session.yaml)."""
         s, c = self.success, self.controller
@@ -348,6 +361,11 @@ class Protocol:
         node = yaml.representer.SafeRepresenter(sort_keys=False).represent_data(d)
         where = f"{source or 'protocol'} (resolved)"
         return _build(node, yaml.SafeLoader(""), where, source)
+
+
+#: About the longest step of this walker (launch transients included), for the warning
+#: that a track is too short for min_steps.
+MAX_STEP_M = 0.55
 
 
 def _plural(n: int, word: str) -> str:

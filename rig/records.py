@@ -20,6 +20,7 @@ OUTCOMES: tuple[str, ...] = ("success", "fall", "abort")
 REASONS: dict[str, str] = {
     # the walk ended by itself (after min_steps: success; before: fall)
     "track_end": "the walker reached the end of the track (track_length_m)",
+    "track_too_short": "the track ended the walk before min_steps (abort: no verdict)",
     "max_steps": "the protocol's max_steps was reached",
     "step_timeout": "no heel strike within step_timeout_s: the walker stalled or fell",
     "leg_angle_limit": "a leg angle passed the fall limit",
@@ -31,6 +32,8 @@ REASONS: dict[str, str] = {
     "board_fault": "the board latched a fault",
     "board_estop": "the board reports E-STOP",
     "bus_error": "the CAN interface reported an error",
+    "host_error": "the host's command stream failed (a bug: see the detail)",
+    "board_unresponsive": "the board did not confirm a control command within 0.5 s",
     "operator": "the operator stopped the trial (Ctrl-C)",
     "estop": "the host sent an E-STOP",
 }

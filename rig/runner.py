@@ -82,11 +82,17 @@ class Operator:
         if self.auto:
             return
         self.pause()
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            # at a prompt, Ctrl-C stops at once (the session's own handler only counts)
+            previous = signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             answer = self.ask(f"{message} [Enter to go on, q to stop] ")
-        except EOFError:
+        except (EOFError, KeyboardInterrupt):
             answer = "q"
         finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
             self.resume()
         if answer.strip().lower() in ("q", "quit", "n", "no"):
             raise Interrupted("stopped at the operator's prompt")
@@ -239,7 +245,9 @@ class SessionRunner:
             except Interrupted:
                 interrupted = True
             finally:
-                self.backend.close()
+                # interrupted: the robot stays held (HOLD, then the board's watchdog);
+                # at a normal end the board is disarmed
+                self.backend.close(disarm=not interrupted)
         return SessionSummary(self.dir, results, self.tally, interrupted)
 
     def _todo(self) -> list[tuple[PlannedTrial, int, int]]:
@@ -265,6 +273,19 @@ class SessionRunner:
             f"fit the counterweights for condition {c.index} ({c.label}): "
             f"m_c = {c.m_c_kg:g} kg at l_6 = {c.l_6_m:g} m, theta_c = {c.theta_c_rad:g} rad"
         )
+
+    def _clear_stale_fault(self, link: Link) -> None:
+        """A fault latched before this trial (on a session-long link) is the operator's to
+        clear, before arming; it is not this trial's abort."""
+        c = link.client
+        if c.fault is None or self.backend.simulated:
+            return
+        self.operator.confirm(
+            f"the board link has a fault ({c.fault.reason}: {c.fault.detail}); check the "
+            "robot, then reset the faults"
+        )
+        c.reset_faults()
+        c.wait_for(lambda: c.heartbeat.state == BoardStateCode.IDLE, 0.5)
 
     def _recover(self, result: TrialResult) -> None:
         """Before repeating an aborted trial: the fault must be cleared on purpose."""
@@ -317,6 +338,7 @@ class SessionRunner:
                 self.writer.append_trial(info, result, trial_relpath(planned.trial, attempt))
                 return info, result
             self._link = link
+            self._clear_stale_fault(link)
             try:
                 result = _TrialRun(self, link, rec, info, params, task).run()
             finally:
@@ -392,6 +414,12 @@ class _TrialRun:
             return self._end("abort", c.fault.reason, c.fault.detail)
         c.reset_jitter()
         self._rejected0 = collections.Counter(c.decoder.stats)
+        S = BoardStateCode
+        if c.heartbeat is not None and c.heartbeat.state in (S.ARMED, S.TRACKING):
+            # still holding the last trial's robot: the operator has it now
+            c.disarm()
+            if not c.wait_for(lambda: c.heartbeat.state == S.IDLE or c.fault, ARM_TIMEOUT_S):
+                return self._end("abort", "board_unresponsive", "the board did not disarm")
         c.arm()
         self.event("arm")
         ok = c.wait_for(
@@ -442,16 +470,14 @@ class _TrialRun:
             self._show(now)
 
     def _end(self, kind: str, reason: str, detail: str) -> TrialResult:
-        """Make the robot safe (HOLD, then DISARM), and say how the trial ended."""
+        """Make the robot safe and say how the trial ended. Safe is HOLD: the stream holds
+        the measured lengths (the client does so whenever it is armed without a setpoint)
+        until the next trial disarms, or, after Ctrl-C, until the board's own watchdog
+        takes over; never passive legs under a walker nobody holds yet."""
         c = self.client
         c.source = None
         c.set_setpoint(None)
-        if c.fault is None and c.engaged:
-            c.disarm()
-            c.wait_for(
-                lambda: c.heartbeat is not None and c.heartbeat.state == BoardStateCode.IDLE,
-                0.1,
-            )
+        self.clock.sleep(0.01)  # a few HOLD commands on their way before anything else
         self._drain()
         m = self.mon
         duration = self.clock.now() - self.t0

@@ -116,6 +116,8 @@ class VirtualBoard:
         self.frames_sent = 0
         self.frames_dropped = 0
         self.commands_accepted = 0
+        self.foreign_commands = 0
+        """HOST_CTRL frames ignored because they came from another session while armed."""
         self._reset_done = False
         self._boot(0.0)
 
@@ -199,6 +201,10 @@ class VirtualBoard:
             self.state = S.ESTOP
             self._freeze_setpoints()
         elif isinstance(v, HostCtrl):
+            armed = self.state in (S.ARMED, S.TRACKING)
+            if armed and v.session_id != self.session_id:
+                self.foreign_commands += 1  # another host's session: not ours to obey
+                return
             if v.command == Command.ARM and self.state == S.IDLE:
                 self.state = S.ARMED
                 self.session_id = v.session_id

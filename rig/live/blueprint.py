@@ -41,7 +41,13 @@ def make_blueprint(track_length_m: float = 4.0) -> rrb.Blueprint:
         origin=paths.LENGTH, name="leg lengths (m): measured, desired", time_ranges=_window()
     )
     status = rrb.TextDocumentView(origin=paths.STATUS, name="trial")
-    tally = rrb.BarChartView(origin=paths.TALLY, name="successes / finished per condition")
+    tally = rrb.BarChartView(
+        origin=paths.TALLY,
+        contents=[paths.TALLY_FINISHED, paths.TALLY_SUCCESSES],
+        name="tally: grey finished, green successes",
+        plot_legend=rrb.PlotLegend(visible=False),  # it would show entity paths
+    )
+    tally_table = rrb.TextDocumentView(origin=paths.TALLY_TABLE, name="tally per condition")
     events = rrb.TextLogView(origin=paths.EVENTS, name="events")
     rates = rrb.TimeSeriesView(origin=paths.CAN_RATE, name="CAN frame rates (Hz)")
     quality = rrb.TimeSeriesView(
@@ -55,9 +61,9 @@ def make_blueprint(track_length_m: float = 4.0) -> rrb.Blueprint:
             rrb.Horizontal(angles, lengths),
             rrb.Horizontal(
                 rrb.Vertical(status, events, row_shares=[3, 2]),
-                tally,
+                rrb.Vertical(tally, tally_table, row_shares=[1, 1]),
                 rrb.Vertical(rates, quality),
-                column_shares=[2, 2, 3],
+                column_shares=[3, 3, 3],
             ),
             row_shares=[3, 3, 3],
         ),

@@ -6,13 +6,20 @@ append to a queue: a few microseconds. A worker thread drains the queue every
 ``flush_period_s`` of wall time, sends the series in batches with ``send_columns`` and
 draws the walker at ``display_rate_hz``. Everything Rerun sees comes from that one thread,
 in the order of the calls. Entity paths and timelines: rig/live/paths.py.
+
+The dashboard never stops a session: if its worker or Rerun fails, it warns once on
+stderr ("dashboard stopped: ...; the session goes on without it"), ``enabled`` turns
+False and every later call is a no-op; ``flush`` and ``close`` never raise.
 """
 
 from __future__ import annotations
 
 import collections
+import functools
 import math
+import sys
 import threading
+import time
 import uuid
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,6 +43,31 @@ from sim_model.params import WalkerParams
 HIP_COLOUR = (230, 230, 230)
 GROUND_COLOUR = (140, 140, 140)
 STRIKE_MARKER_SIZE = 5.0
+TALLY_FINISHED_COLOUR = (110, 110, 120)
+TALLY_SUCCESS_COLOUR = (60, 200, 90)
+
+
+@functools.lru_cache(maxsize=256)
+def frame_label(key: str) -> str:
+    """A CAN rate key ``rx_0x160`` as ``rx BOARD_STATE`` (the DBC's frame name)."""
+    direction, _, fid = key.partition("_")
+    try:
+        from drivers.codec import default_codec
+
+        name = default_codec().database.get_message_by_frame_id(int(fid, 16)).name
+    except Exception:  # noqa: BLE001 (an unknown id keeps its number)
+        return key.replace("_", " ", 1) if fid else key
+    return f"{direction} {name}"
+
+
+def tally_table(labels: list[str], tally: dict[str, tuple[int, int]]) -> str:
+    """Markdown: one row per condition, numbered as the tally's bars."""
+    rows = ["| bar | condition | ok / done | rate |", "|---|---|---|---|"]
+    for k, label in enumerate(labels, 1):
+        s, n = tally.get(label, (0, 0))
+        rate = f"{100.0 * s / n:.0f} %" if n else "-"
+        rows.append(f"| {k} | {label} | {s} / {n} | {rate} |")
+    return "\n".join(rows)
 
 
 @dataclass
@@ -78,7 +110,10 @@ class _Binner:
 
 
 class LiveDashboard:
-    """Feeds one Rerun recording per session; with ``SinkSpec.off()`` every call is a no-op."""
+    """Feeds one Rerun recording per session; with ``SinkSpec.off()`` every call is a no-op.
+
+    ``enabled`` is whether calls go anywhere: False when off, and once the dashboard has
+    stopped after a failure (see ``stopped``)."""
 
     def __init__(
         self,
@@ -95,6 +130,9 @@ class LiveDashboard:
         self.enabled = sinks.enabled
         self.track_length_m = track_length_m
         self._closed = False
+        self.stopped: str | None = None
+        """Why the dashboard stopped after a failure (None while it works or when off)."""
+        self._fail_lock = threading.Lock()
         if not self.enabled:
             return
         import rerun as rr
@@ -119,7 +157,6 @@ class LiveDashboard:
         self._flush_period_s = flush_period_s
         self._wake = threading.Event()
         self._stop = False
-        self._worker_error: BaseException | None = None
         self._painter = _Painter(self._rec, track_length_m)
         self._thread = threading.Thread(target=self._run, name="rerun-dashboard", daemon=True)
         self._thread.start()
@@ -180,29 +217,55 @@ class LiveDashboard:
             self._queue.append(("end_trial", result, dict(tally)))
 
     def flush(self, timeout_s: float = 10.0) -> None:
-        """Wait until everything called so far has reached the sinks."""
+        """Wait until everything called so far has reached the sinks (never raises)."""
         if not self.enabled or self._closed:
             return
-        done = threading.Event()
-        self._queue.append(("barrier", done))
-        self._wake.set()
-        done.wait(timeout_s)
-        self._raise_worker_error()
-        self._rec.flush(timeout_sec=timeout_s)
+        try:
+            done = threading.Event()
+            self._queue.append(("barrier", done))
+            self._wake.set()
+            t_end = time.monotonic() + timeout_s
+            while not done.wait(0.02):
+                if not self.enabled:
+                    return
+                if not self._thread.is_alive():
+                    self._fail("its worker thread ended")
+                    return
+                if time.monotonic() > t_end:
+                    break  # a slow sink: go on, the rows still arrive later
+            self._rec.flush(timeout_sec=timeout_s)
+        except Exception as e:  # noqa: BLE001 (the control loop must go on)
+            self._fail(_reason(e))
 
     def close(self) -> None:
-        """Flush, stop the worker and close the sinks (a served viewer loses the server)."""
-        if not self.enabled or self._closed:
+        """Flush, stop the worker and close the sinks (a served viewer loses the server).
+
+        Never raises; after a failure it only releases what is still open."""
+        if not self.sinks.enabled or self._closed:
             return
         self.flush()
+        self._closed = True
         self._stop = True
         self._wake.set()
         self._thread.join(timeout=10.0)
-        self._closed = True
-        self._rec.flush()
-        self._rec.disconnect()
-        self._open.close()
-        self._raise_worker_error()
+        steps = (lambda: self._rec.flush(timeout_sec=10.0), self._rec.disconnect, self._open.close)
+        for step in steps:
+            try:
+                step()
+            except Exception as e:  # noqa: BLE001 (closing must not stop the caller either)
+                self._fail(_reason(e))
+
+    def _fail(self, reason: str) -> None:
+        """Stop the dashboard: warn once, and make every later call a no-op."""
+        with self._fail_lock:
+            if self.stopped is not None:
+                return
+            self.stopped = reason
+            self.enabled = False
+        if self.sinks.enabled and hasattr(self, "_queue"):
+            self._queue.clear()
+            self._wake.set()
+        print(f"dashboard stopped: {reason}; the session goes on without it", file=sys.stderr)
 
     def __enter__(self) -> LiveDashboard:
         return self
@@ -212,22 +275,16 @@ class LiveDashboard:
 
     # --- the worker ---------------------------------------------------------------------
 
-    def _raise_worker_error(self) -> None:
-        if self._worker_error is not None:
-            err, self._worker_error = self._worker_error, None
-            raise RuntimeError("the dashboard's worker failed") from err
-
     def _run(self) -> None:
-        while True:
-            self._wake.wait(self._flush_period_s)
-            self._wake.clear()
-            try:
+        try:
+            while self.enabled:
+                self._wake.wait(self._flush_period_s)
+                self._wake.clear()
                 self._drain()
-            except BaseException as e:  # noqa: BLE001 (kept for the caller; never kill the loop)
-                self._worker_error = e
-                self._queue.clear()
-            if self._stop and not self._queue:
-                return
+                if self._stop and not self._queue:
+                    return
+        except BaseException as e:  # noqa: BLE001 (the session goes on without the dashboard)
+            self._fail(_reason(e))
 
     def _drain(self) -> None:
         p = self._painter
@@ -241,6 +298,11 @@ class LiveDashboard:
             else:
                 getattr(p, kind)(*item[1:])
         p.send_series()
+
+
+def _reason(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
 class _Painter:
@@ -267,6 +329,8 @@ class _Painter:
         self.last_host = 0.0
         self.last_trial = 0.0
         self.series: dict[str, _Series] = collections.defaultdict(_Series)
+        self.named: set[str] = set()
+        """The CAN entities given a series name so far."""
 
     # --- time ---------------------------------------------------------------------------
 
@@ -302,17 +366,17 @@ class _Painter:
             c, cd = LEG_COLOURS[leg], LEG_COLOURS_DESIRED[leg]
             log(
                 paths.angle(leg),
-                rr.SeriesLines(colors=c, names=f"theta{leg}", widths=2.5),
+                rr.SeriesLines(colors=c, names=f"leg {leg}: theta{leg}", widths=2.5),
                 static=True,
             )
             log(
                 paths.length(leg),
-                rr.SeriesLines(colors=c, names=f"l{leg}", widths=2.5),
+                rr.SeriesLines(colors=c, names=f"leg {leg}: l{leg} measured", widths=2.5),
                 static=True,
             )
             log(
                 paths.length_desired(leg),
-                rr.SeriesLines(colors=cd, names=f"l{leg} desired", widths=1.5),
+                rr.SeriesLines(colors=cd, names=f"leg {leg}: l{leg} desired", widths=1.5),
                 static=True,
             )
         for path in (paths.ANGLE_STRIKES, paths.LENGTH_STRIKES):
@@ -323,7 +387,8 @@ class _Painter:
                 ),
                 static=True,
             )
-        log(paths.CAN_JITTER, rr.SeriesLines(names="jitter p99 (ms)"), static=True)
+        log(paths.CAN_JITTER, rr.SeriesLines(names="command jitter p99 (ms)"), static=True)
+        self.named = set()
         if labels:
             self._tally_bars()
         self._status()
@@ -408,11 +473,19 @@ class _Painter:
         rr = self.rr
         host = self._host(t_host_s)
         self._at(host, self.last_trial)
-        for name, v in rates.items():
-            self.rec.log(f"{paths.CAN_RATE}/{paths.can_name(name)}", rr.Scalars(v))
-        for name, v in rejected.items():
-            self.rec.log(f"{paths.CAN_REJECTED}/{paths.can_name(name)}", rr.Scalars(v))
+        for key, v in rates.items():
+            label = frame_label(key)
+            self._scalar(f"{paths.CAN_RATE}/{paths.can_name(label)}", label, v)
+        for reason, v in rejected.items():
+            self._scalar(f"{paths.CAN_REJECTED}/{paths.can_name(reason)}", f"rejected: {reason}", v)
         self.rec.log(paths.CAN_JITTER, rr.Scalars(jitter * 1e3))
+
+    def _scalar(self, path: str, name: str, value: float) -> None:
+        """One value of a CAN series, named in the legend the first time it appears."""
+        if path not in self.named:
+            self.named.add(path)
+            self.rec.log(path, self.rr.SeriesLines(names=name), static=True)
+        self.rec.log(path, self.rr.Scalars(value))
 
     def end_trial(self, result: TrialResult, tally: dict[str, tuple[int, int]]) -> None:
         self.send_series()
@@ -481,23 +554,26 @@ class _Painter:
             )
         else:
             lines.append(f"**{self.session or 'session'}**: waiting for the first trial")
-        if self.labels:
-            rows = ["| condition | successes | finished | rate |", "|---|---|---|---|"]
-            for label in self.labels:
-                s, n = self.tally.get(label, (0, 0))
-                rate = f"{100.0 * s / n:.0f} %" if n else "-"
-                rows.append(f"| {label} | {s} | {n} | {rate} |")
-            lines.append("\n".join(rows))
         lines.append(f"session *{self.session}*")
         text = "\n\n".join(lines)
         self.rec.log(paths.STATUS, self.rr.TextDocument(text, media_type="text/markdown"))
 
     def _tally_bars(self) -> None:
+        """Bars at x = 1..N (the conditions in session order) and the table naming them."""
         rr = self.rr
         fin = np.array([self.tally.get(k, (0, 0))[1] for k in self.labels], dtype=np.float64)
         suc = np.array([self.tally.get(k, (0, 0))[0] for k in self.labels], dtype=np.float64)
-        self.rec.log(paths.TALLY_FINISHED, rr.BarChart(fin, color=(110, 110, 120)))
-        self.rec.log(paths.TALLY_SUCCESSES, rr.BarChart(suc, color=(60, 200, 90)))
+        x = np.arange(1, len(self.labels) + 1, dtype=np.float64)
+        self.rec.log(
+            paths.TALLY_FINISHED,
+            rr.BarChart(fin, color=TALLY_FINISHED_COLOUR, abscissa=x, widths=0.8),
+        )
+        self.rec.log(
+            paths.TALLY_SUCCESSES,
+            rr.BarChart(suc, color=TALLY_SUCCESS_COLOUR, abscissa=x, widths=0.5),
+        )
+        table = tally_table(self.labels, self.tally)
+        self.rec.log(paths.TALLY_TABLE, rr.TextDocument(table, media_type="text/markdown"))
 
     def send_series(self) -> None:
         rr = self.rr

@@ -19,11 +19,14 @@ Entities (leg numbers are the robot's physical legs)::
     /series/length/leg1            Scalars: l1 measured (m); leg2 likewise
     /series/length/leg1_desired    Scalars: l1 commanded (m); leg2_desired likewise
     /series/length/heel_strikes    Scalars + SeriesPoints: one row per heel strike
-    /status                        TextDocument (markdown): trial, steps, distance,
-                                   outcome, and the tally table
+    /status                        TextDocument (markdown): trial, steps, distance, outcome
     /events                        TextLog: every TrialEvent
-    /tally/finished, /tally/successes   BarChart: one bar per condition, in session order
-    /can/rate/<name>               Scalars: frame rate (Hz) per frame name
+    /tally/finished, /tally/successes   BarChart: one bar per condition at x = 1..N, in
+                                   session order (a BarChart carries no category labels)
+    /tally/table                   TextDocument (markdown): bar number, condition label,
+                                   successes / finished, rate
+    /can/rate/<dir>_<FRAME>        Scalars: frame rate (Hz) per direction and DBC frame
+                                   name (e.g. rx_BOARD_STATE; the series is named "rx BOARD_STATE")
     /can/rejected/<reason>         Scalars: rejected frames (cumulative count)
     /can/jitter_p99_ms             Scalars: command period jitter, 99th percentile (ms)
 """
@@ -50,6 +53,7 @@ EVENTS = "/events"
 TALLY = "/tally"
 TALLY_FINISHED = "/tally/finished"
 TALLY_SUCCESSES = "/tally/successes"
+TALLY_TABLE = "/tally/table"
 
 CAN = "/can"
 CAN_RATE = "/can/rate"

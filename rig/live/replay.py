@@ -9,6 +9,7 @@ every ``HEALTH_PERIOD_S``).
 from __future__ import annotations
 
 import heapq
+import sys
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Iterator
@@ -194,6 +195,58 @@ def iter_logs(paths: Iterable[Path | str]) -> Iterator[TrialLog]:
             yield read_trial(path)
 
 
+def duration_of(log: TrialLog) -> float:
+    """How long the trial lasted (s): its result's duration, else its last sample's time."""
+    if log.result is not None and np.isfinite(log.result.duration_s):
+        return float(log.result.duration_s)
+    return max((s.t_trial_s for s in log.states), default=0.0)
+
+
+class ReplayProgress:
+    """Trial k/N (label, duration) on stderr: a rich progress bar on a terminal, else one
+    plain line per trial."""
+
+    def __init__(self, total: int, stream: Any = None):
+        from rich.console import Console
+
+        self.total = total
+        self.stream = stream if stream is not None else sys.stderr
+        self.console = Console(file=self.stream)
+        self.bar: Any = None
+        if self.console.is_terminal:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+            )
+
+            columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                       TimeElapsedColumn())  # fmt: skip
+            self.bar = Progress(*columns, console=self.console, transient=False)
+            self.task = self.bar.add_task("replaying", total=total)
+            self.bar.start()
+
+    def trial(self, k: int, log: TrialLog) -> None:
+        """Trial k (1-based) starts."""
+        info = log.info
+        text = (
+            f"trial {k}/{self.total}: {info.condition_label} "
+            f"(trial {info.trial}, {duration_of(log):.1f} s)"
+        )
+        if self.bar is not None:
+            self.bar.update(self.task, description=text, completed=k - 1)
+        else:
+            print(f"replaying {text}", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=self.total)
+            self.bar.stop()
+            self.bar = None
+
+
 def replay(
     paths: Iterable[Path | str],
     sinks: SinkSpec,
@@ -201,10 +254,15 @@ def replay(
     *,
     base: WalkerParams | None = None,
     name: str | None = None,
+    keep_serving: Callable[[LiveDashboard], None] | None = None,
+    progress: bool | None = None,
 ) -> int:
     """Stream recorded trials (MCAP files, or session directories) into a dashboard.
 
-    Returns the number of trials streamed."""
+    ``keep_serving``, if given, is called with the dashboard once every trial is streamed
+    and before it closes (a served dashboard goes away on close): e.g. wait for Ctrl-C so
+    a viewer can still connect. ``progress`` (default: when ``realtime``) shows trial k/N
+    on stderr. Returns the number of trials streamed."""
     paths = list(paths)
     logs = list(iter_logs(paths))
     labels: list[str] = []
@@ -213,11 +271,14 @@ def replay(
             labels.append(log.info.condition_label)
     tally: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     dash = LiveDashboard(sinks)
+    bar = ReplayProgress(len(logs)) if (realtime if progress is None else progress) else None
     try:
         dash.begin_session(name or ", ".join(Path(p).name for p in paths), labels)
         for i, log in enumerate(logs):
             if realtime and i:
                 time.sleep(MAX_GAP_S)
+            if bar is not None:
+                bar.trial(i + 1, log)
             _tallied(tally, log.info.condition_label, log.result)
             stream_trial(
                 dash,
@@ -226,6 +287,14 @@ def replay(
                 params=params_of(log, base),
                 tally={k: (v[0], v[1]) for k, v in tally.items()},
             )
+        if bar is not None:
+            bar.close()
+            bar = None
+        if keep_serving is not None:
+            dash.flush()
+            keep_serving(dash)
     finally:
+        if bar is not None:
+            bar.close()
         dash.close()
     return len(logs)

@@ -16,6 +16,10 @@ CLI form (repeatable, so a live sink and a file combine)::
 from __future__ import annotations
 
 import argparse
+import errno
+import os
+import signal
+import socket
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -164,11 +168,7 @@ class OpenSinks:
 
     def close(self) -> None:
         if self.web_viewer is not None:
-            self.web_viewer.terminate()
-            try:
-                self.web_viewer.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.web_viewer.kill()
+            stop_web_viewer(self.web_viewer)
             self.web_viewer = None
 
 
@@ -180,10 +180,11 @@ def open_sinks(spec: SinkSpec, rec: Any) -> OpenSinks:
     for s in spec.sinks:
         if s.kind == "spawn":
             port = int(s.arg) if s.arg else DEFAULT_PORT
-            rec.spawn(port=port, connect=False)
+            spawn_viewer(rec, port)
             out.sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
         elif s.kind == "serve":
             host, port = _host_port(s.arg)
+            check_free(host, port)
             out.sinks.append(rr.GrpcServerSink(bind_ip=host, port=port))
         elif s.kind == "connect":
             out.sinks.append(rr.GrpcSink(s.arg))
@@ -196,6 +197,58 @@ def open_sinks(spec: SinkSpec, rec: Any) -> OpenSinks:
     return out
 
 
+def viewer_executable() -> Path | None:
+    """This environment's ``rerun`` command (next to the Python running us), if any."""
+    bindir = Path(sys.executable).parent
+    for name in ("rerun", "rerun.exe"):
+        if (bindir / name).is_file():
+            return bindir / name
+    return None
+
+
+def spawn_viewer(rec: Any, port: int) -> None:
+    """Start a native viewer on ``port`` (this environment's rerun, else rerun on PATH)."""
+    import rerun as rr
+
+    exe = viewer_executable()
+    try:
+        rr.spawn(
+            port=port,
+            connect=False,
+            recording=rec,
+            executable_path=str(exe) if exe is not None else None,
+        )
+    except (RuntimeError, OSError) as e:
+        msg = (
+            f"cannot start the Rerun viewer ({e}): use --rerun serve or --rerun save FILE, "
+            "or put the rerun command on PATH"
+        )
+        raise SinkError(" ".join(msg.split())) from None
+
+
+def check_free(host: str, port: int) -> None:
+    """Raise SinkError unless ``host:port`` can be bound now (Rerun's server only logs it)."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as e:
+        raise SinkError(f"--rerun serve {host}:{port}: unknown host ({e.strerror})") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as sock:
+        if hasattr(socket, "SO_REUSEADDR") and sys.platform != "win32":
+            # as the server binds (a socket in TIME_WAIT does not block it; a listener does)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind(addr)
+        except OSError as e:
+            if e.errno in (errno.EADDRINUSE, getattr(errno, "WSAEADDRINUSE", -1)):
+                msg = (
+                    f"port {port} on {host} is in use: pick another with --rerun serve {host}:PORT"
+                )
+            else:
+                msg = f"cannot serve on {host}:{port} ({e.strerror or e}): pick another address"
+            raise SinkError(msg) from None
+
+
 def start_web_viewer(grpc: tuple[str, int], web_port: int) -> tuple[subprocess.Popen, str]:
     """Host Rerun's bundled web viewer on the gRPC server's address (so loopback stays
     loopback: rr.serve_web_viewer always binds 0.0.0.0), in a child process."""
@@ -203,5 +256,23 @@ def start_web_viewer(grpc: tuple[str, int], web_port: int) -> tuple[subprocess.P
     url = f"rerun+http://{host}:{port}/proxy"
     cmd = [sys.executable, "-m", "rerun", "--serve-web", "--bind", host]
     cmd += ["--web-viewer-port", str(web_port), url]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # its own process group: `python -m rerun` runs the viewer binary as a child, and
+    # stopping must stop both
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     return proc, f"http://{host}:{web_port}/?url={url}"
+
+
+def stop_web_viewer(proc: subprocess.Popen) -> None:
+    """Stop a web viewer started by ``start_web_viewer``, children included."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=5)
+    except ProcessLookupError:
+        pass

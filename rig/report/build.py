@@ -19,7 +19,7 @@ from rig.predict import Prediction
 from rig.protocol import Protocol
 from rig.report.descriptors import TrialDescriptors, read_descriptors
 from rig.report.model import predictions
-from rig.session import Session, TrialRow, load_session
+from rig.session import SESSION_FILE, Session, TrialRow, load_session
 from rig.stats import (
     ConditionSummary,
     TrendFit,
@@ -34,8 +34,28 @@ ALPHA = 0.05
 TESTS = ("fisher", "boschloo")
 
 
+EXIT_BAD_INPUT = 2
+"""``ReportError.status`` for input that is not a session (the CLI's usage-error status)."""
+
+
 class ReportError(Exception):
-    """The report cannot be made; the message is one line saying what to do."""
+    """The report cannot be made; the message is one line saying what to do. ``status`` is
+    the exit status the CLI should return (1: the report failed, 2: bad input)."""
+
+    def __init__(self, message: str, status: int = 1):
+        super().__init__(message)
+        self.status = status
+
+
+def _check_session_dir(dir: Path) -> None:
+    """ReportError (status 2) unless ``dir`` is a session directory."""
+    hint = "give the directory rig run printed (logs/<session>)"
+    if not dir.is_dir():
+        raise ReportError(f"{dir}: no such session directory: {hint}", status=EXIT_BAD_INPUT)
+    if not (dir / SESSION_FILE).is_file():
+        raise ReportError(
+            f"{dir}: not a session directory (no {SESSION_FILE}): {hint}", status=EXIT_BAD_INPUT
+        )
 
 
 @dataclass(frozen=True)
@@ -191,6 +211,7 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
     options = options or ReportOptions()
     if options.test not in TESTS:
         raise ReportError(f"--test {options.test}: use one of {', '.join(TESTS)}")
+    _check_session_dir(Path(session_dir))
     session = load_session(Path(session_dir))
     if not session.trials:
         raise ReportError(f"{session.dir}: no finished trials yet: run `rig run` first")

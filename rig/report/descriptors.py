@@ -9,6 +9,32 @@ steady gait loses again at the heel strike). The absolute work, integral of |u1 
 ``(t_trial_s - period_s, t_trial_s]`` of its /trial/step record; only steps that the state
 samples cover entirely count. nan when a trial has no state data (e.g. a rig whose board does
 not report the actuator force).
+
+The measured lengths and forces are smoothed before differencing: a Savitzky-Golay filter
+(quadratic, ``SMOOTH_WINDOW_S`` = 21 ms of samples, i.e. 21 samples at the board's 1 kHz).
+At 1 kHz a sample's length change is a fraction of a millimetre, comparable to the length
+sensor's noise (0.2 mm, quantised, on the virtual robot), so the raw trapezoidal sum mostly
+integrates noise: |u dl| adds the noise's magnitude at every sample, and a force the
+controller computes from the noisy lengths correlates with their differences, which biases
+even the net work. On the virtual robot (3 trials, 14 covered steps) the raw sum gives a net
+work per step of 1.01 J with 0.2 mm noise against 0.83 J without, and an absolute work of
+16.3 J against 2.74 J. The differences of the smoothed lengths carry under 1 % of the
+noise's variance (0.67 % for 21 samples), while a 21 ms window is short against a step
+(~0.5 s) and a quadratic fit keeps lines and parabolas exact: the net work then reads
+0.85 J with noise and 0.855 J without (2.6 % above the raw noise-free sum, from the corner
+where a leg hits its stop). 15 ms lets more noise through (4.3 J absolute before the
+power averaging below); 41 ms rounds that corner enough to shift the noise-free net work
+by 10 %.
+
+The absolute work needs one more step: while a leg holds its length against a large force
+(~130 N at the stop) the true dl is zero and any residual noise still counts, |u dl| > 0
+(3.8 J with noise after the smoothing above). So the absolute work integrates the power
+averaged over ``ABS_POWER_WINDOW_S`` = 31 ms (a centred moving average of u dl, per leg)
+before taking its magnitude: zero-mean noise averages out before |.| can rectify it, and
+the gait's power changes sign only a few times per step. The virtual robot then reads
+2.78 J with noise and 2.65 J without (raw, noise-free: 2.74 J). The windows assume
+roughly uniform sampling (sample counts from the median interval); at slow sampling they
+shrink to a few samples (100 Hz: 3, where the quadratic filter is the identity).
 """
 
 from __future__ import annotations
@@ -17,6 +43,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
+from scipy.signal import savgol_filter
 
 from rig.records import TrialLog
 from rig.session import Session, SessionError, TrialRow
@@ -45,18 +73,61 @@ class TrialDescriptors:
     step_times_s: tuple[float, ...] = field(default=(), repr=False)
 
 
+SMOOTH_WINDOW_S = 0.021
+"""Span of the Savitzky-Golay window on the lengths and forces (see the module docstring)."""
+SMOOTH_POLYORDER = 2
+ABS_POWER_WINDOW_S = 0.031
+"""Span of the moving average of the power before the absolute work takes its magnitude."""
+
+
+def _window(t: np.ndarray, window_s: float) -> int:
+    """Odd number of samples spanning ``window_s`` at the median sampling interval, at most
+    the number of samples (1: no smoothing)."""
+    if t.size < 2:
+        return 1
+    dt = float(np.median(np.diff(t)))
+    if not (math.isfinite(dt) and dt > 0):
+        return 1
+    n = int(round(window_s / dt))
+    return max(1, min(n if n % 2 else n + 1, t.size if t.size % 2 else t.size - 1))
+
+
+def smooth(t: np.ndarray, x: np.ndarray, window_s: float | None = None) -> np.ndarray:
+    """``x`` (samples by channel) smoothed along time by a quadratic Savitzky-Golay filter over
+    ``window_s`` of samples (odd sample count from the median sampling interval). Gaps
+    (non-finite values) are bridged linearly for the filter and stay non-finite; a channel
+    with fewer than two finite samples, or a window under three samples, is left as it is."""
+    x = np.asarray(x, dtype=float)
+    n = _window(t, SMOOTH_WINDOW_S if window_s is None else window_s)
+    if n <= SMOOTH_POLYORDER:
+        return x
+    out = x.copy()
+    for j in range(x.shape[1]):
+        col = x[:, j]
+        ok = np.isfinite(col)
+        if ok.sum() < 2:
+            continue
+        filled = np.where(ok, col, np.interp(t, t[ok], col[ok]))
+        out[:, j] = np.where(ok, savgol_filter(filled, n, SMOOTH_POLYORDER, mode="interp"), col)
+    return out
+
+
 def _cumulative_work(log: TrialLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Trial times and the cumulative net and absolute work at each state sample."""
+    """Trial times and the cumulative net and absolute work at each state sample (on the
+    smoothed lengths and forces; the absolute work of the averaged power)."""
     s = sorted(log.states, key=lambda x: x.t_trial_s)
     t = np.array([x.t_trial_s for x in s], dtype=float)
     u = np.array([[x.u1_n, x.u2_n] for x in s], dtype=float).reshape(-1, 2)
     ell = np.array([[x.l1_m, x.l2_m] for x in s], dtype=float).reshape(-1, 2)
     if t.size < 2:
         return t, np.zeros(t.size), np.zeros(t.size)
+    u, ell = smooth(t, u), smooth(t, ell)
     du = 0.5 * (u[1:] + u[:-1]) * np.diff(ell, axis=0)  # per interval, per leg
     du = np.where(np.isfinite(du), du, 0.0)
     net = np.concatenate([[0.0], np.cumsum(du.sum(axis=1))])
-    absolute = np.concatenate([[0.0], np.cumsum(np.abs(du).sum(axis=1))])
+    k = _window(t[1:], ABS_POWER_WINDOW_S)
+    averaged = uniform_filter1d(du, k, axis=0, mode="nearest") if k > 1 else du
+    absolute = np.concatenate([[0.0], np.cumsum(np.abs(averaged).sum(axis=1))])
     return t, net, absolute
 
 

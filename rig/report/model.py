@@ -3,11 +3,18 @@
 Same success criterion (``success.min_steps``), launch distribution and seed as the protocol,
 ``model_trials`` Monte Carlo launches (``--model-trials`` overrides it for a quick look),
 parallel workers and the on-disk cache, so a second report costs nothing.
+
+Progress goes to stderr: rich's bar on a terminal; when stderr is not a terminal (piped,
+redirected to a log, CI) one plain line per condition and a final "model: done in 12.3 s",
+since the bar would stay silent there for the whole run.
 """
 
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
+from typing import TextIO
 
 from rig.predict import Prediction, PredictionRequest, predict_many
 from rig.protocol import Protocol
@@ -31,15 +38,48 @@ def predictions(
     n_trials: int | None = None,
     cache_dir: Path | None = None,
     show_progress: bool = True,
+    stream: TextIO | None = None,
 ) -> dict[int, Prediction]:
-    """Condition index -> prediction (progress bar on stderr)."""
+    """Condition index -> prediction, with progress on ``stream`` (default stderr): a rich
+    bar on a terminal, plain lines otherwise (see the module docstring)."""
     n = protocol.model_trials if n_trials is None else n_trials
-    preds = predict_many(
-        requests(protocol),
-        n_trials=n,
-        seed=protocol.seed,
-        workers=None,
-        cache_dir=cache_dir,
-        show_progress=show_progress,
-    )
+    reqs = requests(protocol)
+    stream = sys.stderr if stream is None else stream
+    if show_progress and not _isatty(stream):
+        preds = _with_plain_progress(reqs, n, protocol.seed, cache_dir, stream)
+    else:
+        preds = predict_many(
+            reqs,
+            n_trials=n,
+            seed=protocol.seed,
+            workers=None,
+            cache_dir=cache_dir,
+            show_progress=show_progress,
+        )
     return {c.index: p for c, p in zip(protocol.conditions, preds, strict=True)}
+
+
+def _isatty(stream: TextIO) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or closed
+        return False
+
+
+def _with_plain_progress(
+    reqs: list[PredictionRequest], n: int, seed: int, cache_dir: Path | None, stream: TextIO
+) -> list[Prediction]:
+    """The predictions one condition at a time (the same seed for each, as predict_many
+    does), a line before each and one at the end."""
+    start = time.monotonic()
+    out = []
+    for i, r in enumerate(reqs, start=1):
+        name = f" ({r.label})" if r.label else ""
+        print(f"model: condition {i}/{len(reqs)}{name}: {n} launches ...", file=stream, flush=True)
+        out.extend(
+            predict_many(
+                [r], n_trials=n, seed=seed, workers=None, cache_dir=cache_dir, show_progress=False
+            )
+        )
+    print(f"model: done in {time.monotonic() - start:.1f} s", file=stream, flush=True)
+    return out

@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from rig.live.drawing import LEG_COLOURS  # noqa: E402
 from rig.report.build import ConditionResult, Report, TrialEntry  # noqa: E402
 from rig.session import SessionError  # noqa: E402
 from rig.stats import CENSORING_REASONS, step_survival  # noqa: E402
@@ -42,6 +43,8 @@ STYLE = {
     "svg.hashsalt": "walker-rig",
 }
 COLOURS = plt.get_cmap("tab10").colors
+#: Each leg's colour, as on the live dashboard (leg 1 orange, leg 2 blue).
+LEG = {leg: "#{:02x}{:02x}{:02x}".format(*rgb) for leg, rgb in LEG_COLOURS.items()}
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,18 @@ def _legend_outside(ax) -> None:
     """Right of the axes, so it never hides a point (constrained layout makes room)."""
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+
+
+def _legend_above(ax, ncols: int) -> None:
+    """Above the axes, right of a left-aligned title, so it never sits on a trace."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(
+            loc="lower right",
+            bbox_to_anchor=(1.0, 1.0),
+            ncols=ncols,
+            frameon=False,
+            borderaxespad=0.2,
+        )
 
 
 def _wrap(label: str) -> str:
@@ -237,16 +252,50 @@ def plot_stride(report: Report, path: Path) -> None:
             ax.legend(loc="best")
 
 
+#: Marker per condition in the survival plot, so coinciding curves stay apart.
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*")
+#: Horizontal offset between neighbouring conditions' survival curves (in steps).
+DODGE_STEPS = 0.12
+
+
+def _dodge(i: int, n: int) -> float:
+    """Condition i's horizontal offset: the curves centred on the true step, at most
+    +-0.36 steps apart however many conditions there are."""
+    step = min(DODGE_STEPS, 0.72 / max(1, n - 1))
+    return (i - (n - 1) / 2) * step
+
+
 def plot_survival(report: Report, path: Path) -> None:
-    """(c) Kaplan-Meier curves of steps reached, censored trials marked."""
+    """(c) Kaplan-Meier curves of steps reached, censored trials marked. Conditions with
+    equal S(k) would draw on top of each other, so each curve is shifted by a fraction of a
+    step (``_dodge``), carries its own marker and is drawn slightly transparent, the earlier
+    conditions wider underneath."""
     min_steps = report.protocol.success.min_steps
+    n = len(report.conditions)
     with _figure(path, figsize=(9.5, 4.5)) as (fig, ax):
         drawn = False
         for i, c in enumerate(report.conditions):
             colour = COLOURS[i % len(COLOURS)]
+            marker = MARKERS[i % len(MARKERS)]
+            dx = _dodge(i, n)
+            lw = 2.6 - 1.2 * i / max(1, n - 1)
+            z = 3 + n - i
             sv = c.summary.survival
             if sv.n_trials:
-                ax.step(sv.km_steps, sv.km_survival, where="post", color=colour, label=c.label)
+                ks_km = np.asarray(sv.km_steps, dtype=float) + dx
+                ax.step(
+                    ks_km,
+                    sv.km_survival,
+                    where="post",
+                    color=colour,
+                    lw=lw,
+                    alpha=0.8,
+                    zorder=z,
+                    marker=marker,
+                    ms=4,
+                    markevery=_drops(sv.km_survival),
+                    label=c.label,
+                )
                 done = [
                     t.row
                     for t in report.trials
@@ -257,18 +306,20 @@ def plot_survival(report: Report, path: Path) -> None:
                 ks = np.array([r.steps for r in done], dtype=int)
                 if ks.size:
                     surv = np.asarray(sv.km_survival)[np.minimum(ks, len(sv.km_survival) - 1)]
-                    ax.plot(ks, surv, "|", color=colour, ms=10, mew=1.5)
+                    ax.plot(ks + dx, surv, "|", color=colour, ms=10, mew=1.5, zorder=z)
                 drawn = True
             p = c.prediction
             if p is not None and p.steps_reached:
                 m = step_survival(p.steps_reached, [k < p.min_steps for k in p.steps_reached])
                 ax.step(
-                    m.km_steps,
+                    np.asarray(m.km_steps, dtype=float) + dx,
                     m.km_survival,
                     where="post",
-                    ls="--",
+                    ls=(0, (4, 2 + i)),
                     color=colour,
+                    lw=1.3,
                     alpha=0.6,
+                    zorder=z,
                     label=f"{c.label} (model, to {p.min_steps} steps)",
                 )
                 drawn = True
@@ -281,6 +332,14 @@ def plot_survival(report: Report, path: Path) -> None:
         ax.set_ylabel("fraction still walking")
         ax.set_title("Steps reached (Kaplan-Meier; | censored; dashed: model)")
         _legend_outside(ax)
+
+
+def _drops(survival) -> list[int]:
+    """Indices where S(k) changes (and the first point): the markers' places."""
+    s = np.asarray(survival, dtype=float)
+    if s.size == 0:
+        return []
+    return [0, *(np.flatnonzero(np.diff(s) != 0) + 1).tolist()]
 
 
 def plot_periods(report: Report, trial: TrialEntry, path: Path) -> None:
@@ -298,26 +357,27 @@ def plot_periods(report: Report, trial: TrialEntry, path: Path) -> None:
         if states:
             ax = axes[0, 0]
             t = [s.t_trial_s for s in states]
-            ax.plot(t, [s.l1_m for s in states], lw=1, color=COLOURS[0], label="leg 1 (l1)")
-            ax.plot(t, [s.l2_m for s in states], lw=1, color=COLOURS[3], label="leg 2 (l2)")
+            ax.plot(t, [s.l1_m for s in states], lw=1, color=LEG[1], label="leg 1 (l1)")
+            ax.plot(t, [s.l2_m for s in states], lw=1, color=LEG[2], label="leg 2 (l2)")
             for k, ts in enumerate(d.step_times_s):
                 ax.axvline(ts, color="0.5", lw=0.7, ls=":", label="heel strike" if k == 0 else None)
             ax.set_xlabel("trial time [s]")
             ax.set_ylabel("leg length [m]")
-            ax.set_title("Leg lengths and heel strikes")
-            ax.legend(loc="upper right", ncols=3)
+            ax.set_title("Leg lengths and heel strikes", loc="left")
+            _legend_above(ax, ncols=3)
         ax = axes[-1, 0]
         idx = np.arange(1, len(d.periods_s) + 1)
         periods = np.asarray(d.periods_s)
         legs = np.asarray(d.legs)
         ax.plot(idx, periods, "-", color="0.6", lw=1)
-        for leg, colour in ((1, COLOURS[0]), (2, COLOURS[3])):
+        for leg, colour in LEG.items():
             sel = legs == leg
             if sel.any():
                 ax.plot(idx[sel], periods[sel], "o", color=colour, label=f"leg {leg} struck")
         p = cond.prediction if cond else None
         if p is not None and math.isfinite(p.period_s):
-            ax.axhline(p.period_s, color=COLOURS[1], ls="--", label="model steady period")
+            # not orange or blue: those are the legs'
+            ax.axhline(p.period_s, color=COLOURS[2], ls="--", label="model steady period")
         ax.axhline(report.protocol.controller.T_set_s, color="0.3", ls=":", label="T_set")
         ax.set_xlabel("step")
         ax.set_ylabel("heel-strike period [s]")

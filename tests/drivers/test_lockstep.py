@@ -115,7 +115,8 @@ def test_lost_heartbeat_is_its_own_abort(rig_factory) -> None:
     rig.arm_and_launch()
     assert rig.until(lambda: rig.client.fault is not None, 1.0)
     assert rig.client.fault.reason == "heartbeat_lost"
-    assert rig.client.last_command is not None
+    rig.run(0.01)
+    assert rig.client.last_command.cmd.mode == Mode.HOLD
 
 
 def test_board_reboot_is_never_resumed_silently(rig_factory) -> None:
@@ -125,6 +126,8 @@ def test_board_reboot_is_never_resumed_silently(rig_factory) -> None:
     assert rig.until(lambda: rig.client.fault is not None, 1.0)
     assert rig.client.fault.reason == "board_rebooted"
     assert rig.board.state in (S.BOOT, S.IDLE) and not rig.board.plant.walking
+    rig.run(0.01)
+    assert rig.client.last_command.cmd.mode == Mode.HOLD
     with pytest.raises(BoardError, match="board_rebooted"):
         rig.client.arm()
     rig.client.clear_fault()  # the operator accepts the new board
@@ -294,3 +297,72 @@ def test_connect_without_a_board_says_what_to_check() -> None:
     finally:
         client.close()
         bus.shutdown()
+
+
+def test_a_reboot_that_draws_the_same_boot_id_is_still_seen(rig_factory) -> None:
+    """The boot id is 8 random bits: 1 reboot in 256 draws the same; the uptime restarts."""
+    rig = rig_factory(faults=FaultPlan(reset_at_s=0.4))
+    board = rig.board
+    same = board.boot_id
+    original = board._boot
+
+    def boot_again(t: float) -> None:
+        original(t)
+        board.boot_id = same
+
+    board._boot = boot_again
+    rig.arm_and_launch()
+    assert rig.until(lambda: rig.client.fault is not None, 1.0)
+    assert rig.client.fault.reason == "board_rebooted"
+    assert rig.client.heartbeat.boot_id == same
+
+
+def test_an_unconfirmed_disarm_is_a_fault_not_silence(rig_factory) -> None:
+    rig = rig_factory()
+    rig.arm_and_launch()
+    board = rig.board
+    handle = board._on_frame
+    board._on_frame = lambda v, t: None if type(v).__name__ == "HostCtrl" else handle(v, t)
+    rig.client.disarm()
+    assert rig.until(lambda: rig.client.fault is not None, 1.0)
+    assert rig.client.fault.reason == "board_unresponsive"
+    assert "DISARM" in rig.client.fault.detail
+
+
+def test_a_failing_setpoint_source_is_a_host_error_in_real_time() -> None:
+    bus = can.Bus(interface="virtual", channel="host-error", preserve_timestamps=True)
+
+    def broken(t: float):
+        raise ZeroDivisionError("a bug in the controller")
+
+    client = BoardClient(bus, RealClock(), source=broken)
+    try:
+        client.start()
+        client._engaged = True  # as after arm(), without a board on the bus
+        assert client.wait_for(lambda: client.fault is not None, 2.0)
+        assert client.fault.reason == "host_error" and "ZeroDivisionError" in client.fault.detail
+        assert client.wait_for(lambda: client.last_command.cmd.mode == Mode.HOLD, 0.5)
+    finally:
+        client.close()
+        bus.shutdown()
+
+
+def test_the_board_ignores_another_sessions_control_frames(rig_factory) -> None:
+    from drivers.codec import Command, HostCtrl
+
+    rig = rig_factory()
+    rig.client.session_id = 41
+    rig.arm_and_launch()
+    other = can.Bus(interface="virtual", channel=rig.ls.host_bus.channel_id)
+    try:
+        # in the counter sequence (a frame out of it is rejected before its content matters)
+        counter = rig.client._counters["HostCtrl"]
+        rig.client._counters["HostCtrl"] = (counter + 1) % 16
+        fid, data = default_codec().encode(HostCtrl(Command.DISARM, 42), counter)
+        other.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+        rig.run(0.05)
+        assert rig.board.state == S.TRACKING and rig.board.foreign_commands == 1
+        rig.client.disarm()  # its own session's DISARM is obeyed
+        assert rig.until(lambda: rig.board.state == S.IDLE, 0.05)
+    finally:
+        other.shutdown()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
@@ -198,15 +199,20 @@ def raw_link():
 
 
 def _host_write(bus: SlcanBoardBus, fd: int, data: bytes) -> bytes:
-    """Write ``data`` as the host, let the board read it, return what the board answered."""
+    """Write ``data`` as the host, let the board read it, return what the board answered.
+
+    Waits on the file descriptors (select), not on the clock: the board's side becomes
+    readable when the bytes are there; an answer, if any, is back within the timeout."""
     os.write(fd, data)
-    time.sleep(0.005)
+    assert bus.port.wait_readable(1.0), "the board never saw the bytes"
     bus.poll()
-    time.sleep(0.005)
-    try:
-        return os.read(fd, 4096)
-    except BlockingIOError:
-        return b""
+    answer = b""
+    while select.select([fd], [], [], 0.05)[0]:
+        try:
+            answer += os.read(fd, 4096)
+        except BlockingIOError:
+            break
+    return answer
 
 
 def test_raw_commands_frames_and_garbage():
@@ -227,7 +233,7 @@ def test_raw_commands_frames_and_garbage():
         assert _host_write(bus, fd, b"\xff\xfe\r" + b"x" * 100) == b"\a\a"
         assert bus.stats.garbage == 4
         bus.send(can.Message(arbitration_id=0x7A, data=b"\x01\x02", is_extended_id=False))
-        time.sleep(0.005)
+        assert select.select([fd], [], [], 1.0)[0]
         assert os.read(fd, 100) == b"t07A20102\r"
         assert bus.tx_by_id == {0x7A: 1}
 

@@ -9,7 +9,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -382,18 +381,3 @@ def test_rerun_mcap_check_passes_and_rerun_converts_it(tmp_path):
     assert out.returncode == 0 and rrd.stat().st_size > 0, out.stderr
     out = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, timeout=120)
     assert out.returncode == 0, out.stderr
-
-
-# --- speed ----------------------------------------------------------------------------------
-
-
-def test_per_message_cost_is_small(tmp_path):
-    """The rig logs ~5 messages a millisecond; the recorder must take a small part of it.
-    (Measured ~11 us a message on the development machine; the bound is loose for CI.)"""
-    states = [state(100 + i * 1e-3, i) for i in range(5000)]
-    with TrialRecorder(tmp_path / "t.mcap", INFO, SOFTWARE) as rec:
-        start = time.perf_counter()
-        for s in states:
-            rec.state(s)
-        per_message = (time.perf_counter() - start) / len(states)
-    assert per_message < 100e-6

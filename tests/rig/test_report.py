@@ -4,6 +4,7 @@ computations, edge cases, determinism, the prediction cache and the energy per s
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
 from pathlib import Path
@@ -13,11 +14,14 @@ import pytest
 from scipy import stats as sps
 
 import rig.predict as rp
+import rig.report.model as rm
 from rig.cli import main
 from rig.protocol import load_protocol
-from rig.report import CONDITION_COLUMNS, ReportOptions, make_report
+from rig.records import StateSample, Step, TrialInfo, TrialLog
+from rig.report import CONDITION_COLUMNS, ReportError, ReportOptions, make_report
 from rig.report.descriptors import describe, step_work
 from rig.report.fmt import DASH, display_csv
+from rig.report.model import predictions, requests
 from rig.report.plots import varies_l6
 from rig.session import COLUMNS, load_session
 from tests.rig.report_fixtures import ROOT, TrialSpec, linear, make_session, periods
@@ -276,9 +280,63 @@ def test_empty_session_is_a_one_line_error(tmp_path, capsys):
 
 
 def test_missing_session_dir_is_a_one_line_error(tmp_path, capsys):
-    assert main(["report", str(tmp_path / "nope")]) == 1
+    nope = tmp_path / "nope"
+    assert main(["report", str(nope)]) == 2  # bad input
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "no such session directory" in err
+    assert len(err.splitlines()) == 1
+    assert err.endswith(
+        f"{nope}: no such session directory: give the directory rig run printed (logs/<session>)"
+    )
+
+
+def test_a_directory_without_session_yaml_is_bad_input(tmp_path, capsys):
+    (tmp_path / "logs").mkdir()
+    assert main(["report", str(tmp_path / "logs")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "logs: not a session directory (no session.yaml): give the directory" in err
+
+
+def test_bad_input_errors_carry_status_2(tmp_path):
+    with pytest.raises(ReportError) as e:
+        make_report(tmp_path / "nope")
+    assert e.value.status == 2 and "no such session directory" in str(e.value)
+    with pytest.raises(ReportError) as e:
+        make_report(tmp_path)
+    assert e.value.status == 2 and "not a session directory" in str(e.value)
+    with pytest.raises(ReportError) as e:
+        make_report(make_session(tmp_path / "x"), ReportOptions(model=False))
+    assert e.value.status == 1  # a session, but nothing to report yet
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_model_progress_is_plain_lines_when_not_a_terminal(tmp_path, monkeypatch):
+    protocol = load_protocol(ROOT / "protocols" / "demo.yaml")
+    stream = io.StringIO()
+    preds = predictions(protocol, 5, tmp_path / "cache", show_progress=True, stream=stream)
+    lines = stream.getvalue().splitlines()
+    labels = [c.label for c in protocol.conditions]
+    assert lines[:-1] == [
+        f"model: condition {i}/2 ({lab}): 5 launches ..." for i, lab in enumerate(labels, start=1)
+    ]
+    assert re.fullmatch(r"model: done in \d+\.\d s", lines[-1])
+    # the same predictions as predict_many's in one call (same seed per condition)
+    together = rp.predict_many(
+        requests(protocol), 5, protocol.seed, cache_dir=tmp_path / "cache", show_progress=False
+    )
+    assert [p.steps_reached for p in preds.values()] == [p.steps_reached for p in together]
+    # on a terminal: the rich bar (predict_many's), no plain lines
+    seen = []
+    monkeypatch.setattr(
+        rm, "predict_many", lambda reqs, **kw: seen.append(kw["show_progress"]) or [None] * 2
+    )
+    tty = _Tty()
+    predictions(protocol, 5, tmp_path / "cache", show_progress=True, stream=tty)
+    assert seen == [True] and tty.getvalue() == ""
 
 
 def test_unknown_trial_is_a_one_line_error(tmp_path, capsys):
@@ -373,3 +431,51 @@ def test_no_state_data_gives_nan_energy(tmp_path):
     c = read_csv(files.conditions_csv)[0]
     assert c["energy_per_step_j"] == t[1]["energy_per_step_j"]  # the one trial that measured
     assert (files.out / "periods.png").is_file()  # a trial without states still plots
+
+
+def _noisy_log(noise_m: float, seed: int = 7) -> tuple[TrialLog, float]:
+    """Ten 0.5 s steps sampled at 1 kHz and the exact net (= absolute) work per step.
+
+    Leg 1 pumps, l1 = l0 + a sin(w t), against u1 = U cos(w t) + c v1, where v1 is the
+    backward difference of the MEASURED l1 (a controller's damping on the noisy sensor, so
+    the force noise correlates with the length noise as on the robot). Leg 2 holds its length
+    against a constant 100 N (no work, but every length-noise wiggle counts in |u dl|).
+    Per step: W = (U + c a w) a w T / 2, and the power is never negative."""
+    hz, period, n_steps, a, big_u, c = 1000.0, 0.5, 10, 0.02, 20.0, 20.0
+    w = 2 * np.pi / period
+    t = np.arange(int(round((n_steps * period + 0.2) * hz)) + 1) / hz
+    rng = np.random.default_rng(seed)
+    l1 = 0.30 + a * np.sin(w * t) + rng.normal(0.0, noise_m, t.size)
+    l2 = 0.42 + rng.normal(0.0, noise_m, t.size)
+    v1 = np.concatenate([[a * w], np.diff(l1) * hz])
+    u1 = big_u * np.cos(w * t) + c * v1
+    states = [
+        StateSample(ti, ti, x1, x2, 0.0, f1, 100.0, 0.0, 0.0, 0.0, 0.0, 1)
+        for ti, x1, x2, f1 in zip(t, l1, l2, u1, strict=True)
+    ]
+    steps = [Step(k, 1 + k % 2, 0.1 + (k + 1) * period, period, 0.3) for k in range(n_steps)]
+    info = TrialInfo(1, 1, "c1", {}, 0.05, 0.17, 1.18, 1, 1)
+    exact = (big_u + c * a * w) * a * w * period / 2
+    return TrialLog(info=info, states=states, steps=steps), exact
+
+
+def test_energy_per_step_is_robust_to_length_noise():
+    clean, exact = _noisy_log(0.0)
+    noisy, _ = _noisy_log(0.2e-3)  # the virtual robot's length noise
+    d0, d1 = describe(clean), describe(noisy)
+    assert d0.n_energy_steps == d1.n_energy_steps == 10
+    assert d1.energy_per_step_j == pytest.approx(d0.energy_per_step_j, rel=0.05)
+    assert d0.energy_per_step_j == pytest.approx(exact, rel=0.05)
+    assert d1.energy_per_step_j == pytest.approx(exact, rel=0.05)
+    # absolute work: leg 2's 100 N hold still rectifies some residual noise (+7.6 % here;
+    # the raw sum gives 8.6 times the exact value)
+    assert d0.abs_work_per_step_j == pytest.approx(exact, rel=0.05)
+    assert d1.abs_work_per_step_j == pytest.approx(exact, rel=0.10)
+    # the test can fail: the raw trapezoidal sum on the noisy samples is far off
+    t = np.array([s.t_trial_s for s in noisy.states])
+    u = np.array([[s.u1_n, s.u2_n] for s in noisy.states])
+    ell = np.array([[s.l1_m, s.l2_m] for s in noisy.states])
+    du = 0.5 * (u[1:] + u[:-1]) * np.diff(ell, axis=0)
+    covered = (t[1:] > 0.1) & (t[1:] <= 0.1 + 10 * 0.5)
+    raw_abs = np.abs(du[covered]).sum() / 10
+    assert raw_abs > 2 * exact

@@ -1,17 +1,19 @@
 """index.html in a real browser (headless Chromium via playwright): every figure loads from
-its data URI, nothing is fetched from the network, and the conditions table shows exactly
-what conditions.csv holds (cells carry the CSV text as data-value; the shown text is
-``rig.report.fmt.display_csv`` of it)."""
+its data URI, nothing is fetched from the network, and the conditions table shows what
+conditions.csv holds: cells carry the CSV text as data-value, and the number shown in each
+cell, parsed back here independently of ``rig.report.fmt``, is within half a display unit
+of the CSV's full-precision value ("–" for nan)."""
 
 from __future__ import annotations
 
 import csv
+import math
+import re
 import shutil
 
 import pytest
 
 from rig.report import CONDITION_COLUMNS, ReportOptions, make_report
-from rig.report.fmt import display_csv
 from tests.rig.report_fixtures import TrialSpec, make_session
 
 CHROMIUM = shutil.which("chromium")
@@ -39,6 +41,70 @@ CELLS_JS = """() => Array.from(document.querySelectorAll('#conditions tbody tr')
         [td.dataset.col, td.dataset.value, td.textContent]))"""
 IMAGES_JS = """() => Array.from(document.images).map(i =>
     ({complete: i.complete, width: i.naturalWidth, src: i.src.slice(0, 22)}))"""
+
+
+DASH = "–"
+NUMBER = re.compile(r"^(-?)(\d+)(?:\.(\d+))?(?:e([+-]?\d+))?$")
+
+
+def shown_number(text: str) -> tuple[float, float]:
+    """A cell's text as (value, display unit): "0.667" -> (0.667, 0.001), "12 %" ->
+    (0.12, 0.01), "1.2e+03" -> (1200, 100), "∞" -> (inf, 0)."""
+    t = text.strip().replace("\u2212", "-")
+    if t in ("∞", "-∞"):
+        return (math.inf if t == "∞" else -math.inf), 0.0
+    scale = 1.0
+    if t.endswith("%"):
+        t, scale = t[:-1].strip(), 0.01
+    m = NUMBER.match(t)
+    assert m, f"not a number: {text!r}"
+    sign, whole, frac, exp = m.groups()
+    decimals = len(frac or "")
+    e = int(exp or 0)
+    value = float(f"{sign}{whole}.{frac or '0'}e{e}") * scale
+    return value, 10.0 ** (e - decimals) * scale
+
+
+def check_shown(col: str, text: str, csv_text: str) -> None:
+    """The shown text agrees with the CSV cell: a number within half a display unit, "–"
+    for nan or an empty cell, yes/no for True/False, other text as it is."""
+    try:
+        exact = float(csv_text)
+    except ValueError:
+        if csv_text == "":
+            assert text == DASH, (col, text)
+        elif csv_text in ("True", "False"):
+            assert text == {"True": "yes", "False": "no"}[csv_text], (col, text)
+        else:
+            assert text == csv_text, (col, text, csv_text)
+        return
+    if math.isnan(exact):
+        assert text == DASH, (col, text)
+        return
+    if text.startswith("<"):
+        bound, _ = shown_number(text[1:])
+        assert 0 <= exact < bound, (col, text, csv_text)
+        return
+    value, unit = shown_number(text)
+    if math.isinf(exact):
+        assert value == exact, (col, text, csv_text)
+        return
+    assert abs(value - exact) <= unit / 2 * (1 + 1e-9) + 1e-12, (col, text, csv_text)
+
+
+def test_shown_number_parser():
+    assert shown_number("0.667") == (0.667, pytest.approx(0.001))
+    assert shown_number("12") == (12.0, 1.0)
+    assert shown_number("-0.25") == (-0.25, pytest.approx(0.01))
+    assert shown_number("12.5 %") == (pytest.approx(0.125), pytest.approx(0.001))
+    assert shown_number("1.23e+03") == (1230.0, pytest.approx(10.0))
+    assert shown_number("∞") == (math.inf, 0.0)
+    check_shown("p_value", "<0.001", "0.0002")
+    check_shown("x", DASH, "nan")
+    with pytest.raises(AssertionError):
+        check_shown("success_rate", "0.667", "0.6680001")
+    with pytest.raises(AssertionError):
+        check_shown("success_rate", "0.667", "nan")
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +166,7 @@ def test_conditions_table_equals_the_csv(page_data):
         assert set(CONDITION_COLUMNS) <= set(cols)
         for col, value, text in shown:
             assert value == row[col], col
-            assert text == display_csv(col, row[col]), col
+            check_shown(col, text, row[col])
     # the condition without a walk shows dashes, not numbers
     second = {c: t for c, _, t in cells[1]}
     assert second["trials"] == "0" and second["success_rate"] == "–"

@@ -76,10 +76,21 @@ def test_session_records_every_trial_with_an_explicit_outcome(tmp_path: Path) ->
         assert {f.direction for f in log.frames} == {"tx", "rx"}
         kinds = [e.kind for e in log.events]
         assert kinds[:2] == ["arm", "launch"] and kinds[-2:] == ["link", r["outcome"]]
+        assert log.commands[-1].mode == "HOLD"  # the walk is over: the legs are held
         link = log.events[-2].detail  # the command stream's jitter, logged with the trial
         assert "commands, period 1.0000 ms" in link and "rejected frames: none" in link
     meta = load_session(d).meta
     assert meta["protocol"]["name"] == "runner-test" and len(meta["plan"]) == 4
+    # a file the runner wrote passes Rerun's MCAP check: every channel ok, no problem
+    rerun = Path(sys.executable).parent / "rerun"
+    out = subprocess.run(
+        [str(rerun), "mcap", "check", str(d / got[0]["mcap"])],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0 and "PROBLEM" not in out.stdout, out.stdout + out.stderr
+    assert sum(line.split()[:1] == ["ok"] for line in out.stdout.splitlines()) == 6
 
 
 def test_walking_trial_steps_match_the_heel_strikes(tmp_path: Path) -> None:

@@ -33,10 +33,16 @@ def blueprint_count(path: Path) -> int:
     return len(RrdReader(path).blueprints())
 
 
-def scalars(path: Path, entity: str, index: str = "host_time") -> tuple[np.ndarray, np.ndarray]:
-    """(times in s, values) of a Scalars entity, sorted by time."""
-    ts: list[np.ndarray] = []
-    vs: list[np.ndarray] = []
+def scalars(
+    path: Path, entity: str, index: str = "host_time", order_by: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(times in s on ``index``, values) of a Scalars entity, sorted by the ``order_by``
+    timeline (default: ``index`` itself), or in the order they were sent for "sent"."""
+    order_by = order_by or index
+    ts: list[float] = []
+    keys: list[float] = []
+    vs: list[float] = []
+    sent = 0
     for chunk in RrdReader(path).stream():
         if chunk.entity_path != entity or chunk.is_static:
             continue
@@ -44,12 +50,27 @@ def scalars(path: Path, entity: str, index: str = "host_time") -> tuple[np.ndarr
         names = rb.schema.names
         col = next(n for n in names if n.endswith("Scalars:scalars"))
         t = rb.column(names.index(index)).cast("int64").to_numpy(zero_copy_only=False)
+        if order_by == "sent":
+            k = np.arange(sent, sent + len(rb), dtype=np.int64)
+            sent += len(rb)
+        else:
+            k = rb.column(names.index(order_by)).cast("int64").to_numpy(zero_copy_only=False)
         lists = rb.column(names.index(col))
         for i in range(len(rb)):
             v = lists[i].as_py()
             if v:
                 ts.append(t[i] / 1e9)
+                keys.append(k[i] / 1e9)
                 vs.append(v[0])
     t_arr, v_arr = np.asarray(ts), np.asarray(vs)
-    order = np.argsort(t_arr, kind="stable")
+    order = np.argsort(np.asarray(keys), kind="stable")
     return t_arr[order], v_arr[order]
+
+
+def per_trial(path: Path, entity: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(trial times, values) of a Scalars entity, one pair per trial: in the order sent,
+    a new trial starts where the trial time goes back (host time may restart with each
+    trial on the virtual robot, so it does not separate them)."""
+    t, v = scalars(path, entity, index="trial_time", order_by="sent")
+    cuts = np.flatnonzero(np.diff(t) < 0) + 1
+    return list(zip(np.split(t, cuts), np.split(v, cuts), strict=True))

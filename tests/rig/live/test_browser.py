@@ -1,8 +1,12 @@
 """The dashboard in a real browser: Rerun's bundled web viewer in headless Chromium.
 
 The feeder (``feeder_command``) is ``rig run protocols/demo.yaml --rerun serve`` on the
-virtual robot, paced to real time, serving the dashboard over gRPC. The screenshot is
-kept as docs/dashboard.png.
+virtual robot, paced to real time, serving the dashboard over gRPC. The screenshot goes
+to the test's tmp_path (dashboard.png); with the environment variable ``UPDATE_DOCS=1`` it
+is also copied to docs/dashboard.png, the picture the docs show (otherwise the tracked
+file is left alone, so ``make test`` leaves the worktree clean)::
+
+    UPDATE_DOCS=1 .venv/bin/pytest -q tests/rig/live/test_browser.py
 """
 
 from __future__ import annotations
@@ -21,10 +25,10 @@ import numpy as np
 import pytest
 
 from rig.live.drawing import LEG_COLOURS
-from rig.live.sinks import start_web_viewer
+from rig.live.sinks import start_web_viewer, stop_web_viewer
 
 ROOT = Path(__file__).resolve().parents[3]
-SCREENSHOT = ROOT / "docs" / "dashboard.png"
+DOCS_SCREENSHOT = ROOT / "docs" / "dashboard.png"
 VIEWPORT = {"width": 1280, "height": 800}
 TIMEOUT_S = 90.0
 CHROMIUM = shutil.which("chromium")
@@ -109,6 +113,7 @@ def save_small_png(png: bytes, path: Path) -> None:
 def test_dashboard_in_headless_chromium(tmp_path):
     from PIL import Image
 
+    screenshot = tmp_path / "dashboard.png"
     grpc_port, web_port = free_port(), free_port()
     grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -154,13 +159,16 @@ def test_dashboard_in_headless_chromium(tmp_path):
                         counts = all_drawn(img)
                         break
                     time.sleep(1.5)
-                save_small_png(png, SCREENSHOT)
+                save_small_png(png, screenshot)
+                if os.environ.get("UPDATE_DOCS") == "1":
+                    shutil.copyfile(screenshot, DOCS_SCREENSHOT)
             finally:
                 browser.close()
         assert feeder.poll() is None, feeder.stderr.read().decode() if feeder.stderr else ""
         assert min(counts.values()) >= 15, (
-            f"leg colours not drawn in both regions after {TIMEOUT_S} s: {counts}; see {SCREENSHOT}"
+            f"leg colours not drawn in both regions after {TIMEOUT_S} s: {counts}; see {screenshot}"
         )
     finally:
         stop(feeder)
-        stop(viewer)
+        if viewer is not None:
+            stop_web_viewer(viewer)

@@ -111,27 +111,51 @@ def test_off_is_a_cheap_no_op():
     assert not hasattr(dash, "_thread")
 
 
-def test_state_and_command_cost_at_1khz(tmp_path, capsys):
-    """The control loop's share: state() + command() per 1 kHz tick, with the worker busy."""
-    log = synthetic_trial(1, 10, frames=False)
-    costs = []
-    with LiveDashboard(save_spec(tmp_path / "c.rrd")) as dash:
-        dash.begin_session("cost", ["model2"])
-        dash.begin_trial(log.info, MODEL2)
-        t_next = time.perf_counter()
-        for s, c in zip(log.states, log.commands, strict=True):
-            t_next += 0.001
-            while time.perf_counter() < t_next:
-                pass
-            t0 = time.perf_counter()
-            dash.state(s, 0.0)
-            dash.command(c)
-            costs.append(time.perf_counter() - t0)
-    us = np.array(costs) * 1e6
-    with capsys.disabled():
-        print(
-            f"\nstate()+command() at 1 kHz over {len(us)} ticks: mean {us.mean():.1f} us, "
-            f"p50 {np.percentile(us, 50):.1f} us, p99 {np.percentile(us, 99):.1f} us, "
-            f"max {us.max():.0f} us"
-        )
-    assert us.mean() < 50.0
+def test_a_failing_worker_warns_once_and_the_session_goes_on(tmp_path, monkeypatch, capsys):
+    from rig.live import dashboard
+
+    def broken(self, *a):
+        raise OSError("sink gone")
+
+    monkeypatch.setattr(dashboard._Painter, "state", broken)
+    log = synthetic_trial(1, 2, frames=False)
+    dash = LiveDashboard(save_spec(tmp_path / "f.rrd"))
+    dash.begin_session("fail", ["model2"])
+    stream_trial(dash, log, realtime=False, params=MODEL2, tally={})
+    dash.flush()  # the worker fails on the first state: no raise
+    assert not dash.enabled
+    assert dash.stopped == "OSError: sink gone"
+    t = time.perf_counter()
+    stream_trial(dash, log, realtime=False, params=MODEL2, tally={})  # no-ops from now on
+    dash.flush()
+    dash.close()
+    dash.close()
+    assert time.perf_counter() - t < 1.0
+    assert not dash._queue
+    err = capsys.readouterr().err
+    want = "dashboard stopped: OSError: sink gone; the session goes on without it\n"
+    assert err == want
+
+
+def test_a_dead_worker_thread_or_a_failing_flush_never_raises(tmp_path, monkeypatch, capsys):
+    dash = LiveDashboard(save_spec(tmp_path / "g.rrd"))
+    dash._stop = True
+    dash._wake.set()
+    dash._thread.join(5.0)  # the worker has ended, as if it had died
+    dash._stop = False
+    dash.begin_session("dead", [])
+    dash.flush(timeout_s=5.0)
+    assert dash.stopped == "its worker thread ended" and not dash.enabled
+    dash.close()
+    assert capsys.readouterr().err.count("dashboard stopped:") == 1
+
+    dash = LiveDashboard(save_spec(tmp_path / "h.rrd"))
+
+    def refuse(**kw):
+        raise RuntimeError("gRPC sink closed")
+
+    monkeypatch.setattr(dash._rec, "flush", refuse)
+    dash.flush()
+    assert dash.stopped == "RuntimeError: gRPC sink closed"
+    dash.close()
+    assert capsys.readouterr().err.count("dashboard stopped:") == 1

@@ -107,3 +107,22 @@ def test_contact_tracker_rebuilds_the_footholds(trials):
     want = stride_contacts(log, MODEL2.R_m)[: len(got)]
     # the last sample before each strike is up to 1 ms (R * 2a / T * 1 ms = 0.5 mm) short
     np.testing.assert_allclose(np.diff(got, prepend=0.0), np.diff(want, prepend=0.0), atol=6e-4)
+
+
+def test_replay_keeps_serving_and_shows_plain_progress_off_a_terminal(
+    tmp_path, session_dir, capsys
+):
+    seen = []
+
+    def keep(dash):
+        seen.append(dash.enabled)
+
+    out = tmp_path / "k.rrd"
+    spec = SinkSpec.parse([["save", str(out)]])
+    assert replay([session_dir], spec, realtime=False, keep_serving=keep, progress=True) == 2
+    assert seen == [True]  # called once, with the dashboard still open
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [
+        "replaying trial 1/2: model2 (trial 1, 3.0 s)",
+        "replaying trial 2/2: model1 (trial 2, 2.0 s)",
+    ]

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from rig.cli import main
 from rig.live import paths
 from rig.session import load_session
-from tests.rig.live.rrd import row_counts, verify
+from tests.rig.live.rrd import per_trial, row_counts, verify
 
 PROTOCOL = """
 name: rrd-test
@@ -21,6 +23,29 @@ repetitions: 1
 seed: 5
 launch: {spread: small}
 """
+
+#: What the replay must reproduce value for value, on the trial_time timeline.
+COMPARED = (
+    *(paths.angle(leg) for leg in (1, 2)),
+    *(paths.length(leg) for leg in (1, 2)),
+    paths.ANGLE_STRIKES,
+    paths.LENGTH_STRIKES,
+)
+
+
+def matched_fraction(live, again, t_tol=1e-6, v_tol=1e-9) -> float:
+    """The share of the live samples the replay has at the same trial time (within
+    ``t_tol``) with the same value (within ``v_tol``), trial by trial."""
+    assert len(live) == len(again), f"{len(live)} live trials, {len(again)} replayed"
+    total = matched = 0
+    for (ta, va), (tb, vb) in zip(live, again, strict=True):
+        total += max(len(ta), len(tb))
+        if not len(ta) or not len(tb):
+            continue
+        j = np.clip(np.searchsorted(tb, ta - t_tol), 0, len(tb) - 1)
+        same = (np.abs(tb[j] - ta) <= t_tol) & (np.abs(vb[j] - va) <= v_tol)
+        matched += int(same.sum())
+    return matched / total if total else 1.0
 
 
 def test_a_recorded_run_has_one_marker_per_heel_strike_and_replays(tmp_path: Path, capsys):
@@ -36,11 +61,18 @@ def test_a_recorded_run_has_one_marker_per_heel_strike_and_replays(tmp_path: Pat
     counts = row_counts(rrd)
     assert counts[paths.ANGLE_STRIKES] == strikes
     assert counts[paths.leg_lines(1)] > 50 and counts[paths.angle(2)] > 500
-    # replayed from the MCAP files, the same markers and series
+    # replayed from the MCAP files: the same markers and series, value for value
     again = tmp_path / "replay.rrd"
     assert main(["replay", str(session_dir), "--fast", "--rerun", "save", str(again)]) == 0
     verify(again)
     replayed = row_counts(again)
     assert replayed[paths.ANGLE_STRIKES] == strikes
-    for leg in (1, 2):
-        assert abs(replayed[paths.angle(leg)] - counts[paths.angle(leg)]) <= 2
+    for entity in COMPARED:
+        live, rep = per_trial(rrd, entity), per_trial(again, entity)
+        assert len(live) == len(session.trials), entity
+        # both decimate by the samples' host time, so they keep the same samples; a
+        # sample more or less at a chunk edge is tolerated, nothing else
+        share = matched_fraction(live, rep)
+        assert share >= 0.99, f"{entity}: {100 * share:.2f} % of the samples match"
+        for (ta, _), (tb, _) in zip(live, rep, strict=True):
+            assert abs(len(ta) - len(tb)) <= 1, entity

@@ -68,3 +68,51 @@ def test_bad_values_say_what_to_type(values):
 def test_web_port_needs_serve():
     with pytest.raises(SinkError, match="needs --rerun serve"):
         SinkSpec.parse([["save", "x.rrd"]], web_port=9090)
+
+
+def test_a_serve_port_in_use_is_a_sink_error():
+    import socket
+
+    from rig.live.sinks import check_free
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        msg = f"port {port} on 127.0.0.1 is in use: pick another with --rerun serve 127.0.0.1:PORT"
+        with pytest.raises(SinkError) as e:
+            check_free("127.0.0.1", port)
+        assert str(e.value) == msg
+        # and before the dashboard starts anything
+        from rig.live.dashboard import LiveDashboard
+
+        with pytest.raises(SinkError, match=f"port {port} on 127.0.0.1 is in use"):
+            LiveDashboard(SinkSpec.parse([["serve", f"127.0.0.1:{port}"]]))
+    check_free("127.0.0.1", port)  # free again
+
+
+def test_spawn_uses_this_environments_viewer_and_fails_in_one_line(monkeypatch, tmp_path):
+    import sys
+    from pathlib import Path
+
+    import rerun as rr
+
+    from rig.live import sinks
+
+    calls = []
+    monkeypatch.setattr(rr, "spawn", lambda **kw: calls.append(kw))
+    sinks.spawn_viewer(rr.RecordingStream("t"), 9999)
+    exe = Path(sys.executable).parent / "rerun"
+    assert calls[0]["executable_path"] == (str(exe) if exe.is_file() else None)
+    assert calls[0]["port"] == 9999 and calls[0]["connect"] is False
+
+    def missing(**kw):
+        raise RuntimeError('Failed to find Rerun Viewer executable at "/nowhere/rerun"')
+
+    monkeypatch.setattr(rr, "spawn", missing)
+    with pytest.raises(SinkError) as e:
+        sinks.open_sinks(SinkSpec.parse([["spawn"]]), rr.RecordingStream("t"))
+    text = str(e.value)
+    assert "\n" not in text
+    assert text.startswith("cannot start the Rerun viewer (Failed to find")
+    assert text.endswith("use --rerun serve or --rerun save FILE, or put the rerun command on PATH")
