@@ -271,6 +271,7 @@ class _Spec:
     crc_state: int = 0
     """The CRC register after the id byte."""
     fast_encode: Any = None
+    fast_encode_tuple: Any = None
     fast_decode: Any = None
 
 
@@ -413,6 +414,17 @@ class WalkerCodec:
             data[spec.crc_byte] = self._crc(spec, bytes(data))
         return spec.message.frame_id, bytes(data)
 
+    def encode_values(self, cls: type, values: tuple, counter: int = 0) -> tuple[int, bytes]:
+        """``encode(cls(*values), counter)`` without building the frame object first: the
+        virtual board sends two frames a millisecond. Same checks, same result."""
+        spec = self._by_class[cls]
+        if spec.fast_encode_tuple is not None:
+            try:
+                return spec.message.frame_id, spec.fast_encode_tuple(values, counter)
+            except _SlowPath:
+                pass
+        return self.encode(cls(*values), counter)
+
     @staticmethod
     def _encode_value(spec: _Spec, f: _Field, value: Any) -> int | float:
         where = f"{spec.message.name}.{f.signal.name} ({f.name})"
@@ -460,24 +472,26 @@ def _compile(spec: _Spec) -> dict[str, Any]:
     ns: dict[str, Any] = {"_SlowPath": _SlowPath, "_crc8": crc8_continue, "cls": spec.cls}
     ns["_crc0"] = crc8_after(spec.id_byte)
     enc = ["def encode(m, counter):", "    try:", "        w = 0"]
+    tup = ["def encode_tuple(m, counter):", "    try:", "        w = 0"]
     dec = ["def decode(w):"]
     args = []
     for i, f in enumerate(spec.fields):
         b, sig = f.bits, f.signal
         lo, hi = sig.minimum, sig.maximum
         ns[f"K{i}"] = f.kind
-        get = f"        v = m.{f.name}"
         if issubclass(f.kind, enum.Enum):
-            enc += [get, f"        if type(v) is not K{i}: raise _SlowPath", "        r = int(v)"]
+            pack = [f"        if type(v) is not K{i}: raise _SlowPath", "        r = int(v)"]
         elif f.kind is int:
-            enc += [get, f"        if type(v) is not int or not {lo!r} <= v <= {hi!r}:"]
-            enc += ["            raise _SlowPath", "        r = v"]
+            pack = [f"        if type(v) is not int or not {lo!r} <= v <= {hi!r}:"]
+            pack += ["            raise _SlowPath", "        r = v"]
         else:
-            enc += [get, f"        if not {lo!r} <= v <= {hi!r}: raise _SlowPath"]
-            enc += [f"        r = round((v - {b.offset!r}) / {b.scale!r})"]
+            pack = [f"        if not {lo!r} <= v <= {hi!r}: raise _SlowPath"]
+            pack += [f"        r = round((v - {b.offset!r}) / {b.scale!r})"]
         if b.signed:
-            enc += [f"        r &= {b.mask}"]
-        enc += [f"        w |= r << {b.start}"]
+            pack += [f"        r &= {b.mask}"]
+        pack += [f"        w |= r << {b.start}"]
+        enc += [f"        v = m.{f.name}", *pack]
+        tup += [f"        v = m[{i}]", *pack]
         dec += [f"    r = (w >> {b.start}) & {b.mask}"]
         if b.signed:
             dec += [f"    if r >= {1 << (b.length - 1)}: r -= {1 << b.length}"]
@@ -496,7 +510,7 @@ def _compile(spec: _Spec) -> dict[str, Any]:
         args.append(f"v{i}")
     assert spec.counter_bits is not None and spec.crc_byte is not None
     c = spec.crc_byte
-    enc += [
+    tail = [
         "        if type(counter) is not int or not 0 <= counter < 16: raise _SlowPath",
         f"        w |= counter << {spec.counter_bits.start}",
         "    except TypeError:",
@@ -507,9 +521,16 @@ def _compile(spec: _Spec) -> dict[str, Any]:
         else "    d[0] = _crc8(_crc0, memoryview(d)[1:])",
         "    return bytes(d)",
     ]
+    enc += tail
+    tup += tail
     dec += [f"    return cls({', '.join(args)})"]
-    exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # noqa: S102 - source built above
-    return {"fast_encode": ns["encode"], "fast_decode": ns["decode"]}
+    source = "\n\n".join("\n".join(x) for x in (enc, tup, dec))
+    exec(source, ns)  # noqa: S102 - source built above
+    return {
+        "fast_encode": ns["encode"],
+        "fast_encode_tuple": ns["encode_tuple"],
+        "fast_decode": ns["decode"],
+    }
 
 
 @functools.cache

@@ -272,8 +272,8 @@ class VirtualBoard:
         self._measured = m
         (l1, _, th1, w1), (l2, _, th2, w2) = m.tolist()
         u1, u2 = self._u.tolist()
-        self._send(t, BoardState(l1, l2, th2 - th1, u1, u2))
-        self._send(t, LegAngles(th1, th2, w1, w2))
+        self._send_values(t, BoardState, (l1, l2, th2 - th1, u1, u2))
+        self._send_values(t, LegAngles, (th1, th2, w1, w2))
         if t >= self._next_hb:
             self._next_hb += r.heartbeat_period_s
             if t - self._t_created < self.faults.heartbeat_loss_at_s:
@@ -356,10 +356,17 @@ class VirtualBoard:
     # --- transmit ------------------------------------------------------------------------
 
     def _send(self, t: float, frame) -> None:
-        name = type(frame).__name__
+        self._send_values(t, type(frame), None, frame)
+
+    def _send_values(self, t: float, cls: type, values: tuple | None, frame=None) -> None:
+        """Queue one frame (from its field values, or the frame itself) for the bus."""
+        name = cls.__name__
         c = self._counters.get(name, 0)
         self._counters[name] = (c + 1) % 16
-        fid, data = self.codec.encode(frame, c)
+        if frame is None:
+            fid, data = self.codec.encode_values(cls, values, c)
+        else:
+            fid, data = self.codec.encode(frame, c)
         arrival = t + self.realism.can_latency_s
         if not self._faulty:
             self._seq += 1

@@ -385,3 +385,16 @@ def test_fast_decode_matches_cantools_on_random_payloads(frame: cc.Frame, raw: b
             assert abs(float(getattr(got.value, f.name)) - ref[sig.name]) < 1e-9
     else:
         assert got.reason == cc.RejectReason.DECODE_ERROR
+
+
+@pytest.mark.parametrize("frame", PROTECTED, ids=lambda m: type(m).__name__)
+def test_encode_values_is_encode_of_the_frame(frame: cc.Frame) -> None:
+    values = tuple(getattr(frame, f.name) for f in dataclasses.fields(frame))
+    assert CODEC.encode_values(type(frame), values, 7) == CODEC.encode(frame, 7)
+
+
+def test_encode_values_saturates_board_frames_like_encode() -> None:
+    values = (0.9, -0.1, 3.0, 900.0, -900.0)  # outside the DBC ranges: the board saturates
+    assert CODEC.encode_values(cc.BoardState, values, 2) == CODEC.encode(
+        cc.BoardState(*values), 2
+    )
