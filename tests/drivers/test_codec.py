@@ -395,6 +395,4 @@ def test_encode_values_is_encode_of_the_frame(frame: cc.Frame) -> None:
 
 def test_encode_values_saturates_board_frames_like_encode() -> None:
     values = (0.9, -0.1, 3.0, 900.0, -900.0)  # outside the DBC ranges: the board saturates
-    assert CODEC.encode_values(cc.BoardState, values, 2) == CODEC.encode(
-        cc.BoardState(*values), 2
-    )
+    assert CODEC.encode_values(cc.BoardState, values, 2) == CODEC.encode(cc.BoardState(*values), 2)
