@@ -22,6 +22,7 @@ The worker count is not in the key: it does not change the result.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import importlib.metadata
 import json
@@ -115,6 +116,20 @@ def _floats(d: dict) -> dict:
     }
 
 
+@functools.cache
+def model_source_hash() -> str:
+    """sha256 of the model's source files: an edit to sim_model/ (which an editable
+    install does not turn into a new version) makes new predictions."""
+    import sim_model
+
+    root = Path(sim_model.__file__).parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def cache_key(
     params: WalkerParams,
     min_steps: int,
@@ -132,6 +147,7 @@ def cache_key(
         "n_trials": int(n_trials),
         "seed": int(seed),
         "version": software_version() if version is None else version,
+        "model_source": model_source_hash(),
     }
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()

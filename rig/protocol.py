@@ -26,6 +26,7 @@ from typing import Any
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from drivers.codec import HostCmd, default_codec
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
 from sim_model.montecarlo import SPREADS, LaunchDistribution
@@ -123,8 +124,8 @@ STROKE_MAX_M = 0.12
 #: Counterweight limits. Table IV says "voluntarily mass"; these are the attachment's.
 M_C_MAX_KG = 2.0
 L_6_MAX_M = 0.30
-#: The HOST_CMD length setpoints' range in walker_board.dbc (L1_D, L2_D: 0..0.5 m).
-L_SETPOINT_MAX_M = 0.5
+#: The HOST_CMD length setpoints' range, read from walker_board.dbc (L1_D: 0..0.5 m).
+L_SETPOINT_MAX_M = float(default_codec().signal_for(HostCmd, "l1_d_m").maximum)
 
 #: Ranges of the walker's parameters. Table IV (the experimental machine) gives the
 #: masses and the stroke; the rest are physical sense (lengths >= 0, gains > 0), so

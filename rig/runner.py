@@ -222,10 +222,8 @@ class SessionRunner:
         with self.sigint:
             try:
                 for planned, attempt, rig_aborts in todo:
-                    if planned.change_counterweights or (
-                        previous_label is not None and previous_label != planned.condition.label
-                        and planned.new_condition
-                    ):  # fmt: skip
+                    # the first trial of this run (a resume too) and every counterweight change
+                    if previous_label is None or planned.change_counterweights:
                         self._fit_counterweights(planned)
                     previous_label = planned.condition.label
                     while True:

@@ -81,7 +81,8 @@ def test_demo_is_small_and_walks():
     p = load_protocol(ROOT / "protocols/demo.yaml")
     assert p.n_trials <= 8
     assert p.success.max_steps is not None and p.success.max_steps <= 12
-    assert p.success.min_steps == 8 and p.success.track_length_m == 4.0
+    assert p.success.min_steps == 8 and p.success.track_length_m == 6.0
+    assert p.warnings() == []  # the track leaves room for min_steps
     assert p.launch_spread == "nominal"  # a hand launch: most walk, some fall
     for c in p.conditions:  # only conditions that have a gait in the model
         w = p.params_for(c)
@@ -669,3 +670,12 @@ def test_rig_validate_rejects_each_bad_file_and_writes_nothing(write, text, expe
 
 def test_sixteen_distinct_bad_files() -> None:
     assert len({t for t, _ in BAD_FILES}) >= 16
+
+
+def test_a_track_too_short_for_min_steps_is_a_warning(write, capsys):
+    from rig.cli import main
+
+    path = write(BASE + "success: {min_steps: 8, track_length_m: 3.0}\n")
+    assert main(["validate", path]) == 0  # legal, so not an error
+    err = capsys.readouterr().err
+    assert "warning: success.track_length_m: 3 m may end a walk before min_steps 8" in err

@@ -251,3 +251,51 @@ def test_the_same_run_over_the_slcan_backend(tmp_path: Path) -> None:
     assert all(0.4 < s.period_s < 0.6 for s in log.steps[1:])
     assert row["outcome"] == "fall" or row["reason"] == "max_steps"
     assert load_session(d).meta["backend"] == "slcan"
+
+
+class _CtrlC:
+    """A dashboard stand-in that presses Ctrl-C twice at the third step of the first trial."""
+
+    def __init__(self, runner_box: list) -> None:
+        self.box = runner_box
+        self.steps = 0
+
+    def step(self, step, distance_m) -> None:
+        self.steps += 1
+        if self.steps == 3:
+            sigint = self.box[0].sigint
+            sigint._handle(signal.SIGINT, None)
+            sigint._handle(signal.SIGINT, None)
+
+    def __getattr__(self, name):
+        return lambda *a, **k: None
+
+
+def test_second_ctrl_c_e_stops_the_board(tmp_path: Path) -> None:
+    from rig.backends import VirtualBackend as Virtual
+
+    protocol = parse_protocol(PROTOCOL, file="test.yaml")
+    estops: list[str] = []
+
+    class Watching(Virtual):
+        def close_trial(self, link) -> None:
+            estops.append(link.lockstep.board.state.name)
+            super().close_trial(link)
+
+    box: list = []
+    runner = SessionRunner(
+        protocol,
+        Watching(protocol),
+        tmp_path / "s",
+        operator=Operator(auto=True),
+        dashboard=_CtrlC(box),  # type: ignore[arg-type]
+        software_version="test",
+    )
+    box.append(runner)
+    summary = runner.run()
+    assert summary.interrupted
+    (row,) = rows(tmp_path / "s")
+    assert (row["outcome"], row["reason"]) == ("abort", "operator")
+    kinds = [e.kind for e in read_trial(tmp_path / "s" / row["mcap"]).events]
+    assert "estop" in kinds
+    assert estops == ["ESTOP"]  # the board latched it
