@@ -8,9 +8,10 @@ Python, from a protocol's ``faults:`` section, or from the command line
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
+
+from drivers.virtual.settings import parse_settings
 
 
 @dataclass(frozen=True)
@@ -58,19 +59,4 @@ class FaultPlan:
     @classmethod
     def parse(cls, text: str) -> FaultPlan:
         """``"drop=0.01,bounce=1,reset_at_s=2"`` -> FaultPlan; ValueError names a bad item."""
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        changes: dict[str, float | int] = {}
-        for item in filter(None, (s.strip() for s in text.split(","))):
-            name, sep, value = item.partition("=")
-            name = name.strip()
-            if not sep:
-                raise ValueError(f"--inject item {item!r} needs the form name=value")
-            if name not in fields:
-                raise ValueError(
-                    f"--inject: unknown fault {name!r}; choose from {', '.join(fields)}"
-                )
-            try:
-                changes[name] = int(value) if fields[name].type == "int" else float(value)
-            except ValueError:
-                raise ValueError(f"--inject {name}={value!r} is not a number") from None
-        return cls(**changes)
+        return cls(**parse_settings(cls, [text], "--inject"))

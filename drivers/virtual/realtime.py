@@ -17,7 +17,6 @@ thread at once); the lateness statistics show it.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import threading
@@ -28,6 +27,7 @@ import numpy as np
 
 from drivers.clock import Peer
 from drivers.virtual.realism import Realism
+from drivers.virtual.settings import parse_settings
 from sim_model.params import WalkerParams
 
 log = logging.getLogger(__name__)
@@ -167,24 +167,7 @@ def warm_up(params: WalkerParams, realism: Realism | None = None) -> int:
 def realism_from_items(items: list[str] | None, base: Realism | None = None) -> Realism:
     """``["can_latency_s=5e-4", "switch_bounces=0"]`` -> Realism; ValueError names a bad one."""
     base = base or Realism()
-    fields = {f.name: f for f in dataclasses.fields(Realism)}
-    changes: dict[str, float | int] = {}
-    for item in items or []:
-        for part in filter(None, (s.strip() for s in item.split(","))):
-            name, sep, value = part.partition("=")
-            name = name.strip()
-            if not sep:
-                raise ValueError(f"--realism item {part!r} needs the form name=value")
-            if name not in fields:
-                raise ValueError(
-                    f"--realism: unknown setting {name!r}; choose from {', '.join(fields)}"
-                )
-            try:
-                is_int = fields[name].type in ("int", int)
-                changes[name] = int(value) if is_int else float(value)
-            except ValueError:
-                raise ValueError(f"--realism {name}={value!r} is not a number") from None
-    return base.replace(**changes)
+    return base.replace(**parse_settings(Realism, items or [], "--realism"))
 
 
 __all__ = ["RESYNC_S", "RealtimeStats", "realism_from_items", "run_realtime", "warm_up"]

@@ -164,7 +164,7 @@ def test_injected_drops_show_as_counter_skips_on_the_host(tmp_path):
     [
         ([], "virtual-board needs --slcan"),
         (["--slcan", "--inject", "drop=2"], "drop=2.0 is a probability"),
-        (["--slcan", "--inject", "nonsense=1"], "unknown fault 'nonsense'"),
+        (["--slcan", "--inject", "nonsense=1"], "--inject: unknown setting 'nonsense'"),
         (["--slcan", "--realism", "watchdog=1"], "unknown setting 'watchdog'"),
         (["--slcan", "--set", "m_c"], "needs the form name=value"),
     ],

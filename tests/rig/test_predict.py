@@ -16,20 +16,6 @@ WIDE = SPREADS["wide"]
 N, STEPS = 24, 8
 
 
-@pytest.fixture
-def counted(monkeypatch):
-    """Count the Monte Carlo runs predict makes."""
-    calls = []
-    real = rp.survival
-
-    def spy(*args, **kwargs):
-        calls.append(kwargs.get("seed"))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(rp, "survival", spy)
-    return calls
-
-
 def test_prediction_of_a_walking_condition(tmp_path, counted):
     seen = []
     p = predict(

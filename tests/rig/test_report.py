@@ -49,20 +49,6 @@ EXACT_COLUMNS = [
 OUTCOMES = {1: ["s", "s", "f", "a", "s"], 2: ["f", "f", "s", "f"]}
 
 
-@pytest.fixture
-def counted(monkeypatch):
-    """Count the Monte Carlo runs the report makes."""
-    calls = []
-    real = rp.survival
-
-    def spy(*args, **kwargs):
-        calls.append(kwargs.get("seed"))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(rp, "survival", spy)
-    return calls
-
-
 def report(session: Path, cache: Path, *args: str) -> int:
     return main(
         ["report", str(session), "--model-trials", str(N_MODEL), "--cache-dir", str(cache), *args]
