@@ -60,25 +60,11 @@ def walk(seconds: float, dash: LiveDashboard, seed: int) -> dict:
     mon.t0_s = t0
 
     def on_state(t, bs, la) -> None:
-        s = StateSample(
-            t, t - t0, bs.l1_m, bs.l2_m, bs.hip_rad, bs.u1_n, bs.u2_n, la.theta1_rad,
-            la.theta2_rad, la.theta1_dot_rad_s, la.theta2_dot_rad_s, ctl.stance,
-        )  # fmt: skip
+        s = StateSample.of(t, t0, bs, la, ctl.stance)
         dash.state(s, mon.on_state(s))
 
     def on_command(sent) -> None:
-        c = sent.cmd
-        dash.command(
-            CommandSample(
-                sent.t_host_s,
-                sent.t_host_s - t0,
-                c.mode.name,
-                c.l1_d_m,
-                c.l2_d_m,
-                c.swing_vel_ff_m_s,
-                c.stance_leg + 1,
-            )  # fmt: skip
-        )
+        dash.command(CommandSample.of(sent, t0))
 
     def on_strike(ev) -> None:
         if ctl.on_heel_strike(ev).accepted:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import queue
 import threading
-from collections import Counter, deque
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -72,6 +72,8 @@ FAULT_REASONS = {
 #: command thread must not block forever on it.
 SEND_TIMEOUT_S = 0.05
 CTRL_RESEND_S = 0.025
+#: Heel strikes kept for polling (about 17 min of walking).
+HEEL_QUEUE_MAX = 4096
 CTRL_GIVE_UP_S = 0.5
 
 #: Called for every frame both ways: (direction "tx"/"rx", t_host_s, id, data, status).
@@ -189,9 +191,9 @@ class BoardClient:
         sig_v = self.codec.signal_for(HostCmd, "swing_vel_ff_m_s")
         self._l_range = (max(stroke_m[0], sig_l.minimum), min(stroke_m[1], sig_l.maximum))
         self._v_range = (sig_v.minimum, sig_v.maximum)
-        self.heel_strikes: queue.Queue[HeelStrikeEvent] = queue.Queue()
+        self.heel_strikes: queue.Queue[HeelStrikeEvent] = queue.Queue(HEEL_QUEUE_MAX)
+        """The heel strikes, for a reader that polls; a callback user need not drain it."""
         self.clock_fit = ClockFit()
-        self.tx_counts: Counter[str] = Counter()
         self.clamped_count = 0
         self._lock = threading.RLock()
         self._counters: dict[str, int] = {}
@@ -323,10 +325,6 @@ class BoardClient:
     @property
     def engaged(self) -> bool:
         return self._engaged
-
-    @property
-    def board_uptime_s(self) -> float:
-        return self._uptime_s
 
     def poll_heel_strikes(self) -> list[HeelStrikeEvent]:
         out = []
@@ -520,7 +518,9 @@ class BoardClient:
             t_rx_s=t,
             event_count=hs.event_count,
         )
-        self.heel_strikes.put(ev)
+        if self.heel_strikes.full():  # nobody polls: keep the newest
+            self.heel_strikes.get_nowait()
+        self.heel_strikes.put_nowait(ev)
         if self.on_heel_strike is not None:
             self.on_heel_strike(ev)
 
@@ -586,7 +586,6 @@ class BoardClient:
         except can.CanError as exc:
             self._raise_fault("bus_error", f"send {type(frame).__name__}: {exc}")
             return False
-        self.tx_counts[type(frame).__name__] += 1
         if self.on_frame is not None:
             self.on_frame("tx", t, fid, data, "ok")
         return True

@@ -48,7 +48,7 @@ from typing import Any, ClassVar
 import cantools
 from cantools.database.can import Database, Message, Signal
 
-from .crc import crc8_after, crc8_continue, crc8_sae_j1850
+from .crc import crc8_after, crc8_continue
 
 DEFAULT_DBC_PATH = Path(__file__).with_name("walker_board.dbc")
 
@@ -227,12 +227,6 @@ class _Bits:
     def of(sig: Signal) -> _Bits:
         return _Bits(sig.start, sig.length, sig.is_signed, float(sig.scale), float(sig.offset))
 
-    def extract(self, word: int) -> int:
-        raw = (word >> self.start) & self.mask
-        if self.signed and raw >> (self.length - 1):
-            raw -= 1 << self.length
-        return raw
-
     def insert(self, raw: int) -> int:
         lo, hi = (
             (-(1 << (self.length - 1)), (1 << (self.length - 1)) - 1)
@@ -373,9 +367,11 @@ class WalkerCodec:
     # --- CRC ---
 
     def _crc(self, spec: _Spec, data: bytes) -> int:
-        assert spec.crc_byte is not None
-        covered = data[: spec.crc_byte] + data[spec.crc_byte + 1 :]
-        return crc8_sae_j1850(spec.id_byte + covered)
+        """The frame's CRC: over the id's low byte (``crc_state``), then every payload
+        byte but the CRC byte. The decoder and the compiled encoder compute the same."""
+        c = spec.crc_byte
+        assert c is not None
+        return crc8_continue(spec.crc_state, data[1:] if c == 0 else data[:c] + data[c + 1 :])
 
     # --- encode ---
 
@@ -596,8 +592,7 @@ class FrameDecoder:
             )
         c = spec.crc_byte
         assert c is not None and spec.counter_bits is not None
-        covered = payload[1:] if c == 0 else payload[:c] + payload[c + 1 :]
-        want = crc8_continue(spec.crc_state, covered)
+        want = self.codec._crc(spec, payload)
         if payload[c] != want:
             return self._reject(
                 arbitration_id, R.BAD_CRC, f"{msg.name}: {payload[c]:#04x} != {want:#04x}"

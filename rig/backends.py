@@ -17,6 +17,7 @@ import can
 
 from drivers.board_client import BoardClient
 from drivers.clock import Clock, RealClock
+from drivers.codec import BoardStateCode
 from drivers.virtual.lockstep import Lockstep, open_lockstep
 from rig.protocol import Protocol
 from sim_model.params import WalkerParams
@@ -183,7 +184,7 @@ class BusBackend:
         if c is not None:
             if disarm and c.fault is None and c.engaged:
                 c.disarm()
-                c.wait_for(lambda: c.heartbeat.state.name == "IDLE", 0.5)
+                c.wait_for(lambda: c.heartbeat.state == BoardStateCode.IDLE, 0.5)
             c.close()
         self.bus.shutdown()
 

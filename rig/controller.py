@@ -76,8 +76,7 @@ class GaitController:
         """TRACK setpoints at ``t_s``; None before launch (the client then holds)."""
         if self.launch_s is None:
             return None
-        l = {}
-        v = {}
-        for leg in (1, 2):
-            l[leg], v[leg], _ = _eq13(t_s - self._liftoff_s[leg], self.l_max_m, self.A_m, self.T_s)
-        return Setpoint(Mode.TRACK, l[1], l[2], v[self.swing], self.stance)
+        lift = self._liftoff_s
+        l1, v1, _ = _eq13(t_s - lift[1], self.l_max_m, self.A_m, self.T_s)
+        l2, v2, _ = _eq13(t_s - lift[2], self.l_max_m, self.A_m, self.T_s)
+        return Setpoint(Mode.TRACK, l1, l2, v2 if self.stance == 1 else v1, self.stance)

@@ -40,6 +40,12 @@ def outcome(reason: str, steps: int, min_steps: int) -> str:
     return "success" if steps >= min_steps else "fall"
 
 
+def rolled_contact_x(strike_x_m: float, theta_at_strike: float, theta: float, R_m: float) -> float:
+    """The stance foot's contact point after rolling from its heel strike: the arc centre
+    moves by R dtheta (the model's x_1 = x_0 + R theta_1)."""
+    return strike_x_m + R_m * (theta - theta_at_strike)
+
+
 def separation_m(params: WalkerParams, s: StateSample, lead: int) -> float:
     """Distance between the contact points when leg ``lead`` (1 or 2) has just landed."""
     l3 = params.l_3_m
@@ -88,7 +94,9 @@ class TrialMonitor:
         if self._theta0 is None:
             self._theta0 = theta
         if self.launch_s is not None:
-            self.contact_x_m = self._strike_x_m + self.params.R_m * (theta - self._theta0)
+            self.contact_x_m = rolled_contact_x(
+                self._strike_x_m, self._theta0, theta, self.params.R_m
+            )
         return self.contact_x_m
 
     def on_strike(

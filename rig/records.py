@@ -10,8 +10,10 @@ model's stance/swing labels.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Literal
+
+from drivers.board_client import FAULT_REASONS
 
 Outcome = Literal["success", "fall", "abort"]
 OUTCOMES: tuple[str, ...] = ("success", "fall", "abort")
@@ -20,22 +22,14 @@ OUTCOMES: tuple[str, ...] = ("success", "fall", "abort")
 REASONS: dict[str, str] = {
     # the walk ended by itself (after min_steps: success; before: fall)
     "track_end": "the walker reached the end of the track (track_length_m)",
-    "track_too_short": "the track ended the walk before min_steps (abort: no verdict)",
     "max_steps": "the protocol's max_steps was reached",
     "step_timeout": "no heel strike within step_timeout_s: the walker stalled or fell",
     "leg_angle_limit": "a leg angle passed the fall limit",
     "hip_too_low": "the hip dropped below its minimum height",
-    # rig faults and the operator (abort: not a walking failure)
-    "board_silent": "no frame from the board for 50 ms",
-    "heartbeat_lost": "no HEARTBEAT from the board for 150 ms",
-    "board_rebooted": "the board's boot id changed during the trial",
-    "board_fault": "the board latched a fault",
-    "board_estop": "the board reports E-STOP",
-    "bus_error": "the CAN interface reported an error",
-    "host_error": "the host's command stream failed (a bug: see the detail)",
-    "board_unresponsive": "the board did not confirm a control command within 0.5 s",
+    # aborts: the rig, not the walker, ended it (the link's faults are the client's own)
+    "track_too_short": "the track ended the walk before min_steps",
+    **FAULT_REASONS,
     "operator": "the operator stopped the trial (Ctrl-C)",
-    "estop": "the host sent an E-STOP",
 }
 
 
@@ -69,6 +63,14 @@ class StateSample:
     stance_leg: int
     """1 or 2: which leg the host's controller treats as stance."""
 
+    @classmethod
+    def of(cls, t_host_s: float, t0_s: float, bs: Any, la: Any, stance_leg: int) -> StateSample:
+        """From a decoded BOARD_STATE and LEG_ANGLES pair, on a trial clock starting at t0."""
+        return cls(
+            t_host_s, t_host_s - t0_s, bs.l1_m, bs.l2_m, bs.hip_rad, bs.u1_n, bs.u2_n,
+            la.theta1_rad, la.theta2_rad, la.theta1_dot_rad_s, la.theta2_dot_rad_s, stance_leg,
+        )  # fmt: skip
+
 
 @dataclass(frozen=True)
 class CommandSample:
@@ -84,6 +86,15 @@ class CommandSample:
     stance_leg: int
     clamped: bool = False
     """True when a setpoint was clamped to the leg's stroke."""
+
+    @classmethod
+    def of(cls, sent: Any, t0_s: float) -> CommandSample:
+        """From a HOST_CMD as the client sent it (``drivers.board_client.SentCommand``)."""
+        c = sent.cmd
+        return cls(
+            sent.t_host_s, sent.t_host_s - t0_s, c.mode.name, c.l1_d_m, c.l2_d_m,
+            c.swing_vel_ff_m_s, c.stance_leg + 1, sent.clamped,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -165,15 +176,6 @@ class TrialResult:
     mean_speed_m_s: float
     mean_stride_m: float
     detail: str = ""
-
-
-def to_dict(record: Any) -> dict[str, Any]:
-    """A record as a JSON-ready dict (bytes as hex)."""
-    d = asdict(record)
-    for k, v in d.items():
-        if isinstance(v, bytes | bytearray):
-            d[k] = bytes(v).hex()
-    return d
 
 
 @dataclass

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.board_client import BoardError, HeelStrikeEvent, SentCommand
-from drivers.codec import BoardState, BoardStateCode, LegAngles, Mode
+from drivers.codec import BoardState, BoardStateCode, LegAngles
 from rig.backends import Backend, Link
 from rig.controller import GaitController
 from rig.live.dashboard import LiveDashboard
@@ -195,15 +195,7 @@ class SessionRunner:
             "host": platform.node(),
             "python": platform.python_version(),
             "protocol": self.protocol.resolved(),
-            "plan": [
-                {
-                    "trial": p.trial,
-                    "condition": p.condition.index,
-                    "repetition": p.repetition,
-                    "seed": p.seed,
-                }
-                for p in self.plan
-            ],  # fmt: skip
+            "plan": plan_doc(self.plan),
         }
 
     def run(self) -> SessionSummary:
@@ -372,7 +364,7 @@ class _TrialRun:
     # callbacks: they may run in the client's threads; the main loop does the work
     def _on_frame(self, direction, t, fid, data, status) -> None:
         self.rec.frame(CanFrame(t, direction, fid, data, status))
-        self._frames_since[f"{direction}_0x{fid:03x}"] += 1
+        self._frames_since[direction, fid] += 1
 
     def _on_state(self, t: float, bs: BoardState, la: LegAngles) -> None:
         self.inbox.append(("state", t, bs, la))
@@ -518,21 +510,12 @@ class _TrialRun:
             kind = item[0]
             if kind == "state":
                 _, t, bs, la = item
-                s = StateSample(
-                    t, t - self.t0, bs.l1_m, bs.l2_m, bs.hip_rad, bs.u1_n, bs.u2_n,
-                    la.theta1_rad, la.theta2_rad, la.theta1_dot_rad_s, la.theta2_dot_rad_s,
-                    self.ctl.stance,
-                )  # fmt: skip
+                s = StateSample.of(t, self.t0, bs, la, self.ctl.stance)
                 x = self.mon.on_state(s)
                 self.rec.state(s)
                 self.dash.state(s, x)
             elif kind == "command":
-                sent: SentCommand = item[1]
-                cmd = sent.cmd
-                cs = CommandSample(
-                    sent.t_host_s, sent.t_host_s - self.t0, Mode(cmd.mode).name, cmd.l1_d_m,
-                    cmd.l2_d_m, cmd.swing_vel_ff_m_s, cmd.stance_leg + 1, sent.clamped,
-                )  # fmt: skip
+                cs = CommandSample.of(item[1], self.t0)
                 self.rec.command(cs)
                 self.dash.command(cs)
             else:
@@ -552,7 +535,7 @@ class _TrialRun:
         if now - self._last_health < CAN_HEALTH_PERIOD_S:
             return
         span = now - self._last_health
-        rates = {k: v / span for k, v in self._frames_since.items()}
+        rates = {f"{d}_0x{fid:03x}": n / span for (d, fid), n in self._frames_since.items()}
         self._frames_since.clear()
         self._last_health = now
         rejected = {str(k): int(v) for k, v in self.client.decoder.stats.items()}
@@ -581,6 +564,15 @@ def _result_of(row) -> TrialResult:
                        row.mean_speed_m_s, row.mean_stride_m)  # fmt: skip
 
 
+def plan_doc(plan: list[PlannedTrial]) -> list[dict[str, int]]:
+    """The plan as session.yaml keeps it: a resume checks that it plans the same."""
+    return [
+        {"trial": p.trial, "condition": p.condition.index, "repetition": p.repetition,
+         "seed": p.seed}
+        for p in plan
+    ]  # fmt: skip
+
+
 def resume_protocol(session_dir: Path) -> tuple[Protocol, dict[str, Any]]:
     """The protocol a session was started with, from its session.yaml."""
     session = load_session(session_dir)
@@ -590,11 +582,7 @@ def resume_protocol(session_dir: Path) -> tuple[Protocol, dict[str, Any]]:
     protocol = Protocol.from_resolved(meta["protocol"])
     stored = meta.get("plan")
     if stored is not None:
-        now = [
-            {"trial": p.trial, "condition": p.condition.index, "repetition": p.repetition,
-             "seed": p.seed}
-            for p in plan_trials(protocol)
-        ]  # fmt: skip
+        now = plan_doc(plan_trials(protocol))
         if now != stored:
             raise RunnerError(
                 f"{session_dir}: this software plans the session differently than the one "

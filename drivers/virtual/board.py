@@ -112,10 +112,9 @@ class VirtualBoard:
         self._outbox: list[tuple[float, int, int, bytes]] = []
         self._inbox: list[tuple[float, int, int, bytes, bool]] = []
         self._seq = 0
-        self._counters: dict[str, int] = {}
+        self._counters: dict[type, int] = {}
         self.frames_sent = 0
         self.frames_dropped = 0
-        self.commands_accepted = 0
         self.foreign_commands = 0
         """HOST_CTRL frames ignored because they came from another session while armed."""
         self._reset_done = False
@@ -220,7 +219,6 @@ class VirtualBoard:
                     self.plant.hold_pose()
         elif isinstance(v, HostCmd) and self.state in (S.ARMED, S.TRACKING):
             self._last_cmd_t = t
-            self.commands_accepted += 1
             self._prev_cmd, self._cmd = self._cmd, v
             if self.state == S.ARMED and v.mode == Mode.TRACK:
                 self.state = S.TRACKING
@@ -356,31 +354,31 @@ class VirtualBoard:
     # --- transmit ------------------------------------------------------------------------
 
     def _send(self, t: float, frame) -> None:
-        self._send_values(t, type(frame), None, frame)
+        fid, data = self.codec.encode(frame, self._next_counter(type(frame)))
+        self._enqueue(t, fid, data)
 
-    def _send_values(self, t: float, cls: type, values: tuple | None, frame=None) -> None:
-        """Queue one frame (from its field values, or the frame itself) for the bus."""
-        name = cls.__name__
-        c = self._counters.get(name, 0)
-        self._counters[name] = (c + 1) % 16
-        if frame is None:
-            fid, data = self.codec.encode_values(cls, values, c)
-        else:
-            fid, data = self.codec.encode(frame, c)
+    def _send_values(self, t: float, cls: type, values: tuple) -> None:
+        """``_send(t, cls(*values))`` without building the frame (two a period)."""
+        fid, data = self.codec.encode_values(cls, values, self._next_counter(cls))
+        self._enqueue(t, fid, data)
+
+    def _next_counter(self, cls: type) -> int:
+        c = self._counters.get(cls, 0)
+        self._counters[cls] = (c + 1) % 16
+        return c
+
+    def _enqueue(self, t: float, fid: int, data: bytes) -> None:
+        """Into the delay line: arrives after the latency, through the faults if any."""
         arrival = t + self.realism.can_latency_s
-        if not self._faulty:
-            self._seq += 1
-            heapq.heappush(self._outbox, (arrival, self._seq, fid, data))
-            return
-        for when, d in self._faulted(arrival, data):
+        deliveries = self._faulted(arrival, data) if self._faulty else ((arrival, data),)
+        for when, d in deliveries:
             self._seq += 1
             heapq.heappush(self._outbox, (when, self._seq, fid, d))
 
     def _faulted(self, arrival: float, data: bytes) -> list[tuple[float, bytes]]:
-        """Apply the fault plan's per-frame faults to one frame: 0, 1 or 2 deliveries."""
+        """Apply the fault plan's per-frame faults to one frame: 0, 1 or 2 deliveries.
+        Called only when the plan has per-frame faults (``self._faulty``)."""
         f = self.faults
-        if not (f.drop or f.delay or f.corrupt or f.duplicate):
-            return [(arrival, data)]
         u = self.rng.random(4)
         if u[0] < f.drop:
             self.frames_dropped += 1

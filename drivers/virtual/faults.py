@@ -52,10 +52,6 @@ class FaultPlan:
         if self.bounce < 0:
             raise ValueError(f"fault bounce={self.bounce} must be >= 0")
 
-    @property
-    def any(self) -> bool:
-        return self != FaultPlan()
-
     @classmethod
     def parse(cls, text: str) -> FaultPlan:
         """``"drop=0.01,bounce=1,reset_at_s=2"`` -> FaultPlan; ValueError names a bad item."""

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_model._jit import jit
-from sim_model.dynamics import I_WABS, I_WNET, N_Q, N_Y, board_force, impact, relabel
+from sim_model.dynamics import N_Q, N_Y, board_force, impact, relabel
 from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANCE_REVERSED
 from sim_model.hybrid import GaitState
 from sim_model.integrators import fast
@@ -72,11 +72,10 @@ class Plant:
 
     def hold_pose(self) -> None:
         """Both legs straight and vertical: how the operator holds the robot."""
-        lmax, R, l3 = self.params.l_2max_m, self.params.R_m, self.params.l_3_m
+        lmax, R = self.params.l_2max_m, self.params.R_m
         y = np.zeros(N_Y)
         y[0:4] = (0.0, R, 0.0, lmax)
         y[4:8] = (0.0, R, 0.0, lmax)
-        del l3
         self.y = y
         self.mode = "held"
 
@@ -101,10 +100,6 @@ class Plant:
     def legs(self) -> np.ndarray:
         """True sensor values by physical leg: rows (l, l', theta, theta')."""
         return plant_legs(self.y, self.stance)
-
-    @property
-    def work_j(self) -> tuple[float, float]:
-        return float(self.y[I_WNET]), float(self.y[I_WABS])
 
     # --- time ------------------------------------------------------------------------
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rig.monitor import rolled_contact_x  # noqa: F401 - the geometry lives with the monitor
 from sim_model.params import WalkerParams
 
 #: Each physical leg's colour, used in the drawing and in every series of that leg.
@@ -130,12 +131,6 @@ def draw_walker(p: WalkerParams, pose: Pose, contact_x_m: float) -> WalkerDrawin
 
 def ground_line(track_length_m: float = 4.0, margin_m: float = 0.5) -> np.ndarray:
     return np.array([[-margin_m, 0.0], [track_length_m + margin_m, 0.0]])
-
-
-def rolled_contact_x(strike_x_m: float, theta_at_strike: float, theta: float, R_m: float) -> float:
-    """The stance foot's contact point after rolling from its heel strike: the arc centre
-    moves by R dtheta (the model's x_1 = x_0 + R theta_1)."""
-    return strike_x_m + R_m * (theta - theta_at_strike)
 
 
 def to_view(points: np.ndarray) -> np.ndarray:

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from rig.live.dashboard import LiveDashboard
-from rig.live.drawing import rolled_contact_x
 from rig.live.sinks import SinkSpec
+from rig.monitor import rolled_contact_x
 from rig.records import StateSample, TrialLog, TrialResult
 from sim_model.params import WalkerParams, resolve_name
 
