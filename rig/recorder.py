@@ -89,7 +89,7 @@ _UNITS: tuple[tuple[str, str], ...] = (
 )
 
 _COMMON_DOCS = {
-    "t_host_s": "Host clock: time.monotonic in real time, the simulated clock in lockstep.",
+    "t_host_s": "Session clock: s since the session started, increasing across its trials.",
     "t_trial_s": "Trial clock: 0 when the trial is armed.",
 }
 

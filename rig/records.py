@@ -1,8 +1,10 @@
 """What one trial produces, as plain records: the runner makes them, the recorder
 (MCAP) and the live dashboard (Rerun) consume them, the session reader gives them back.
 
-Times: ``t_host_s`` is the host's clock (time.monotonic in real time, the simulated
-clock in lockstep); ``t_trial_s`` restarts at 0 when the trial is armed; ``t_board_s``
+Times: ``t_host_s`` is the session clock (``rig.runner.SessionClock``): seconds since the
+session started, increasing across all its trials on every backend (on the virtual
+robot, simulated seconds laid end to end); ``t_trial_s`` restarts at 0 when the trial is
+armed; ``t_board_s``
 is the board's own clock, mapped to host time by the client's running clock fit
 (``t_board_host_s``). Leg numbers are the robot's physical legs (1 and 2), never the
 model's stance/swing labels.
@@ -64,10 +66,14 @@ class StateSample:
     """1 or 2: which leg the host's controller treats as stance."""
 
     @classmethod
-    def of(cls, t_host_s: float, t0_s: float, bs: Any, la: Any, stance_leg: int) -> StateSample:
-        """From a decoded BOARD_STATE and LEG_ANGLES pair, on a trial clock starting at t0."""
+    def of(
+        cls, t_s: float, t0_s: float, bs: Any, la: Any, stance_leg: int, offset_s: float = 0.0
+    ) -> StateSample:
+        """From a decoded BOARD_STATE and LEG_ANGLES pair received at ``t_s`` on the link's
+        clock, for a trial that started at ``t0_s`` on it; ``offset_s`` maps the link's
+        clock onto the session clock."""
         return cls(
-            t_host_s, t_host_s - t0_s, bs.l1_m, bs.l2_m, bs.hip_rad, bs.u1_n, bs.u2_n,
+            t_s + offset_s, t_s - t0_s, bs.l1_m, bs.l2_m, bs.hip_rad, bs.u1_n, bs.u2_n,
             la.theta1_rad, la.theta2_rad, la.theta1_dot_rad_s, la.theta2_dot_rad_s, stance_leg,
         )  # fmt: skip
 
@@ -88,11 +94,12 @@ class CommandSample:
     """True when a setpoint was clamped to the leg's stroke."""
 
     @classmethod
-    def of(cls, sent: Any, t0_s: float) -> CommandSample:
-        """From a HOST_CMD as the client sent it (``drivers.board_client.SentCommand``)."""
+    def of(cls, sent: Any, t0_s: float, offset_s: float = 0.0) -> CommandSample:
+        """From a HOST_CMD as the client sent it (``drivers.board_client.SentCommand``);
+        times as in ``StateSample.of``."""
         c = sent.cmd
         return cls(
-            sent.t_host_s, sent.t_host_s - t0_s, c.mode.name, c.l1_d_m, c.l2_d_m,
+            sent.t_host_s + offset_s, sent.t_host_s - t0_s, c.mode.name, c.l1_d_m, c.l2_d_m,
             c.swing_vel_ff_m_s, c.stance_leg + 1, sent.clamped,
         )  # fmt: skip
 
@@ -176,6 +183,8 @@ class TrialResult:
     mean_speed_m_s: float
     mean_stride_m: float
     detail: str = ""
+    t_start_s: float = float("nan")
+    """When the trial started on the session clock (s since the session started)."""
 
 
 @dataclass

@@ -125,6 +125,38 @@ class SessionSummary:
     interrupted: bool = False
 
 
+@dataclass
+class SessionClock:
+    """One clock for the whole session: seconds since it started, never going back.
+
+    Each trial's link has its own clock (the virtual robot's simulated clock restarts at
+    0 every trial; a bus runs on time.monotonic, which restarts with the machine). A
+    trial's records are put on the session clock by one offset, fixed when the trial
+    starts: on a real link the trial starts at the wall-clock time since the session
+    began; on the virtual robot, which runs faster than real time, trials are laid end
+    to end in simulated time, ``GAP_S`` apart, so a session's times are the same on
+    every run (and after a resume). Either way a trial starts after the previous one
+    ended."""
+
+    epoch_s: float
+    """Wall-clock time (time.time) of the session's start."""
+    simulated: bool
+    end_s: float = -math.inf
+    """Where the latest trial ended on the session clock."""
+
+    GAP_S = 1.0
+
+    def start_trial(self, link_now_s: float) -> float:
+        """The offset from the link's clock to the session clock for a trial starting at
+        ``link_now_s`` on the link."""
+        after = self.end_s + self.GAP_S if math.isfinite(self.end_s) else 0.0
+        start = after if self.simulated else max(after, time.time() - self.epoch_s)
+        return start - link_now_s
+
+    def end_trial(self, t_session_s: float) -> None:
+        self.end_s = max(self.end_s, t_session_s)
+
+
 class _SigInt:
     """First Ctrl-C: stop after recording; second: e-stop at once."""
 
@@ -181,13 +213,15 @@ class SessionRunner:
         self.tally = Tally()
         self.sigint = _SigInt()
         self._link: Link | None = None
+        self.clock = SessionClock(time.time(), backend.simulated)
 
     # --- session -----------------------------------------------------------------------
 
     def meta(self) -> dict[str, Any]:
+        created = _dt.datetime.fromtimestamp(self.clock.epoch_s).astimezone()
         return {
             "session_id": self.dir.name,
-            "created": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "created": created.isoformat(timespec="milliseconds"),
             "software_version": self.version,
             "backend": self.backend_name,
             "channel": self.channel,
@@ -201,6 +235,8 @@ class SessionRunner:
     def run(self) -> SessionSummary:
         if not self.resume:
             self.writer.write_session(self.meta())
+        else:
+            self._resume_clock()
         todo = self._todo()
         for row in self.writer.rows:
             self.tally.add(row.condition_label, _result_of(row))
@@ -239,6 +275,17 @@ class SessionRunner:
                 # at a normal end the board is disarmed
                 self.backend.close(disarm=not interrupted)
         return SessionSummary(self.dir, results, self.tally, interrupted)
+
+    def _resume_clock(self) -> None:
+        """A resumed session's clock goes on from its start and its last trial's end."""
+        created = load_session(self.dir).meta.get("created")
+        try:
+            self.clock.epoch_s = _dt.datetime.fromisoformat(str(created)).timestamp()
+        except ValueError:
+            pass  # no start recorded: the clock starts now, after the trials already run
+        for r in self.writer.rows:
+            if math.isfinite(r.t_start_s) and math.isfinite(r.duration_s):
+                self.clock.end_trial(r.t_start_s + r.duration_s)
 
     def _todo(self) -> list[tuple[PlannedTrial, int, int]]:
         """(planned trial, next attempt number, rig-fault aborts so far) still to run."""
@@ -321,9 +368,11 @@ class SessionRunner:
             try:
                 link = self.backend.open_trial(params, seed)
             except BoardError as e:
+                t = self.clock.start_trial(0.0)
+                self.clock.end_trial(t)
                 result = TrialResult("abort", "board_silent", 0, 0.0, 0.0, math.nan, math.nan,
-                                     str(e))  # fmt: skip
-                rec.event(TrialEvent(0.0, 0.0, "abort", result.reason, result.detail))
+                                     str(e), t_start_s=t)  # fmt: skip
+                rec.event(TrialEvent(t, 0.0, "abort", result.reason, result.detail))
                 rec.finish(result)
                 self.writer.append_trial(info, result, trial_relpath(planned.trial, attempt))
                 return info, result
@@ -333,6 +382,8 @@ class SessionRunner:
                 result = _TrialRun(self, link, rec, info, params, task).run()
             finally:
                 self.backend.close_trial(link)
+            # from the row's own numbers, so that a resumed session's clock is the same
+            self.clock.end_trial(result.t_start_s + result.duration_s)
             rec.finish(result)
         self.writer.append_trial(info, result, trial_relpath(planned.trial, attempt))
         return info, result
@@ -355,15 +406,22 @@ class _TrialRun:
         self.ctl = GaitController(params)
         self.mon = TrialMonitor(params, runner.protocol.success)
         self.inbox: collections.deque = collections.deque()
+        # the walk is watched and recorded on the session clock; t0 and the link's own
+        # times stay on the link's clock (the client and the controller live there)
         self.t0 = self.clock.now()
-        self.mon.t0_s = self.t0
-        self._last_health = self.t0
+        self.offset = runner.clock.start_trial(self.t0)
+        self.mon.t0_s = self.now()
+        self._last_health = self.now()
         self._last_progress = 0.0
         self._frames_since: collections.Counter = collections.Counter()
 
+    def now(self) -> float:
+        """The session clock."""
+        return self.clock.now() + self.offset
+
     # callbacks: they may run in the client's threads; the main loop does the work
     def _on_frame(self, direction, t, fid, data, status) -> None:
-        self.rec.frame(CanFrame(t, direction, fid, data, status))
+        self.rec.frame(CanFrame(t + self.offset, direction, fid, data, status))
         self._frames_since[direction, fid] += 1
 
     def _on_state(self, t: float, bs: BoardState, la: LegAngles) -> None:
@@ -378,7 +436,7 @@ class _TrialRun:
 
     def event(self, kind: str, reason: str = "", detail: str = "") -> None:
         t = self.clock.now()
-        e = TrialEvent(t, t - self.t0, kind, reason, detail)
+        e = TrialEvent(t + self.offset, t - self.t0, kind, reason, detail)
         self.rec.event(e)
         self.dash.event(e)
 
@@ -433,7 +491,7 @@ class _TrialRun:
         except Interrupted:
             return self._end("abort", "operator", "stopped at the launch prompt")
         t_launch = self.clock.now()
-        self.mon.launch(t_launch)
+        self.mon.launch(t_launch + self.offset)
         self.ctl.launch(t_launch)
         self.event("launch")
         pace = self.r.pace if self.clock.simulated else None
@@ -445,7 +503,7 @@ class _TrialRun:
                 if ahead > 0:
                     time.sleep(ahead)
             self._drain()
-            now = self.clock.now()
+            now = self.now()
             if self.r.sigint.count:
                 if self.r.sigint.count >= 2:
                     self.event("estop", "operator", "second Ctrl-C")
@@ -482,6 +540,7 @@ class _TrialRun:
             mean_speed_m_s=speed,
             mean_stride_m=m.mean_stride_m(),
             detail=detail,
+            t_start_s=self.t0 + self.offset,
         )
         self.event("link", "", self._link_summary())
         self.event(kind, reason, detail)
@@ -510,12 +569,12 @@ class _TrialRun:
             kind = item[0]
             if kind == "state":
                 _, t, bs, la = item
-                s = StateSample.of(t, self.t0, bs, la, self.ctl.stance)
+                s = StateSample.of(t, self.t0, bs, la, self.ctl.stance, self.offset)
                 x = self.mon.on_state(s)
                 self.rec.state(s)
                 self.dash.state(s, x)
             elif kind == "command":
-                cs = CommandSample.of(item[1], self.t0)
+                cs = CommandSample.of(item[1], self.t0, self.offset)
                 self.rec.command(cs)
                 self.dash.command(cs)
             else:
@@ -523,11 +582,12 @@ class _TrialRun:
                 if not verdict.accepted:
                     self.event("heel_strike_ignored", verdict.reason, f"foot {ev.foot}")
                     continue
+                off = self.offset
                 hs, step = self.mon.on_strike(
-                    ev.foot, ev.t_host_s, ev.t_board_s, ev.t_rx_s, ev.event_count
+                    ev.foot, ev.t_host_s + off, ev.t_board_s, ev.t_rx_s + off, ev.event_count
                 )
                 self.rec.heel_strike(hs)
-                self.rec.step(step, ev.t_rx_s)
+                self.rec.step(step, ev.t_rx_s + off)
                 self.dash.heel_strike(hs, self.mon.contact_x_m)
                 self.dash.step(step, self.mon.distance_m)
 
@@ -561,7 +621,8 @@ class _TrialRun:
 
 def _result_of(row) -> TrialResult:
     return TrialResult(row.outcome, row.reason, row.steps, row.distance_m, row.duration_s,
-                       row.mean_speed_m_s, row.mean_stride_m)  # fmt: skip
+                       row.mean_speed_m_s, row.mean_stride_m, row.detail,
+                       row.t_start_s)  # fmt: skip
 
 
 def plan_doc(plan: list[PlannedTrial]) -> list[dict[str, int]]:

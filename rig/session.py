@@ -86,6 +86,7 @@ COLUMNS: tuple[str, ...] = (
     "condition_label",
     "seed",
     "detail",
+    "t_start_s",
 )
 _FIXED = 14
 """The first columns, whose names and order are fixed; the extras may be absent."""
@@ -175,6 +176,8 @@ class TrialRow:
     condition_label: str = ""
     seed: int = 0
     detail: str = ""
+    t_start_s: float = float("nan")
+    """The trial's start on the session clock (s since the session started)."""
 
     @classmethod
     def of(cls, info: TrialInfo, result: TrialResult, mcap_relpath: str) -> TrialRow:
@@ -197,6 +200,7 @@ class TrialRow:
             condition_label=info.condition_label,
             seed=info.seed,
             detail=result.detail,
+            t_start_s=result.t_start_s,
         )
 
     def to_csv(self) -> dict[str, str]:

@@ -93,6 +93,37 @@ def test_session_records_every_trial_with_an_explicit_outcome(tmp_path: Path) ->
     assert sum(line.split()[:1] == ["ok"] for line in out.stdout.splitlines()) == 6
 
 
+def mcap_log_times(path: Path) -> list[int]:
+    """Every message's log time (ns), in the order the file holds them."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return [m.log_time for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
+
+
+def test_one_session_clock_across_trials(tmp_path: Path) -> None:
+    """Each virtual trial's own clock starts at 0; the records are on the session clock:
+    every trial's times come after the previous trial's, and trials.csv says where each
+    started."""
+    d, _ = run_session(tmp_path)
+    got = rows(d)
+    spans = []
+    for r in got:
+        times = mcap_log_times(d / r["mcap"])
+        log = read_trial(d / r["mcap"])
+        assert log.result.t_start_s == float(r["t_start_s"])
+        assert min(times) >= float(r["t_start_s"]) * 1e9 - 1
+        # per channel, time never goes back within a trial
+        for series in (log.states, log.commands, log.events, log.frames):
+            t = [x.t_host_s for x in series]
+            assert t == sorted(t)
+        spans.append((min(times), max(times)))
+    for (_, end), (start, _) in zip(spans, spans[1:], strict=False):
+        assert start > end
+    starts = [float(r["t_start_s"]) for r in got]
+    assert starts[0] == 0.0 and starts == sorted(starts)
+
+
 def test_walking_trial_steps_match_the_heel_strikes(tmp_path: Path) -> None:
     d, _ = run_session(tmp_path)
     log = read_trial(d / "trials/0001.mcap")
@@ -199,6 +230,9 @@ def test_ctrl_c_records_the_trial_as_operator_abort_then_resume_completes(
     _, err = r.communicate(timeout=300)
     assert r.returncode == 0, err
     assert outcomes(d) == reference  # exactly the trials an uninterrupted session has
+    # the resumed trials go on from the session clock where the first run left it
+    starts = [float(r["t_start_s"]) for r in rows(d)]
+    assert starts == sorted(starts) and len(set(starts)) == len(starts)
 
 
 def test_kill_9_loses_only_the_running_trial_and_resume_replays_it(
