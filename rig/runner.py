@@ -25,6 +25,7 @@ files finished, and the session stops (exit status 130). A second Ctrl-C e-stops
 from __future__ import annotations
 
 import collections
+import contextlib
 import datetime as _dt
 import math
 import platform
@@ -279,10 +280,9 @@ class SessionRunner:
     def _resume_clock(self) -> None:
         """A resumed session's clock goes on from its start and its last trial's end."""
         created = load_session(self.dir).meta.get("created")
-        try:
+        # no start recorded: the clock starts now, after the trials already run
+        with contextlib.suppress(ValueError):
             self.clock.epoch_s = _dt.datetime.fromisoformat(str(created)).timestamp()
-        except ValueError:
-            pass  # no start recorded: the clock starts now, after the trials already run
         for r in self.writer.rows:
             if math.isfinite(r.t_start_s) and math.isfinite(r.duration_s):
                 self.clock.end_trial(r.t_start_s + r.duration_s)
