@@ -65,7 +65,7 @@ FAULT_REASONS = {
     "board_estop": "the board is in E-STOP",
     "bus_error": "the CAN interface reported an error",
     "host_error": "the host's command stream failed (a bug: see the detail)",
-    "board_unresponsive": "the board did not confirm a control command within 0.5 s",
+    "board_unresponsive": "the board did not confirm a control command in time",
 }
 
 #: An adapter that cannot take a frame for this long has failed (``bus_error``); the
@@ -163,6 +163,7 @@ class BoardClient:
         on_command: Callable[[SentCommand], None] | None = None,
         silence_timeout_s: float = 0.050,
         heartbeat_timeout_s: float = 0.150,
+        confirm_timeout_s: float = CTRL_GIVE_UP_S,
         codec: WalkerCodec | None = None,
     ) -> None:
         if rate_hz <= 0:
@@ -184,6 +185,8 @@ class BoardClient:
         """Called with every HOST_CMD sent."""
         self.silence_timeout_s = silence_timeout_s
         self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.confirm_timeout_s = confirm_timeout_s
+        """How long a HOST_CTRL is re-sent before it counts as unconfirmed."""
         self.codec = codec or default_codec()
         self.decoder = FrameDecoder(self.codec)
         # the stroke, within what the DBC's setpoint signals can carry
@@ -325,6 +328,12 @@ class BoardClient:
     @property
     def engaged(self) -> bool:
         return self._engaged
+
+    def board_in(self, *states: BoardStateCode) -> bool:
+        """Whether the board's latest HEARTBEAT reported one of ``states`` (False before
+        the first)."""
+        hb = self.heartbeat
+        return hb is not None and hb.state in states
 
     def poll_heel_strikes(self) -> list[HeelStrikeEvent]:
         out = []
@@ -530,12 +539,12 @@ class BoardClient:
         """Send a control command and keep re-sending it until a HEARTBEAT confirms it.
 
         HOST_CTRL is an event frame: one lost or corrupted frame must not leave the board
-        in the wrong state. Re-sent every ``CTRL_RESEND_S`` for up to ``CTRL_GIVE_UP_S``;
-        the board ignores a repeat (ARM only acts from IDLE).
+        in the wrong state. Re-sent every ``CTRL_RESEND_S`` for up to
+        ``confirm_timeout_s``; the board ignores a repeat (ARM only acts from IDLE).
         """
         now = self.clock.now()
         with self._lock:
-            self._pending_ctrl = (command, now + CTRL_GIVE_UP_S, now + CTRL_RESEND_S)
+            self._pending_ctrl = (command, now, now + CTRL_RESEND_S)
         self._send(HostCtrl(command, self.session_id))
 
     def _confirmed(self, command: Command, state: BoardStateCode) -> bool:
@@ -550,9 +559,9 @@ class BoardClient:
         pending = self._pending_ctrl
         if pending is None:
             return
-        command, give_up, resend = pending
+        command, sent_s, resend = pending
+        give_up = sent_s + self.confirm_timeout_s
         hb, hb_s = self.heartbeat, self._last_heartbeat_s
-        sent_s = give_up - CTRL_GIVE_UP_S
         if (
             hb is not None
             and hb_s is not None
@@ -567,11 +576,11 @@ class BoardClient:
                 state = hb.state.name if hb is not None else "unknown"
                 self._raise_fault(
                     "board_unresponsive",
-                    f"{command.name} not confirmed in {CTRL_GIVE_UP_S:g} s (board {state})",
+                    f"{command.name} not confirmed in {self.confirm_timeout_s:g} s (board {state})",
                     t,
                 )
         elif t >= resend:
-            self._pending_ctrl = (command, give_up, t + CTRL_RESEND_S)
+            self._pending_ctrl = (command, sent_s, t + CTRL_RESEND_S)
             self._send(HostCtrl(command, self.session_id))
 
     def _send(self, frame) -> bool:

@@ -80,6 +80,20 @@ class Backend(TypingProtocol):
 #: The host's silence rules (DESIGN.md section 3): no board frame for 50 ms, no
 #: HEARTBEAT for 150 ms. ``rig run --silence-ms`` raises them for a host that stalls.
 SILENCE_S = 0.050
+#: The silence rule on a pseudo-terminal: the board behind it is a program (``rig
+#: virtual-board``), a simulation on a host that is not real-time, which stalls for tens
+#: of milliseconds now and then. It matches the virtual board's own tolerant watchdog.
+SIMULATED_SILENCE_S = 0.25
+
+
+def is_pseudo_terminal(channel: str | None) -> bool:
+    """A pty slave (``/dev/pts/N``): a program on this machine, never a USB adapter."""
+    return bool(channel) and str(channel).startswith("/dev/pts/")
+
+
+def default_silence_s(backend: str, channel: str | None) -> float:
+    """The design's 50 ms for real hardware; tolerant for a board behind a pty."""
+    return SIMULATED_SILENCE_S if is_pseudo_terminal(channel) else SILENCE_S
 
 
 def _client(bus: can.BusABC, clock: Clock, params: WalkerParams, protocol: Protocol, sid: int,
@@ -92,6 +106,8 @@ def _client(bus: can.BusABC, clock: Clock, params: WalkerParams, protocol: Proto
         session_id=sid,
         silence_timeout_s=silence_s,
         heartbeat_timeout_s=3 * silence_s,
+        # a control command is re-sent until confirmed: allow a few heartbeats' silence
+        confirm_timeout_s=max(0.5, 4 * silence_s),
     )
 
 
@@ -139,7 +155,7 @@ def open_bus(backend: str, channel: str | None, bitrate: int) -> can.BusABC:
                 )
             return can.Bus(channel=channel, **kw) if channel else can.Bus(**kw)
         check_backend(backend, channel)
-        if backend == "slcan" and channel.startswith("/dev/pts/"):
+        if backend == "slcan" and is_pseudo_terminal(channel):
             kw["sleep_after_open"] = 0
         return can.Bus(interface=backend, channel=channel, **kw)
     except BackendError:
@@ -184,7 +200,7 @@ class BusBackend:
         if c is not None:
             if disarm and c.fault is None and c.engaged:
                 c.disarm()
-                c.wait_for(lambda: c.heartbeat.state == BoardStateCode.IDLE, 0.5)
+                c.wait_for(lambda: c.board_in(BoardStateCode.IDLE), c.confirm_timeout_s)
             c.close()
         self.bus.shutdown()
 

@@ -15,6 +15,13 @@ from pathlib import Path
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
+#: ``rig virtual-board``'s command watchdog unless --strict: the board is a program on a
+#: host that stalls for tens of milliseconds, and the host's silence rule on a
+#: pseudo-terminal is as tolerant (``rig.backends.SIMULATED_SILENCE_S``).
+TOLERANT_WATCHDOG_S = 0.25
+#: ... and its state frames at 500 Hz: python-can's slcan driver reads a byte per system
+#: call, and the host then spends most of a core on 2000 frames/s.
+TOLERANT_REALISM = {"watchdog_s": TOLERANT_WATCHDOG_S, "state_period_s": 0.002}
 
 
 class RigError(Exception):
@@ -30,6 +37,47 @@ def software_version() -> str:
         return version("walker-rig")
     except PackageNotFoundError:
         return "0+unknown"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line (what is wrong, and where to look)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(kind: type, low: float | None = None, high: float | None = None, *,
+            above: float | None = None):  # fmt: skip
+    """An argparse type: a finite ``kind`` (int or float) within [low, high] (or > above)."""
+    import math
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {kind.__name__ == 'int' and 'an integer' or 'a number'}"
+            ) from None
+        if isinstance(v, float) and not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text} is not a finite number")
+        if above is not None and not v > above:
+            raise argparse.ArgumentTypeError(f"{text} must be above {above:g}")
+        if low is not None and v < low:
+            raise argparse.ArgumentTypeError(f"{text} is below {low:g}")
+        if high is not None and v > high:
+            raise argparse.ArgumentTypeError(f"{text} is above {high:g}")
+        return v
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+def console(**kw):
+    """A rich console on stderr that never wraps a line it prints (a path or a command
+    stays on one line, to copy), terminal or not."""
+    from rich.console import Console
+
+    return Console(stderr=True, soft_wrap=True, **kw)
 
 
 def _float_list(text: str) -> list[float]:
@@ -71,7 +119,7 @@ def cmd_sim(args) -> int:
     params = _params(args)
     try:
         # the first run on a machine compiles the model (about 30 s); say so
-        with Console(stderr=True).status(f"{args.preset}: finding the limit cycle"):
+        with console().status(f"{args.preset}: finding the limit cycle"):
             lc = find_limit_cycle(params, walk_steps=args.steps)
     except NoGaitError as e:
         out = {"preset": args.preset, "walks": False, "failure": e.reason, "detail": str(e)}
@@ -185,17 +233,12 @@ def cmd_virtual_board(args) -> int:
     Prints ``slcan: /dev/pts/N`` as its first stdout line once it is ready (the model
     compiled and warmed up), runs until SIGINT or SIGTERM, then prints one summary line.
     """
-    if not args.slcan:
-        raise RigError(
-            "virtual-board needs --slcan (the in-process virtual robot is --backend virtual "
-            "of rig run)",
-            EXIT_USAGE,
-        )
     import signal
     import threading
 
     from drivers.virtual.board import VirtualBoard
     from drivers.virtual.faults import FaultPlan
+    from drivers.virtual.realism import Realism
     from drivers.virtual.realtime import realism_from_items, run_realtime, warm_up
     from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
     from sim_model.montecarlo import SPREADS
@@ -203,7 +246,10 @@ def cmd_virtual_board(args) -> int:
     params = _params(args)
     try:
         faults = FaultPlan.parse(",".join(args.inject or []))
-        realism = realism_from_items(args.realism)
+        # a simulation on a host that is not real-time: a tolerant command watchdog,
+        # unless --strict or the user sets it (the design's 20 ms is for real hardware)
+        base = Realism() if args.strict else Realism(**TOLERANT_REALISM)
+        realism = realism_from_items(args.realism, base)
     except ValueError as e:
         raise RigError(str(e), EXIT_USAGE) from None
     warm_up(params, realism)
@@ -230,9 +276,19 @@ def cmd_virtual_board(args) -> int:
             seed=args.seed,
         )
         print(f"slcan: {port.path}", flush=True)
+        timing = (
+            f"command watchdog {realism.watchdog_s * 1e3:g} ms, "
+            f"state frames at {1 / realism.state_period_s:g} Hz"
+        )
+        if not args.strict:
+            timing = (
+                f"a simulation on a host that is not real-time: {timing}; "
+                "--strict for the design's 20 ms and 1 kHz"
+            )
         print(
-            f"virtual board ({args.preset}, seed {args.seed}) ready on {port.path}; connect with: "
-            f"rig run PROTOCOL --backend slcan --channel {port.path}  (Ctrl-C to stop)",
+            f"virtual board ({args.preset}, seed {args.seed}; {timing}) ready on {port.path}; "
+            f"connect with: rig run PROTOCOL --backend slcan --channel {port.path}  "
+            "(Ctrl-C to stop)",
             file=sys.stderr,
             flush=True,
         )
@@ -263,7 +319,6 @@ def cmd_run(args) -> int:
     import time
     import zlib
 
-    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from rig.backends import BackendError, make_backend
@@ -273,7 +328,7 @@ def cmd_run(args) -> int:
     from rig.runner import Operator, RunnerError, SessionRunner, resume_protocol
     from rig.session import SessionError, new_session_dir
 
-    err = Console(stderr=True)
+    err = console()
     try:
         if args.resume:
             session_dir = Path(args.resume)
@@ -303,7 +358,7 @@ def cmd_run(args) -> int:
         return EXIT_USAGE
     except (SessionError, RunnerError, SinkError) as e:
         raise RigError(str(e), EXIT_USAGE) from None
-    from rig.backends import check_backend
+    from rig.backends import check_backend, default_silence_s, is_pseudo_terminal
 
     try:
         check_backend(backend_name, channel)
@@ -320,9 +375,20 @@ def cmd_run(args) -> int:
     except SinkError as e:
         raise RigError(str(e), EXIT_USAGE) from None
     board_session = zlib.crc32(f"{protocol.name}:{time.time_ns()}".encode())
+    silence_s = (
+        args.silence_ms / 1e3
+        if args.silence_ms is not None
+        else default_silence_s(backend_name, channel)
+    )
+    if args.silence_ms is None and is_pseudo_terminal(channel):
+        err.print(
+            f"{channel} is a pseudo-terminal: a simulated board (rig virtual-board), not an "
+            f"adapter; silence limits {silence_s * 1e3:g}/{3 * silence_s * 1e3:g} ms "
+            "(--silence-ms 50 for the design's)"
+        )
     try:
         backend = make_backend(
-            protocol, backend_name, channel, args.bitrate, board_session, args.silence_ms / 1e3
+            protocol, backend_name, channel, args.bitrate, board_session, silence_s
         )
     except BackendError as e:
         dash.close()
@@ -368,13 +434,17 @@ def cmd_run(args) -> int:
         raise RigError(str(e)) from None
     finally:
         dash.close()
-    for label, (ok, n) in summary.tally.as_dict().items():
+    for c in protocol.conditions:
+        ok, n = summary.tally.as_dict().get(c.label, (0, 0))
         rate = f"{ok / n:.2f}" if n else "-"
-        err.print(f"  {label}: {ok}/{n} walked >= {protocol.success.min_steps} steps ({rate})")
+        err.print(f"  {c.label}: {ok}/{n} walked >= {protocol.success.min_steps} steps ({rate})")
     print(session_dir)
     if summary.interrupted:
         err.print(f"stopped: resume with  rig run --resume {session_dir}")
         return 130
+    aborted = summary.all_aborted()
+    if aborted:
+        raise RigError(aborted)
     if args.report:
         report_args = argparse.Namespace(
             session=str(session_dir), out=None, model_trials=None, cache_dir=None,
@@ -406,8 +476,6 @@ def cmd_replay(args) -> int:
     """Stream recorded trials (MCAP files or session directories) into the dashboard."""
     import functools
 
-    from rich.console import Console
-
     from rig.live import from_args
     from rig.live.replay import replay
     from rig.live.sinks import SinkError
@@ -422,7 +490,7 @@ def cmd_replay(args) -> int:
             raise RigError("replay needs a dashboard: --rerun spawn|serve|connect|save", EXIT_USAGE)
         keep = None
         if sinks.serve_address is not None:
-            keep = functools.partial(_keep_serving, Console(stderr=True), sinks)
+            keep = functools.partial(_keep_serving, console(), sinks)
         n = replay([Path(p) for p in args.paths], sinks, realtime=not args.fast, keep_serving=keep)
     except (SinkError, SessionError) as e:
         raise RigError(str(e)) from None
@@ -455,7 +523,7 @@ def cmd_report(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="rig",
         description="Experiment rig for the parametrically excited walker with counterweights.",
     )
@@ -475,7 +543,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("sim", help="steady gait of the model: speed, energy, stability")
     model_args(sim)
     sim.add_argument(
-        "--steps", type=int, default=20, help="steps walked before the Newton refinement"
+        "--steps",
+        type=_number(int, 1, 10_000),
+        default=20,
+        help="steps walked before the Newton refinement (1 to 10000)",
     )
     sim.add_argument("--json", action="store_true", help="print one JSON object")
     sim.set_defaults(func=cmd_sim)
@@ -490,7 +561,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--l6", type=_float_list, default=_float_list("0:0.25:0.025"), help="arm lengths (m)"
     )
     sw.add_argument("--out", default="out/sweep", help="folder for sweep.csv and the PNGs")
-    sw.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    sw.add_argument(
+        "--workers", type=_number(int, 1, 1024), default=None,
+        help="processes (default: all cores)",
+    )  # fmt: skip
     sw.set_defaults(func=cmd_sweep)
 
     va = sub.add_parser("validate", help="check a protocol file; print its size or every problem")
@@ -502,7 +576,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", help="output folder (default SESSION_DIR/report)")
     rp.add_argument(
         "--model-trials",
-        type=int,
+        type=_number(int, 1, 1_000_000),
         metavar="N",
         help="Monte Carlo launches per condition (default: the protocol's model.trials)",
     )
@@ -516,7 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="rig-vs-model exact test (default fisher; boschloo: ~18 s per condition)",
     )
     rp.add_argument("--jeffreys", action="store_true", help="Jeffreys instead of Wilson intervals")
-    rp.add_argument("--trial", type=int, metavar="N", help="trial for the period plot")
+    rp.add_argument("--trial", type=_number(int, 1), metavar="N", help="trial for the period plot")
     rp.add_argument("--no-model", action="store_true", help="skip the model predictions")
     rp.set_defaults(func=cmd_report)
 
@@ -528,22 +602,26 @@ def build_parser() -> argparse.ArgumentParser:
         "python-can interface: socketcan, pcan, gs_usb, kvaser, ...",
     )
     run.add_argument("--channel", help="the interface's channel: can0, /dev/pts/3, PCAN_USBBUS1")
-    run.add_argument("--bitrate", type=int, default=1_000_000, help="default 1000000")
+    run.add_argument(
+        "--bitrate", type=_number(int, 10_000, 1_000_000), default=1_000_000,
+        help="default 1000000",
+    )  # fmt: skip
     run.add_argument(
         "--silence-ms",
-        type=float,
-        default=50.0,
+        type=_number(float, 5.0, 2000.0),
+        default=None,
         help="real board: abort after this long without a board frame (default 50, the "
-        "design's; HEARTBEAT: 3x); raise it only on a host that stalls",
+        "design's; 250 on a pseudo-terminal, where the board is a simulation; HEARTBEAT: 3x; "
+        "5 to 2000); raise it only on a host that stalls",
     )
     run.add_argument("--out", default="logs", help="where sessions go (default logs/)")
-    run.add_argument("--seed", type=int, help="override the protocol's seed")
+    run.add_argument("--seed", type=_number(int, 0, 2**63 - 1), help="override the protocol's seed")
     run.add_argument("--yes", action="store_true", help="answer every operator prompt")
     run.add_argument("--resume", metavar="DIR", help="continue a session after its last trial")
     run.add_argument("--report", action="store_true", help="write the report at the end")
     run.add_argument(
         "--pace",
-        type=float,
+        type=_number(float, 0.01, 100.0),
         metavar="FACTOR",
         help="virtual robot: run at FACTOR x real time (1: real time) instead of flat out",
     )
@@ -562,10 +640,21 @@ def build_parser() -> argparse.ArgumentParser:
         "virtual-board", help="the virtual robot in real time, on an slcan pseudo-terminal"
     )
     vb.add_argument(
-        "--slcan", action="store_true", help="speak slcan on a new pseudo-terminal (required)"
+        "--slcan",
+        action="store_true",
+        help="speak slcan on a new pseudo-terminal (the default, and today the only transport)",
+    )
+    vb.add_argument(
+        "--strict",
+        action="store_true",
+        help="the design's 20 ms command watchdog and 1 kHz state frames (default: tolerant, "
+        f"{TOLERANT_WATCHDOG_S * 1e3:g} ms and 500 Hz, for a host that is not real-time)",
     )
     model_args(vb)
-    vb.add_argument("--seed", type=int, default=0, help="seed of launches, noise and faults")
+    vb.add_argument(
+        "--seed", type=_number(int, 0, 2**63 - 1), default=0,
+        help="seed of launches, noise and faults",
+    )  # fmt: skip
     vb.add_argument(
         "--inject", action="append", metavar="FAULT=VALUE,...", help="e.g. drop=0.01,bounce=1"
     )

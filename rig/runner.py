@@ -118,12 +118,40 @@ class Tally:
         return "  ".join(f"{k}: {s}/{n}" for k, (s, n) in self.as_dict().items())
 
 
+#: What to do when every attempt of a session aborted, by the commonest reason.
+ABORT_HINTS = {
+    "board_silent": "the board stopped answering: check the adapter, its channel and bitrate, "
+    "and the board's power; on a host that stalls, raise --silence-ms",
+    "heartbeat_lost": "the board's HEARTBEAT stopped: check the link; on a host that stalls "
+    "(a simulated board on a loaded machine), raise --silence-ms",
+    "board_unresponsive": "the board did not confirm ARM or DISARM: check it is not held by "
+    "another host, and raise --silence-ms on a host that stalls",
+    "board_rebooted": "the board keeps resetting: check its power supply",
+    "board_fault": "the board latched a fault: read its fault bits in the trial's events",
+    "board_estop": "the board is in E-STOP: release the stop and reset the board",
+    "bus_error": "the CAN interface reports errors: check wiring, termination and bitrate",
+    "host_error": "the host failed: read the detail column of trials.csv",
+    "track_too_short": "the track ends before min_steps: lengthen track_length_m",
+}
+
+
 @dataclass
 class SessionSummary:
     dir: Path
     results: list[tuple[TrialInfo, TrialResult]]
     tally: Tally
     interrupted: bool = False
+
+    def all_aborted(self) -> str | None:
+        """One line when every attempt of this run aborted (nothing walked), else None:
+        ``6 of 6 attempts aborted: heartbeat_lost x4, board_fault x2; <what to do>``."""
+        if not self.results or any(r.outcome != "abort" for _, r in self.results):
+            return None
+        reasons = collections.Counter(r.reason for _, r in self.results)
+        counted = ", ".join(f"{k} x{n}" for k, n in reasons.most_common())
+        n = len(self.results)
+        hint = ABORT_HINTS.get(reasons.most_common(1)[0][0], "see trials.csv")
+        return f"{n} of {n} attempts aborted: {counted}; {hint}"
 
 
 @dataclass
@@ -322,7 +350,7 @@ class SessionRunner:
             "robot, then reset the faults"
         )
         c.reset_faults()
-        c.wait_for(lambda: c.heartbeat.state == BoardStateCode.IDLE, 0.5)
+        c.wait_for(lambda: c.board_in(BoardStateCode.IDLE), c.confirm_timeout_s)
 
     def _recover(self, result: TrialResult) -> None:
         """Before repeating an aborted trial: the fault must be cleared on purpose."""
@@ -458,31 +486,12 @@ class _TrialRun:
 
     def _walk(self) -> TrialResult:
         c = self.client
-        if c.fault is not None:
-            return self._end("abort", c.fault.reason, c.fault.detail)
-        c.reset_jitter()
-        self._rejected0 = collections.Counter(c.decoder.stats)
-        S = BoardStateCode
-        if c.heartbeat is not None and c.heartbeat.state in (S.ARMED, S.TRACKING):
-            # still holding the last trial's robot: the operator has it now
-            c.disarm()
-            if not c.wait_for(lambda: c.heartbeat.state == S.IDLE or c.fault, ARM_TIMEOUT_S):
-                return self._end("abort", "board_unresponsive", "the board did not disarm")
-        c.arm()
-        self.event("arm")
-        ok = c.wait_for(
-            lambda: (
-                c.heartbeat is not None
-                and c.heartbeat.state == BoardStateCode.ARMED
-                or c.fault is not None
-            ),
-            ARM_TIMEOUT_S,
-        )
-        if c.fault is not None:
-            return self._end("abort", c.fault.reason, c.fault.detail)
-        if not ok:
-            state = c.heartbeat.state.name if c.heartbeat else "unknown"
-            return self._end("abort", "board_fault", f"the board did not arm (state {state})")
+        try:
+            problem = self._arm()
+        except BoardError as e:  # the client refused (a fault latched meanwhile)
+            problem = (c.fault.reason if c.fault else "board_unresponsive", str(e))
+        if problem is not None:
+            return self._end("abort", *problem)
         try:
             self.r.sigint.on_second = c.estop
             self.r.operator.confirm(
@@ -516,6 +525,33 @@ class _TrialRun:
                 return self._end(kind, end.reason, end.detail)
             self._health(now)
             self._show(now)
+
+    def _arm(self) -> tuple[str, str] | None:
+        """Disarm what the last trial held, then ARM; (reason, detail) if it failed."""
+        c = self.client
+        S = BoardStateCode
+        if c.fault is not None:
+            return c.fault.reason, c.fault.detail
+        c.reset_jitter()
+        self._rejected0 = collections.Counter(c.decoder.stats)
+        wait_s = max(ARM_TIMEOUT_S, c.confirm_timeout_s)
+        if c.board_in(S.ARMED, S.TRACKING):
+            # still holding the last trial's robot: the operator has it now
+            c.disarm()
+            c.wait_for(lambda: c.board_in(S.IDLE) or c.fault is not None, wait_s)
+            if c.fault is not None:
+                return c.fault.reason, c.fault.detail
+            if not c.board_in(S.IDLE):
+                return "board_unresponsive", "the board did not disarm"
+        c.arm()
+        self.event("arm")
+        c.wait_for(lambda: c.board_in(S.ARMED) or c.fault is not None, wait_s)
+        if c.fault is not None:
+            return c.fault.reason, c.fault.detail
+        if not c.board_in(S.ARMED):
+            state = c.heartbeat.state.name if c.heartbeat else "unknown"
+            return "board_unresponsive", f"the board did not arm (state {state})"
+        return None
 
     def _end(self, kind: str, reason: str, detail: str) -> TrialResult:
         """Make the robot safe and say how the trial ended. Safe is HOLD: the stream holds

@@ -95,6 +95,8 @@ class VirtualBoard:
         self.codec = codec or default_codec()
         self.decoder = FrameDecoder(self.codec)
         self.dt = self.realism.control_period_s
+        self._state_every = max(1, round(self.realism.state_period_s / self.dt))
+        self._periods = 0
         self.plant = Plant(params, rtol=self.realism.integrator_rtol)
         self._p_ctrl = params.to_array()
         self._p_ctrl[P_UMAX] = 1e300
@@ -268,10 +270,13 @@ class VirtualBoard:
             m = m + self._noise_block[self._noise_i]
             self._noise_i += 1
         self._measured = m
-        (l1, _, th1, w1), (l2, _, th2, w2) = m.tolist()
-        u1, u2 = self._u.tolist()
-        self._send_values(t, BoardState, (l1, l2, th2 - th1, u1, u2))
-        self._send_values(t, LegAngles, (th1, th2, w1, w2))
+        self._periods += 1
+        if self._periods >= self._state_every:
+            self._periods = 0
+            (l1, _, th1, w1), (l2, _, th2, w2) = m.tolist()
+            u1, u2 = self._u.tolist()
+            self._send_values(t, BoardState, (l1, l2, th2 - th1, u1, u2))
+            self._send_values(t, LegAngles, (th1, th2, w1, w2))
         if t >= self._next_hb:
             self._next_hb += r.heartbeat_period_s
             if t - self._t_created < self.faults.heartbeat_loss_at_s:

@@ -17,6 +17,11 @@ class Realism:
     control_period_s: float = 0.001
     """The board's loop period: it reads sensors, runs eqs. 14-20 and sends BOARD_STATE
     and LEG_ANGLES once per period (1 kHz)."""
+    state_period_s: float = 0.001
+    """BOARD_STATE and LEG_ANGLES are sent every this long (rounded to whole control
+    periods; the loop itself stays at control_period_s). The real board's 1 kHz;
+    ``rig virtual-board`` sends at 500 Hz unless --strict, because python-can's slcan
+    driver reads a byte per system call and 2000 frames/s take most of a core."""
     heartbeat_period_s: float = 0.05
     """HEARTBEAT period (20 Hz)."""
     watchdog_s: float = 0.020

@@ -50,3 +50,12 @@ def test_an_interface_that_cannot_open_is_one_clear_line() -> None:
         open_bus("slcan", "/dev/no-such-adapter", 1_000_000)
     msg = str(e.value)
     assert "\n" not in msg and "check the adapter" in msg
+
+
+def test_the_silence_rule_is_the_designs_except_behind_a_pseudo_terminal() -> None:
+    from rig.backends import SILENCE_S, SIMULATED_SILENCE_S, default_silence_s
+
+    assert SILENCE_S == 0.050
+    for backend, channel in [("socketcan", "can0"), ("slcan", "/dev/ttyACM0"), ("pcan", None)]:
+        assert default_silence_s(backend, channel) == SILENCE_S
+    assert default_silence_s("slcan", "/dev/pts/7") == SIMULATED_SILENCE_S > SILENCE_S

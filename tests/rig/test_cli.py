@@ -88,3 +88,55 @@ def test_sweep_writes_csv_and_plot(tmp_path):
     assert len(rows) == 3
     png = tmp_path / "sweep_theta_c_+1.18.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["sim", "--steps", "-3"], "argument --steps: -3 is below 1"),
+        (["sim", "--steps", "x"], "argument --steps: 'x' is not an integer"),
+        (["run", "p.yaml", "--silence-ms", "nan"], "argument --silence-ms: nan is not a finite"),
+        (["run", "p.yaml", "--silence-ms", "inf"], "argument --silence-ms: inf is not a finite"),
+        (["run", "p.yaml", "--silence-ms", "-1"], "argument --silence-ms: -1 is below 5"),
+        (["run", "p.yaml", "--pace", "0"], "argument --pace: 0 is below 0.01"),
+        (["run", "p.yaml", "--seed", "-1"], "argument --seed: -1 is below 0"),
+        (["report", "s", "--model-trials", "0"], "argument --model-trials: 0 is below 1"),
+        (["sweep", "--workers", "0"], "argument --workers: 0 is below 1"),
+    ],
+)
+def test_impossible_numbers_are_one_line_usage_errors(argv, needle):
+    r = subprocess.run([sys.executable, "-m", "rig.cli", *argv], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and needle in r.stderr, r.stderr
+
+
+def test_a_session_whose_attempts_all_abort_exits_non_zero_with_the_count(tmp_path):
+    from tests.rig.test_runner import FAULTY
+
+    (tmp_path / "p.yaml").write_text(FAULTY)
+    r = subprocess.run(
+        [sys.executable, "-m", "rig.cli", "run", str(tmp_path / "p.yaml"), "--out",
+         str(tmp_path / "logs")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 1, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("rig run: error: 4 of 4 attempts aborted: board_silent x4; "), last
+    assert "--silence-ms" in last  # what to do about it
+    # the session is on disk all the same, its path printed
+    assert (tmp_path / "logs").exists() and r.stdout.strip()
+
+
+def test_printed_paths_are_never_wrapped_off_a_terminal(tmp_path):
+    """A long session path stays on one line, to copy, when stderr is not a terminal."""
+    from tests.rig.test_runner import PROTOCOL
+
+    (tmp_path / "p.yaml").write_text(PROTOCOL.replace("repetitions: 2", "repetitions: 1"))
+    out = tmp_path / ("a-rather-long-folder-name-for-the-sessions-of-this-lab" * 2)
+    r = subprocess.run(
+        [sys.executable, "-m", "rig.cli", "run", str(tmp_path / "p.yaml"), "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    session = r.stdout.strip()
+    assert f"session: {session}\n" in r.stderr

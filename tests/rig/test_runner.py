@@ -262,7 +262,12 @@ SLCAN_PROTOCOL = PROTOCOL.replace("repetitions: 2", "repetitions: 1").replace(
 
 
 def test_the_same_run_over_the_slcan_backend(tmp_path: Path) -> None:
-    """rig run against ``rig virtual-board --slcan`` in real time, via python-can's slcan."""
+    """rig run against ``rig virtual-board --slcan`` in real time, via python-can's slcan.
+
+    Real time on a shared machine: a stall can trip the walk (a fall), and the limits are
+    relaxed to seconds so it never trips the link; what is asserted is what the link
+    guarantees: the trial ends in an explicit walking outcome and the recording agrees
+    with its row."""
     from tests.drivers.test_slcan import RELAXED_BOARD, virtual_board
 
     (tmp_path / "p.yaml").write_text(SLCAN_PROTOCOL)
@@ -270,20 +275,19 @@ def test_the_same_run_over_the_slcan_backend(tmp_path: Path) -> None:
     with virtual_board(tmp_path, *board_args) as (_, pty):
         p = rig(
             "run", str(tmp_path / "p.yaml"), "--backend", "slcan", "--channel", pty, "--yes",
-            "--out", str(tmp_path / "logs"), "--silence-ms", "250",
+            "--out", str(tmp_path / "logs"), "--silence-ms", "2000",
         )  # fmt: skip
         out, err = p.communicate(timeout=120)
     assert p.returncode == 0, err
     d = Path(out.strip())
     (row,) = rows(d)
-    # real time on a shared VM: a stall of the board's process can trip the walk, so the
-    # outcome may be a fall; it is never an abort, and the recording agrees with the row
     assert row["outcome"] in ("success", "fall"), row
     log = read_trial(d / row["mcap"])
-    assert len(log.heel_strikes) == int(row["steps"])
+    assert len(log.heel_strikes) == len(log.steps) == int(row["steps"])
+    assert [s.index for s in log.steps] == list(range(len(log.steps)))
+    assert all(a.leg != b.leg for a, b in zip(log.steps, log.steps[1:], strict=False))
     assert len(log.states) > 300 and {f.direction for f in log.frames} == {"tx", "rx"}
-    assert all(0.4 < s.period_s < 0.6 for s in log.steps[1:])
-    assert row["outcome"] == "fall" or row["reason"] == "max_steps"
+    assert log.events[-1].kind == row["outcome"] and log.commands[-1].mode == "HOLD"
     assert load_session(d).meta["backend"] == "slcan"
 
 
