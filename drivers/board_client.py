@@ -66,6 +66,8 @@ FAULT_REASONS = {
     "bus_error": "the CAN interface reported an error",
     "host_error": "the host's command stream failed (a bug: see the detail)",
     "board_unresponsive": "the board did not confirm a control command in time",
+    "board_disarmed": "the board left ARMED/TRACKING without this host asking (another "
+    "host's command, or the board's own)",
 }
 
 #: An adapter that cannot take a frame for this long has failed (``bus_error``); the
@@ -75,6 +77,8 @@ CTRL_RESEND_S = 0.025
 #: Heel strikes kept for polling (about 17 min of walking).
 HEEL_QUEUE_MAX = 4096
 CTRL_GIVE_UP_S = 0.5
+ERROR_BACKOFF_S = 0.01
+"""After a receive error, the Notifier thread waits this long before it reads again."""
 
 #: Called for every frame both ways: (direction "tx"/"rx", t_host_s, id, data, status).
 FrameListener = Callable[[str, float, int, bytes, str], None]
@@ -141,10 +145,15 @@ class _NotifierListener(can.Listener):
         self.client = client
 
     def on_message_received(self, msg: can.Message) -> None:
-        self.client._on_rx(msg, self.client.clock.now())
+        try:
+            self.client._on_rx(msg, self.client.clock.now())
+        except Exception as exc:  # a callback's bug, not the bus's: say which
+            self.client._raise_fault("host_error", f"receive callback: {exc!r}")
 
     def on_error(self, exc: Exception) -> None:
+        """The interface failed (python-can's Notifier goes on receiving after this)."""
         self.client._raise_fault("bus_error", f"receive: {exc}")
+        self.client._stop.wait(ERROR_BACKOFF_S)  # a dead adapter fails at once, every time
 
 
 class BoardClient:
@@ -203,6 +212,8 @@ class BoardClient:
         self._setpoint: Setpoint | None = None
         self._pending_ctrl: tuple[Command, float, float] | None = None
         self._engaged = False
+        self._armed_seen = False
+        self._hold_since_s: float | None = None
         self._fault: ClientFault | None = None
         self.board_state: BoardState | None = None
         self.leg_angles: LegAngles | None = None
@@ -285,6 +296,7 @@ class BoardClient:
                 )
             self._setpoint = None
             self._engaged = True
+            self._armed_seen = False
         self._send_ctrl(Command.ARM)
 
     def disarm(self) -> None:
@@ -328,6 +340,17 @@ class BoardClient:
     @property
     def engaged(self) -> bool:
         return self._engaged
+
+    def holding_confirmed(self, min_s: float = 0.05) -> bool:
+        """The stream has commanded HOLD for ``min_s`` and the board has spoken since:
+        the legs are held, not walking (what must be true before a DISARM)."""
+        since, rx = self._hold_since_s, self._last_rx_s
+        return (
+            since is not None
+            and rx is not None
+            and rx > since
+            and self.clock.now() - since >= min_s
+        )
 
     def board_in(self, *states: BoardStateCode) -> bool:
         """Whether the board's latest HEARTBEAT reported one of ``states`` (False before
@@ -419,6 +442,10 @@ class BoardClient:
             elif not self._engaged:
                 sp = None
         cmd, clamped = self._command(sp)
+        if cmd.mode != Mode.HOLD:
+            self._hold_since_s = None
+        elif self._hold_since_s is None:
+            self._hold_since_s = t
         if self._last_send_s is not None:
             self._periods.append(t - self._last_send_s)
         self._last_send_s = t
@@ -511,11 +538,19 @@ class BoardClient:
             self._raise_fault("board_rebooted", detail)
         self._uptime_s = hb.uptime_ms * 1e-3
         self.clock_fit.add(self._uptime_s, t)
-        if self._engaged and hb.state in (BoardStateCode.FAULT, BoardStateCode.ESTOP):
-            reason = "board_estop" if hb.state == BoardStateCode.ESTOP else "board_fault"
+        S = BoardStateCode
+        if self._engaged and hb.state in (S.FAULT, S.ESTOP):
+            reason = "board_estop" if hb.state == S.ESTOP else "board_fault"
             bits = FaultBits(hb.fault_bits)
             names = "|".join(b.name for b in FaultBits if b and b in bits) or "none"
             self._raise_fault(reason, f"board {hb.state.name}, faults {names}", t)
+        elif self._engaged and hb.state in (S.ARMED, S.TRACKING):
+            self._armed_seen = True
+        elif self._engaged and self._armed_seen and hb.state in (S.IDLE, S.BOOT):
+            # armed, confirmed, and now not: someone else disarmed it (a boot is a reboot)
+            self._raise_fault(
+                "board_disarmed", f"board {hb.state.name} while this host had it armed", t
+            )
 
     def _on_heel_strike(self, hs: HeelStrike, t: float) -> None:
         board_s = _unwrap_us(hs.timestamp_us, self._uptime_s)

@@ -10,6 +10,7 @@ and one client for the whole session, so that a board reboot between trials is s
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from typing import Protocol as TypingProtocol
 
@@ -181,28 +182,35 @@ class BusBackend:
         self.session_id = session_id
 
     def open_trial(self, params: WalkerParams, seed: int) -> Link:
+        """The session's client; BoardError while no board has answered (each trial
+        tries again: the operator may have powered it meanwhile)."""
         if self.client is None:
             self.client = _client(
                 self.bus, self.clock, params, self.protocol, self.session_id, self.silence_s
             )
-            self.client.connect(timeout_s=1.0)
-        else:
-            self.client.stroke_m = (params.l_2min_m, params.l_2max_m)
+        self.client.stroke_m = (params.l_2min_m, params.l_2max_m)
+        if self.client.heartbeat is None:
+            self.client.connect(timeout_s=max(1.0, 4 * self.silence_s))
         return Link(self.client, self.clock)
 
     def close_trial(self, link: Link) -> None:
         pass
 
     def close(self, disarm: bool = True) -> None:
-        """End the session: disarm (the operator has the robot), or, after an interrupt,
-        leave it held: the stream stops and the board's watchdog holds the legs."""
+        """End the session; never raises. DISARM (the operator has the robot) only when
+        asked, with no fault, and once the board has been held a while: never a robot
+        that may still be walking. Otherwise the stream stops and the board's watchdog
+        holds the legs."""
         c = self.client
         if c is not None:
-            if disarm and c.fault is None and c.engaged:
-                c.disarm()
-                c.wait_for(lambda: c.board_in(BoardStateCode.IDLE), c.confirm_timeout_s)
-            c.close()
-        self.bus.shutdown()
+            try:
+                if disarm and c.fault is None and c.engaged and c.holding_confirmed():
+                    c.disarm()
+                    c.wait_for(lambda: c.board_in(BoardStateCode.IDLE), c.confirm_timeout_s)
+            finally:
+                c.close()
+        with contextlib.suppress(Exception):  # an adapter already gone
+            self.bus.shutdown()
 
 
 def make_backend(

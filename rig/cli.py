@@ -326,7 +326,7 @@ def cmd_run(args) -> int:
     from rig.live.sinks import SinkError
     from rig.protocol import ProtocolError, load_protocol
     from rig.runner import Operator, RunnerError, SessionRunner, resume_protocol
-    from rig.session import SessionError, new_session_dir
+    from rig.session import SessionError, SessionWriter, new_session_dir
 
     err = console()
     try:
@@ -370,6 +370,14 @@ def cmd_run(args) -> int:
             "(or --yes if you are watching it)",
             EXIT_USAGE,
         )
+    writer = None
+    if session_dir is not None:  # one writer per session: before anything is opened
+        try:
+            writer = SessionWriter(session_dir)
+        except SessionError as e:
+            raise RigError(str(e), EXIT_USAGE) from None
+        if writer.stale_lock:
+            err.print(f"took over the lock of {session_dir} from {writer.stale_lock} (gone)")
     try:
         dash = LiveDashboard(sinks, track_length_m=protocol.success.track_length_m)
     except SinkError as e:
@@ -392,9 +400,21 @@ def cmd_run(args) -> int:
         )
     except BackendError as e:
         dash.close()
+        if writer is not None:
+            writer.close()
         raise RigError(str(e), EXIT_USAGE if e.usage else 1) from None
     if session_dir is None:
-        session_dir = new_session_dir(Path(args.out), protocol.name)
+        try:
+            session_dir = new_session_dir(Path(args.out), protocol.name)
+            writer = SessionWriter(session_dir)
+        except (OSError, SessionError) as e:
+            dash.close()
+            backend.close(disarm=False)
+            why = e.strerror if isinstance(e, OSError) else str(e)
+            raise RigError(
+                f"cannot create a session in {args.out} ({why}); choose another --out",
+                EXIT_USAGE,
+            ) from None
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())  # fmt: skip
     progress = Progress(*columns, console=err, transient=False)
@@ -424,6 +444,7 @@ def cmd_run(args) -> int:
         channel=channel,
         resume=bool(args.resume),
         pace=args.pace,
+        writer=writer,
     )
     try:
         with progress:

@@ -6,6 +6,12 @@ to the OS at once, and ``finish`` (also run by ``__exit__`` on an exception) alw
 writes the summary and footer. A killed process loses at most the open chunk; the
 session reader (``rig.session.read_trial``) recovers the rest.
 
+A write that fails (a full disk, an I/O error) never raises into the control loop: the
+recorder keeps the first error in ``error``, drops what comes after, and the runner
+ends the trial (``host_error``). Before each chunk it checks the disk keeps
+``RESERVE_BYTES`` free, so that the footer and the session's row still fit when the
+disk fills up.
+
 Messages are JSON (``message_encoding="json"``) with a JSON schema per record type
 (``schema encoding="jsonschema"``) generated from the dataclasses in ``rig.records``, so
 Foxglove-style tools and Rerun can read them without this package. ``log_time`` and
@@ -16,12 +22,14 @@ non-finite floats are written as ``null`` and read back as NaN.
 from __future__ import annotations
 
 import ast
+import contextlib
 import dataclasses
 import functools
 import inspect
 import json
 import math
 import os
+import shutil
 import threading
 import types
 import typing
@@ -71,6 +79,10 @@ CHUNK_SPAN_NS = 1_000_000_000
 """A chunk is closed once it spans more than this much log time (slow channels)."""
 COMPRESSION = CompressionType.LZ4
 """lz4 comes with mcap, Rerun reads it, and it costs ~0.1 ms per 64 KiB chunk."""
+
+RESERVE_BYTES = 512 * 1024
+"""Free space kept on the disk for the file's footer and the session index: below it the
+recorder stops (``error`` says so) rather than fill the disk."""
 
 _MESSAGE_OVERHEAD = 31
 """Bytes of an MCAP Message record besides its payload (opcode, length, header fields)."""
@@ -272,6 +284,10 @@ class TrialRecorder:
         self._fsync = fsync
         self._lock = threading.Lock()
         self._finished = False
+        self.error: str | None = None
+        """Why recording stopped early (a failed write, the disk nearly full), or None."""
+        self.dropped = 0
+        """Records not written because recording had stopped or the file was finished."""
         self._chunk_bytes = 0
         self._chunk_t0: int | None = None
         self._last_ns = 0
@@ -336,22 +352,39 @@ class TrialRecorder:
     def _add(self, channel: int, ns: int, d: dict[str, Any]) -> None:
         data = _encode_record(d)
         with self._lock:
-            if self._finished:
-                raise RuntimeError(f"{self.path}: the recorder is finished; start a new one")
-            if self._chunk_t0 is None:
-                self._chunk_t0 = ns
-            elif ns - self._chunk_t0 > self._chunk_span_ns:
-                self._close_chunk()
-                self._chunk_t0 = ns
-            self._writer.add_message(channel, ns, data, ns)
-            if ns > self._last_ns:
-                self._last_ns = ns
-            self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
-            if self._chunk_bytes >= self._chunk_size:
-                self._close_chunk()
+            if self._finished or self.error is not None:
+                # a frame that arrives as the trial ends, or after recording stopped
+                self.dropped += 1
+                return
+            try:
+                if self._chunk_t0 is None:
+                    self._chunk_t0 = ns
+                elif ns - self._chunk_t0 > self._chunk_span_ns:
+                    self._close_chunk()
+                    self._chunk_t0 = ns
+                self._writer.add_message(channel, ns, data, ns)
+                if ns > self._last_ns:
+                    self._last_ns = ns
+                self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
+                if self._chunk_bytes >= self._chunk_size:
+                    self._close_chunk()
+            except OSError as e:
+                self._stop(f"writing {self.path.name} failed: {e.strerror or e}")
+
+    def _stop(self, why: str) -> None:
+        if self.error is None:
+            self.error = why
 
     def _close_chunk(self) -> None:
-        """Write the open chunk and hand it to the OS (Writer.flush finalises the chunk)."""
+        """Write the open chunk and hand it to the OS (Writer.flush finalises the chunk),
+        unless that would leave less than RESERVE_BYTES free on the disk."""
+        free = shutil.disk_usage(self.path.parent).free
+        if free < RESERVE_BYTES + self._chunk_bytes:
+            self._stop(
+                f"the disk is nearly full ({free // 1024} KiB free on {self.path.parent}): "
+                "recording stopped"
+            )
+            return
         self._writer.flush()
         if self._fsync:
             os.fsync(self._file.fileno())
@@ -361,8 +394,11 @@ class TrialRecorder:
     def flush(self) -> None:
         """Close the open chunk now (e.g. while the trial waits on the operator)."""
         with self._lock:
-            if not self._finished:
-                self._close_chunk()
+            if not self._finished and self.error is None:
+                try:
+                    self._close_chunk()
+                except OSError as e:
+                    self._stop(f"writing {self.path.name} failed: {e.strerror or e}")
 
     # --- the end ---
 
@@ -371,21 +407,27 @@ class TrialRecorder:
         return self._finished
 
     def finish(self, result: TrialResult | None = None) -> None:
-        """Write the last chunk, the "result" metadata (if any), the summary and footer,
-        then fsync and close. Idempotent."""
+        """Write the last chunk (unless recording stopped), the "result" metadata (if any),
+        the summary and footer, then fsync and close. Idempotent; never raises for a
+        failed write (``error`` says what failed: the file then ends at its last chunk,
+        which the reader recovers)."""
         with self._lock:
             if self._finished:
                 return
             self._finished = True
             try:
-                self._writer.flush()
+                if self.error is None:
+                    self._writer.flush()
                 if result is not None:
                     self._writer.add_metadata(META_RESULT, result_metadata(result))
                 self._writer.finish()
                 self._file.flush()
                 os.fsync(self._file.fileno())
+            except OSError as e:
+                self._stop(f"finishing {self.path.name} failed: {e.strerror or e}")
             finally:
-                self._file.close()
+                with contextlib.suppress(OSError):
+                    self._file.close()
 
     def __enter__(self) -> TrialRecorder:
         return self

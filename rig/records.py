@@ -30,6 +30,7 @@ REASONS: dict[str, str] = {
     "hip_too_low": "the hip dropped below its minimum height",
     # aborts: the rig, not the walker, ended it (the link's faults are the client's own)
     "track_too_short": "the track ended the walk before min_steps",
+    "trial_too_long": "the walk went on past its time limit (a step timeout per step)",
     **FAULT_REASONS,
     "operator": "the operator stopped the trial (Ctrl-C)",
 }
@@ -183,8 +184,14 @@ class TrialResult:
     mean_speed_m_s: float
     mean_stride_m: float
     detail: str = ""
-    t_start_s: float = float("nan")
+    t_start_s: float = 0.0
     """When the trial started on the session clock (s since the session started)."""
+
+    @classmethod
+    def abort(cls, reason: str, detail: str = "", t_start_s: float = 0.0) -> TrialResult:
+        """A trial that ended before it walked: no steps, no distance."""
+        nan = float("nan")
+        return cls("abort", reason, 0, 0.0, 0.0, nan, nan, detail, t_start_s)
 
 
 @dataclass

@@ -24,6 +24,7 @@ import json
 import math
 import os
 import re
+import socket
 import struct
 import tempfile
 import time
@@ -176,7 +177,7 @@ class TrialRow:
     condition_label: str = ""
     seed: int = 0
     detail: str = ""
-    t_start_s: float = float("nan")
+    t_start_s: float = 0.0
     """The trial's start on the session clock (s since the session started)."""
 
     @classmethod
@@ -275,20 +276,98 @@ def read_trials_csv(path: Path) -> list[TrialRow]:
 # --- writing a session --------------------------------------------------------------------
 
 
-class SessionWriter:
-    """Owns one session directory's index files while a session runs (or resumes)."""
+LOCK_FILE = ".lock"
 
-    def __init__(self, dir: Path):
+
+class SessionLockedError(SessionError):
+    """Another process is writing the session."""
+
+
+class SessionLock:
+    """One writer per session directory: an advisory ``flock`` on ``DIR/.lock``.
+
+    The file names its holder (pid, host, since when) for the message a second writer
+    gets. The kernel drops the lock when its holder dies, however it dies, so a lock
+    file left with a holder in it is stale and is taken over (``stale`` says whose it
+    was). Readers (``rig report``) never take it."""
+
+    def __init__(self, dir: Path) -> None:
+        self.path = Path(dir) / LOCK_FILE
+        self.stale: str | None = None
+        """The holder named in a lock file left behind by a process that died."""
+        self._fd: int | None = None
+
+    def acquire(self) -> SessionLock:
+        import fcntl
+
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise SessionError(
+                f"{self.path.parent}: cannot lock the session ({e.strerror}); "
+                "it must be writable to run or resume"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise SessionLockedError(
+                f"{self.path.parent} is being written by {holder}: wait for that run to end "
+                "(or stop it), then resume"
+            ) from None
+        previous = os.read(fd, 200).decode(errors="replace").strip()
+        self.stale = previous or None
+        since = time.strftime("%Y-%m-%d %H:%M:%S")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since {since}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        """Unlock, leaving an empty lock file (a holder named in it would read as stale)."""
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.ftruncate(self._fd, 0)
+        os.close(self._fd)  # closing the descriptor drops the flock
+        self._fd = None
+
+    __del__ = release  # a writer dropped without close (a test, a crash path) lets go
+
+
+class SessionWriter:
+    """Owns one session directory's index files while a session runs (or resumes), as
+    its one writer (``SessionLock``); ``close`` lets go."""
+
+    def __init__(self, dir: Path, *, lock: bool = True):
         """Opens ``dir`` (creating it and an empty trials.csv if needed). On resume the
-        existing trials.csv is kept and must be readable."""
+        existing trials.csv is kept and must be readable. SessionLockedError if another
+        process writes it; ``stale_lock`` names a dead previous writer."""
         self.dir = Path(dir)
-        (self.dir / TRIALS_DIR).mkdir(parents=True, exist_ok=True)
+        try:
+            (self.dir / TRIALS_DIR).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise SessionError(
+                f"{self.dir}: cannot create the session ({e.strerror}); choose another --out"
+            ) from None
+        self._lock = SessionLock(self.dir).acquire() if lock else None
+        self.stale_lock = self._lock.stale if self._lock else None
         self._csv = self.dir / TRIALS_FILE
-        if self._csv.exists():
-            self._rows = read_trials_csv(self._csv)
-        else:
-            self._rows = []
-            _write_rows(self._csv, [])
+        try:
+            if self._csv.exists():
+                self._rows = read_trials_csv(self._csv)
+            else:
+                self._rows = []
+                _write_rows(self._csv, [])
+        except OSError as e:
+            self.close()
+            raise SessionError(
+                f"{self._csv}: cannot write ({e.strerror}); the session must be writable"
+            ) from None
+        except BaseException:
+            self.close()
+            raise
 
     @property
     def rows(self) -> list[TrialRow]:
@@ -322,6 +401,16 @@ class SessionWriter:
                     os.replace(path, aside)
                     break
         return path
+
+    def close(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
+
+    def __enter__(self) -> SessionWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def append_trial(self, info: TrialInfo, result: TrialResult, mcap_relpath: str) -> TrialRow:
         """Add the trial's row: trials.csv is rewritten whole, atomically, so a failed
@@ -572,6 +661,8 @@ __all__ = [
     "decode",
     "Session",
     "SessionError",
+    "SessionLock",
+    "SessionLockedError",
     "SessionWriter",
     "TrialRow",
     "load_session",

@@ -219,8 +219,47 @@ def test_finish_is_idempotent_and_final(tmp_path):
     rec = TrialRecorder(path, INFO, SOFTWARE)
     rec.finish(RESULT)
     rec.finish(None)
-    with pytest.raises(RuntimeError, match="finished"):
-        rec.state(state(1.0))
+    # a frame that arrives from the receive thread as the trial ends is dropped, counted
+    rec.state(state(1.0))
+    assert rec.dropped == 1 and rec.error is None
+    assert read_trial(path).result == RESULT
+    assert len(read_trial(path).states) == 0
+
+
+def test_a_failing_disk_stops_recording_without_raising(tmp_path, monkeypatch):
+    """ENOSPC in the middle of a trial: the control loop never sees an exception; the
+    recorder says why it stopped, keeps what it had written, and still finishes."""
+    path = tmp_path / "t.mcap"
+    rec = TrialRecorder(path, INFO, SOFTWARE, chunk_size=2048)
+    for k in range(50):
+        rec.state(state(0.001 * k))
+    real_write = rec._file.write
+
+    def full(data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rec._file, "write", full)
+    for k in range(50, 100):
+        rec.state(state(0.001 * k))
+    assert rec.error == "writing t.mcap failed: No space left on device"
+    assert rec.dropped > 0
+    monkeypatch.setattr(rec._file, "write", real_write)
+    rec.finish(RESULT)
+    log = read_trial(path)
+    assert 0 < len(log.states) < 100  # what reached the disk before it filled
+
+
+def test_a_nearly_full_disk_stops_recording_before_it_is_full(tmp_path, monkeypatch):
+    import shutil
+
+    path = tmp_path / "t.mcap"
+    rec = TrialRecorder(path, INFO, SOFTWARE, chunk_size=2048)
+    Usage = type(shutil.disk_usage(tmp_path))
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: Usage(10**9, 10**9 - 4096, 4096))
+    for k in range(100):
+        rec.state(state(0.001 * k))
+    assert rec.error is not None and rec.error.startswith("the disk is nearly full (4 KiB free")
+    rec.finish(RESULT)  # the footer still fits: that is what the reserve is for
     assert read_trial(path).result == RESULT
 
 

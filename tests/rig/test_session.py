@@ -6,6 +6,8 @@ import csv
 import dataclasses
 import os
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -25,11 +27,13 @@ from rig.records import (
 from rig.session import (
     COLUMNS,
     SessionError,
+    SessionLockedError,
     SessionWriter,
     TrialRow,
     load_session,
     new_session_dir,
     read_trial,
+    read_trials_csv,
     session_id,
     trial_arrays,
     trial_relpath,
@@ -143,7 +147,9 @@ def test_session_yaml_round_trip(tmp_path):
     assert load_session(d).meta == meta
     w.write_session({**meta, "seed": 43})  # rewritten in place
     assert load_session(d).meta["seed"] == 43
-    assert sorted(p.name for p in d.iterdir()) == ["session.yaml", "trials", "trials.csv"]
+    assert sorted(p.name for p in d.iterdir()) == [
+        ".lock", "session.yaml", "trials", "trials.csv"
+    ]  # fmt: skip
 
 
 # --- trials.csv -----------------------------------------------------------------------------
@@ -161,7 +167,7 @@ def test_trials_csv_columns_and_typed_rows(tmp_path):
     with open(d / "trials.csv", newline="") as f:
         header = next(csv.reader(f))
     assert header[: len(FIXED)] == FIXED
-    assert header[len(FIXED) :] == ["attempt", "condition_label", "seed", "detail"]
+    assert header[len(FIXED) :] == ["attempt", "condition_label", "seed", "detail", "t_start_s"]
     s = load_session(d)
     assert s.dir == d and len(s.trials) == 3
     for row, (i, r) in zip(s.trials, pairs, strict=True):
@@ -190,10 +196,10 @@ def test_a_failed_append_leaves_the_old_file_intact(tmp_path, monkeypatch):
         w.append_trial(info(2), result(), trial_relpath(2))
     monkeypatch.undo()
     assert (d / "trials.csv").read_bytes() == before
-    assert sorted(os.listdir(d)) == ["trials", "trials.csv"]  # no temporary file left
+    assert sorted(os.listdir(d)) == [".lock", "trials", "trials.csv"]  # no temporary file
     assert len(w.rows) == 1
     w.append_trial(info(2), result(), trial_relpath(2))  # and the next one works
-    assert [r.trial for r in SessionWriter(d).rows] == [1, 2]
+    assert [r.trial for r in read_trials_csv(d / "trials.csv")] == [1, 2]
 
 
 def test_a_write_cut_short_leaves_the_old_file_intact(tmp_path, monkeypatch):
@@ -209,7 +215,7 @@ def test_a_write_cut_short_leaves_the_old_file_intact(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         w.append_trial(info(2), result(), trial_relpath(2))
     assert (d / "trials.csv").read_bytes() == before
-    assert sorted(os.listdir(d)) == ["trials", "trials.csv"]
+    assert sorted(os.listdir(d)) == [".lock", "trials", "trials.csv"]
 
 
 def test_resume_keeps_the_rows(tmp_path):
@@ -368,3 +374,47 @@ def test_arrays_of_an_empty_trial(tmp_path):
     a = trial_arrays(TrialLog(info=info(1)))
     assert a["state.t_trial_s"].shape == (0,) and a["state.t_trial_s"].dtype == np.float64
     assert a["step.index"].dtype == np.int64
+
+
+# --- one writer per session ---------------------------------------------------------------
+
+
+def test_a_second_writer_is_refused_and_names_the_holder(tmp_path):
+    d = new_session_dir(tmp_path, "demo")
+    w = SessionWriter(d)
+    with pytest.raises(SessionLockedError, match=rf"{d} is being written by pid {os.getpid()} on"):
+        SessionWriter(d)
+    w.close()
+    SessionWriter(d).close()  # once the first let go, the next may write
+    with SessionWriter(d):
+        assert read_trials_csv(d / "trials.csv") == []  # a reader needs no lock
+
+
+def test_the_lock_is_held_across_processes_and_dropped_when_its_holder_dies(tmp_path):
+    d = new_session_dir(tmp_path, "demo")
+    code = (
+        "import sys, time; from rig.session import SessionWriter; "
+        f"w = SessionWriter({str(d)!r}); print('locked', flush=True); time.sleep(60)"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "locked"
+        with pytest.raises(SessionLockedError, match=f"pid {p.pid} on"):
+            SessionWriter(d)
+    finally:
+        p.kill()
+        p.wait(timeout=10)
+    w = SessionWriter(d)  # kill -9 released it; the file still named the dead holder
+    assert w.stale_lock is not None and w.stale_lock.startswith(f"pid {p.pid} on")
+    w.close()
+    w = SessionWriter(d)
+    assert w.stale_lock is None  # a clean close leaves nothing stale behind
+    w.close()
+
+
+def test_a_read_only_session_is_one_line(tmp_path, read_only):
+    d = new_session_dir(tmp_path, "demo")
+    SessionWriter(d).close()
+    read_only(d)
+    with pytest.raises(SessionError, match="must be writable"):
+        SessionWriter(d)
