@@ -55,6 +55,7 @@ from drivers.codec import (
     WalkerCodec,
     default_codec,
 )
+from drivers.plausibility import Implausible, Plausibility
 
 #: Why the client raised a fault; each is a trial's abort reason.
 FAULT_REASONS = {
@@ -173,6 +174,7 @@ class BoardClient:
         silence_timeout_s: float = 0.050,
         heartbeat_timeout_s: float = 0.150,
         confirm_timeout_s: float = CTRL_GIVE_UP_S,
+        plausibility: Plausibility | None = None,
         codec: WalkerCodec | None = None,
     ) -> None:
         if rate_hz <= 0:
@@ -196,6 +198,8 @@ class BoardClient:
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.confirm_timeout_s = confirm_timeout_s
         """How long a HOST_CTRL is re-sent before it counts as unconfirmed."""
+        self.plausibility = plausibility
+        """Checks of what valid frames say (``drivers.plausibility``); None: none."""
         self.codec = codec or default_codec()
         self.decoder = FrameDecoder(self.codec)
         # the stroke, within what the DBC's setpoint signals can carry
@@ -501,11 +505,28 @@ class BoardClient:
     def _on_rx(self, msg: can.Message, t: float) -> None:
         data = bytes(msg.data)
         result = self.decoder.decode(msg.arbitration_id, data, msg.is_extended_id)
+        if self.plausibility is not None and isinstance(result, Decoded):
+            why = self._implausible(result.value)
+            if why is not None:
+                self.decoder.stats[why] += 1
+                result = Rejected(msg.arbitration_id, why)  # type: ignore[arg-type]
         if self.on_frame is not None:
             status = result.reason.value if isinstance(result, Rejected) else "ok"
             self.on_frame("rx", t, msg.arbitration_id, data, status)
         if isinstance(result, Decoded):
             self._handle(result, t)
+
+    def _implausible(self, v) -> Implausible | None:
+        p = self.plausibility
+        assert p is not None
+        if isinstance(v, LegAngles):
+            return p.angles(v)
+        if isinstance(v, HeelStrike):
+            last = self.last_command
+            tracking = last is not None and last.cmd.mode == Mode.TRACK
+            stance = last.cmd.stance_leg + 1 if tracking else None
+            return p.strike(v.foot_id + 1, stance, self.board_state, self.leg_angles)
+        return None
 
     def _handle(self, d: Decoded, t: float) -> None:
         v = d.value

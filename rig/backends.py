@@ -19,6 +19,7 @@ import can
 from drivers.board_client import BoardClient
 from drivers.clock import Clock, RealClock
 from drivers.codec import BoardStateCode
+from drivers.plausibility import Plausibility
 from drivers.virtual.lockstep import Lockstep, open_lockstep
 from rig.protocol import Protocol
 from sim_model.params import WalkerParams
@@ -109,6 +110,7 @@ def _client(bus: can.BusABC, clock: Clock, params: WalkerParams, protocol: Proto
         heartbeat_timeout_s=3 * silence_s,
         # a control command is re-sent until confirmed: allow a few heartbeats' silence
         confirm_timeout_s=max(0.5, 4 * silence_s),
+        plausibility=Plausibility.of(params),
     )
 
 
@@ -189,6 +191,7 @@ class BusBackend:
                 self.bus, self.clock, params, self.protocol, self.session_id, self.silence_s
             )
         self.client.stroke_m = (params.l_2min_m, params.l_2max_m)
+        self.client.plausibility = Plausibility.of(params)
         if self.client.heartbeat is None:
             self.client.connect(timeout_s=max(1.0, 4 * self.silence_s))
         return Link(self.client, self.clock)

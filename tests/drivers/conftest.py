@@ -8,6 +8,7 @@ import pytest
 
 from drivers.board_client import BoardClient, HeelStrikeEvent
 from drivers.codec import BoardStateCode
+from drivers.plausibility import Plausibility
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.lockstep import Lockstep, open_lockstep
 from drivers.virtual.realism import Realism
@@ -78,6 +79,7 @@ def make_rig(
         source=ctl.setpoint,
         on_heel_strike=on_strike,
         on_frame=on_frame if record else None,
+        plausibility=Plausibility.of(params),  # as the rig's backends give it
     )
     return rig
 

@@ -224,7 +224,10 @@ def test_switch_bounce_is_ignored_by_the_controller(rig_factory) -> None:
     rig = rig_factory(faults=FaultPlan(bounce=1))
     rig.arm_and_launch()
     assert rig.until(lambda: len(rig.accepted) >= 6, 5.0)
-    assert rig.ctl.ignored >= 5
+    # a spurious strike of the stance foot is rejected as implausible by the client; one
+    # of the swing foot too soon after the last, by the controller
+    implausible = rig.client.decoder.stats["implausible_strike"]
+    assert implausible + rig.ctl.ignored >= 5
     feet = [ev.foot for ev in rig.accepted]
     assert all(a != b for a, b in zip(feet, feet[1:], strict=False))  # strictly alternating
 
