@@ -52,6 +52,7 @@ from rig.recorder import (
     result_from_metadata,
 )
 from rig.records import (
+    OUTCOMES,
     CanFrame,
     CommandSample,
     HeelStrike,
@@ -222,6 +223,10 @@ class TrialRow:
                 kwargs[f.name] = conv(text) if conv is not str else text
             except ValueError:
                 raise ValueError(f"bad {f.name} {text!r}") from None
+        if kwargs["outcome"] not in OUTCOMES:
+            raise ValueError(
+                f"unknown outcome {kwargs['outcome']!r} (one of {', '.join(OUTCOMES)})"
+            )
         return cls(**kwargs)
 
 

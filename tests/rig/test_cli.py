@@ -140,3 +140,48 @@ def test_printed_paths_are_never_wrapped_off_a_terminal(tmp_path):
     assert r.returncode == 0, r.stderr
     session = r.stdout.strip()
     assert f"session: {session}\n" in r.stderr
+
+
+def _rig(*argv: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "rig.cli", *argv], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def _protocol(tmp_path) -> str:
+    from tests.rig.test_runner import PROTOCOL
+
+    path = tmp_path / "p.yaml"
+    path.write_text(PROTOCOL.replace("repetitions: 2", "repetitions: 1"))
+    return str(path)
+
+
+def test_an_out_that_cannot_hold_a_session_is_one_line(tmp_path, read_only):
+    p = _protocol(tmp_path)
+    (tmp_path / "a-file").write_text("not a folder")
+    r = _rig("run", p, "--out", str(tmp_path / "a-file"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "cannot create a session in" in r.stderr and "choose another --out" in r.stderr
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    read_only(locked)
+    r = _rig("run", p, "--out", str(locked / "logs"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "Read-only file system" in r.stderr or "Permission denied" in r.stderr
+
+
+def test_resume_of_a_read_only_or_busy_session_is_one_line(tmp_path, read_only):
+    from rig.session import SessionWriter
+
+    p = _protocol(tmp_path)
+    r = _rig("run", p, "--out", str(tmp_path / "logs"))
+    assert r.returncode == 0, r.stderr
+    d = r.stdout.strip()
+    with SessionWriter(d):  # another rig run holds it
+        r = _rig("run", "--resume", d)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"{d} is being written by pid" in r.stderr and "wait for that run" in r.stderr
+    read_only(tmp_path / "logs")
+    r = _rig("run", "--resume", d)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "must be writable" in r.stderr

@@ -280,8 +280,14 @@ HEADER = ",".join(COLUMNS) + "\n"
             ",".join(COLUMNS) + "\n" + ",".join(["1"] * (len(COLUMNS) + 2)) + "\n",
             "wrong number of fields",
         ),
+        (
+            HEADER
+            + "1,1,0.05,0.17,1.18,1,crashed,x,0,0.0,0.0,nan,nan,trials/0001.mcap"
+            + ",1,c,0,,0.0\n",
+            "line 2: unknown outcome 'crashed' \\(one of success, fall, abort\\)",
+        ),
     ],
-    ids=["empty", "header", "short-row", "bad-int", "long-row"],
+    ids=["empty", "header", "short-row", "bad-int", "long-row", "unknown-outcome"],
 )
 def test_corrupt_trials_csv(tmp_path, text, match):
     d = new_session_dir(tmp_path, "demo")
