@@ -4,8 +4,9 @@ the HTML and Markdown pages.
 CSV: floats as Python ``repr`` (they read back exactly), ``nan`` for a missing value,
 booleans as ``True``/``False`` and an empty cell for "no test". Pages: the column's kind below
 (rates and probabilities to 3 decimals, p-values to 3 decimals or ``<0.001``...), "–" for a
-missing value. ``display_csv`` turns a CSV cell into the page's text, so a test can check that
-the page shows exactly what the CSV holds.
+missing value (None, nan, an empty cell) of any kind, "∞" for an infinite one.
+``display_csv`` turns a CSV cell into the page's text, so a test can check that the page
+shows exactly what the CSV holds.
 """
 
 from __future__ import annotations
@@ -121,20 +122,28 @@ def csv_text(value: Any) -> str:
     return str(value)
 
 
-def display(column: str, value: Any) -> str:
-    """A value as the pages show it in ``column``."""
-    kind = kind_of(column)
+def _missing(value: Any) -> bool:
+    """None, an empty text or a float nan: nothing to show."""
+    if isinstance(value, np.generic):
+        value = value.item()
     if value is None or value == "":
+        return True
+    return isinstance(value, float) and math.isnan(value)
+
+
+def display(column: str, value: Any) -> str:
+    """A value as the pages show it in ``column``: never Python's ``None``, ``nan`` or
+    ``inf`` (a missing value of any kind is "–", an infinite one "∞")."""
+    kind = kind_of(column)
+    if _missing(value):
         return DASH
     if kind == "bool":
         return "yes" if value else "no"
     if kind == "text":
         return str(value)
-    if kind == "int":
-        return str(int(value))
     v = float(value)
-    if math.isnan(v):
-        return DASH
+    if kind == "int":
+        return str(int(v)) if math.isfinite(v) else ("∞" if v > 0 else "-∞")
     if math.isinf(v):
         return "∞" if v > 0 else "-∞"
     if kind == "p":

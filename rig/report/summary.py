@@ -1,8 +1,28 @@
-"""The report's header facts (session, protocol, model settings), shared by both pages."""
+"""The report's header facts (session, protocol, model settings), shared by both pages.
+
+Every value is a sentence fragment, never Python's ``None``: no step limit reads "no
+limit", a fact that session.yaml does not hold reads "not recorded".
+"""
 
 from __future__ import annotations
 
+from typing import Any
+
 from rig.report.build import Report
+
+NOT_RECORDED = "not recorded"
+
+
+def _recorded(value: Any) -> str:
+    """A session.yaml value as text; "not recorded" where it is absent or empty."""
+    return NOT_RECORDED if value is None or str(value).strip() == "" else str(value)
+
+
+def success_text(report: Report) -> str:
+    """``≥ 8 heel strikes (track 6 m, max_steps 12)``; ``max_steps no limit`` without one."""
+    s = report.protocol.success
+    limit = "no limit" if s.max_steps is None else str(s.max_steps)
+    return f"≥ {s.min_steps} heel strikes (track {s.track_length_m:g} m, max_steps {limit})"
 
 
 def header_facts(report: Report) -> list[tuple[str, str]]:
@@ -22,11 +42,11 @@ def header_facts(report: Report) -> list[tuple[str, str]]:
         ("session", report.name),
         ("protocol", f"{p.name}: {p.description}" if p.description else p.name),
         ("plan", p.summary()),
-        ("success", f"≥ {p.success.min_steps} heel strikes (max_steps {p.success.max_steps})"),
+        ("success", success_text(report)),
         ("trials", f"{len(report.trials)} finished attempts, {done} walks (not aborted)"),
-        ("backend", str(m.get("backend", "?"))),
-        ("software", str(m.get("software_version", "?"))),
-        ("created", str(m.get("created", "?"))),
+        ("backend", _recorded(m.get("backend"))),
+        ("software", _recorded(m.get("software_version"))),
+        ("created", _recorded(m.get("created"))),
         ("model", model),
         ("intervals", f"{report.ci_method.capitalize()} 95 %"),
     ]

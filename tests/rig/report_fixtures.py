@@ -9,7 +9,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from rig.protocol import Protocol, load_protocol
+from rig.protocol import Protocol, load_protocol, parse_protocol
 from rig.recorder import TrialRecorder
 from rig.records import HeelStrike, StateSample, Step, TrialEvent, TrialInfo, TrialResult
 from rig.session import SessionWriter, trial_relpath
@@ -82,6 +82,34 @@ def demo_protocol() -> Protocol:
     return load_protocol(DEMO)
 
 
+#: Four conditions whose index order is neither their mass order (0.1 kg before 0.05 kg) nor
+#: their labels' sorted order, the last without a counterweight (its default label names the
+#: preset's l_6 and theta_c, which mean nothing there).
+MIXED = """
+name: mixed
+robot: {preset: model2}
+controller: {A: 0.08, T_set: 0.55, rate_hz: 1000}
+success: {min_steps: 8, track_length_m: 6.0, step_timeout_s: 1.5, max_steps: 12}
+conditions:
+  list:
+    - {m_c: 0.1, l_6: 0.17, theta_c: 1.18}
+    - {m_c: 0.1, l_6: 0.10, theta_c: 1.18}
+    - {m_c: 0.05, l_6: 0.17, theta_c: 1.18}
+    - {m_c: 0.0}
+repetitions: 2
+order: randomized-blocks
+seed: 7
+launch: {spread: nominal}
+model: {trials: 20}
+"""
+
+
+def mixed_protocol(max_steps: int | None = 12) -> Protocol:
+    """``MIXED``, with another ``success.max_steps`` (None: no limit)."""
+    limit = "null" if max_steps is None else str(max_steps)
+    return parse_protocol(MIXED.replace("max_steps: 12", f"max_steps: {limit}"), file="mixed.yaml")
+
+
 def _write_trial(w: SessionWriter, info: TrialInfo, s: TrialSpec) -> None:
     reason, default_steps = _DEFAULTS[s.outcome]
     reason = s.reason or reason
@@ -131,37 +159,52 @@ def make_session(
     dir: Path,
     outcomes: dict[int, list[str | TrialSpec]] | None = None,
     protocol: Protocol | None = None,
+    order: list[int] | None = None,
+    meta: dict[str, object] | None = None,
 ) -> Path:
     """A session in ``dir``: condition index (1-based) -> the trials to fabricate, in order.
-    ``outcomes`` None: an empty session (session.yaml and an empty trials.csv)."""
+    ``outcomes`` None: an empty session (session.yaml and an empty trials.csv).
+
+    ``order``: the condition of each trial in the order they ran (e.g. randomized blocks,
+    ``[3, 1, 2, 2, 3, 1]``), each taking its condition's next trial from ``outcomes``;
+    default: every trial of the first condition, then the second's... ``meta``: session.yaml
+    keys to replace (None: leave the key out)."""
     protocol = protocol or demo_protocol()
+    outcomes = outcomes or {}
     dir = Path(dir)
     w = SessionWriter(dir)
-    w.write_session(
-        {
-            "protocol": protocol.resolved(),
-            "software_version": "test",
-            "backend": "synthetic",
-            "seed": protocol.seed,
-            "session_id": dir.name,
-            "created": "2026-12-13T14:25:01",
-        }
-    )
-    trial = 0
-    for index, specs in (outcomes or {}).items():
+    doc: dict[str, object] = {
+        "protocol": protocol.resolved(),
+        "software_version": "test",
+        "backend": "synthetic",
+        "seed": protocol.seed,
+        "session_id": dir.name,
+        "created": "2026-12-13T14:25:01",
+    }
+    for key, value in (meta or {}).items():
+        if value is None:
+            doc.pop(key, None)
+        else:
+            doc[key] = value
+    w.write_session(doc)
+    if order is None:
+        order = [index for index, specs in outcomes.items() for _ in specs]
+    if sorted(order) != sorted(i for i, specs in outcomes.items() for _ in specs):
+        raise ValueError(f"order {order} does not run each trial of {outcomes} once")
+    done: dict[int, int] = {}
+    for trial, index in enumerate(order, start=1):
         cond = protocol.conditions[index - 1]
-        for rep, x in enumerate(specs, start=1):
-            trial += 1
-            info = TrialInfo(
-                trial=trial,
-                condition=cond.index,
-                condition_label=cond.label,
-                overrides=dict(cond.overrides),
-                m_c_kg=cond.m_c_kg,
-                l_6_m=cond.l_6_m,
-                theta_c_rad=cond.theta_c_rad,
-                repetition=rep,
-                seed=1000 + trial,
-            )
-            _write_trial(w, info, spec(x))
+        rep = done[index] = done.get(index, 0) + 1
+        info = TrialInfo(
+            trial=trial,
+            condition=cond.index,
+            condition_label=cond.label,
+            overrides=dict(cond.overrides),
+            m_c_kg=cond.m_c_kg,
+            l_6_m=cond.l_6_m,
+            theta_c_rad=cond.theta_c_rad,
+            repetition=rep,
+            seed=1000 + trial,
+        )
+        _write_trial(w, info, spec(outcomes[index][rep - 1]))
     return dir

@@ -7,8 +7,11 @@ import csv
 import io
 import math
 import re
+from html.parser import HTMLParser
 from pathlib import Path
 
+import matplotlib.figure
+import matplotlib.text
 import numpy as np
 import pytest
 from scipy import stats as sps
@@ -20,11 +23,18 @@ from rig.protocol import load_protocol
 from rig.records import StateSample, Step, TrialInfo, TrialLog
 from rig.report import CONDITION_COLUMNS, ReportError, ReportOptions, make_report
 from rig.report.descriptors import describe, step_work
-from rig.report.fmt import DASH, display_csv
+from rig.report.fmt import DASH, display, display_csv
 from rig.report.model import predictions, requests
 from rig.report.plots import varies_l6
 from rig.session import COLUMNS, load_session
-from tests.rig.report_fixtures import ROOT, TrialSpec, linear, make_session, periods
+from tests.rig.report_fixtures import (
+    ROOT,
+    TrialSpec,
+    linear,
+    make_session,
+    mixed_protocol,
+    periods,
+)
 
 N_MODEL = 20
 EXACT_COLUMNS = [
@@ -465,3 +475,128 @@ def test_energy_per_step_is_robust_to_length_noise():
     covered = (t[1:] > 0.1) & (t[1:] <= 0.1 + 10 * 0.5)
     raw_abs = np.abs(du[covered]).sum() / 10
     assert raw_abs > 2 * exact
+
+
+# --- what the pages show ------------------------------------------------------------------
+
+
+class _Text(HTMLParser):
+    """The text a reader sees on a page: text content outside <style> and <script>, and the
+    alt and title attributes (shown when an image fails, on hover)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.parts: list[str] = []
+        self._hidden = 0
+
+    def handle_starttag(self, tag, attrs):
+        if tag in ("style", "script"):
+            self._hidden += 1
+        self.parts += [v for k, v in attrs if k in ("alt", "title") and v]
+
+    def handle_endtag(self, tag):
+        if tag in ("style", "script"):
+            self._hidden -= 1
+
+    def handle_data(self, data):
+        if not self._hidden:
+            self.parts.append(data)
+
+
+def shown_text(html: str) -> str:
+    parser = _Text()
+    parser.feed(html)
+    return "\n".join(parser.parts)
+
+
+#: Python's spellings of a missing or infinite number, as whole words ("nominal", "info" and
+#: "none of" do not match; "None" only capitalised, as Python prints it).
+PYTHON_VALUE = re.compile(r"\bNone\b|\b(?:nan|inf|infinity)\b", re.IGNORECASE)
+
+
+def python_values(text: str) -> list[str]:
+    """Every None/nan/inf token in ``text``, with some context."""
+    found = []
+    for m in PYTHON_VALUE.finditer(text):
+        if m.group().lower() == "none" and m.group() != "None":
+            continue  # the English word
+        found.append(text[max(0, m.start() - 40) : m.end() + 20].replace("\n", " "))
+    return found
+
+
+def test_python_values_are_found_as_words_only():
+    assert python_values("rate nan, max_steps None, MFPT inf, -inf, NaN") != []
+    assert len(python_values("nan None inf -inf NaN Infinity")) == 6
+    assert python_values("nominal launch; info; none of them; financial; Nonesuch; ∞; –") == []
+
+
+@pytest.mark.parametrize("column", ["label", "trials", "agree", "p_value", "mean_speed_m_s"])
+def test_display_writes_no_python_value(column):
+    for missing in (None, "", math.nan, np.float64("nan")):
+        assert display(column, missing) == DASH, (column, missing)
+    if column not in ("label", "agree"):
+        assert display(column, math.inf) == "∞" and display(column, -math.inf) == "-∞"
+
+
+@pytest.fixture
+def figure_texts(monkeypatch):
+    """PNG file name -> every visible text drawn in it (titles, labels, ticks, legend)."""
+    texts: dict[str, list[str]] = {}
+    real = matplotlib.figure.Figure.savefig
+
+    def spy(self, fname, *args, **kwargs):
+        real(self, fname, *args, **kwargs)  # draws: tick labels are final
+        texts[Path(fname).name] = [
+            t.get_text()
+            for t in self.findobj(matplotlib.text.Text)
+            if t.get_visible() and t.get_text()
+        ]
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    return texts
+
+
+#: Every case that leaves a number missing: condition 1 has a fall before any step (no
+#: speed, stride or period) and a trial whose MCAP is gone; condition 2 only aborts (no
+#: finished trial: no rate, no test); condition 3 has no trial at all; condition 4 has no
+#: counterweight, one finished trial (no sd) and no state data (no energy).
+MISSING = {
+    1: [TrialSpec("fall", steps=0), TrialSpec(mcap="missing"), "s"],
+    2: ["a", "a"],
+    4: [TrialSpec(states=False)],
+}
+
+
+@pytest.mark.parametrize("model", [False, True], ids=["no-model", "model"])
+def test_pages_show_no_python_none_nan_or_inf(tmp_path, model, figure_texts):
+    session = make_session(
+        tmp_path / "s",
+        MISSING,
+        protocol=mixed_protocol(max_steps=None),
+        meta={"backend": None, "software_version": None, "created": None},
+    )
+    files = make_report(
+        session,
+        ReportOptions(
+            model=model, model_trials=N_MODEL, cache_dir=tmp_path / "cache", show_progress=False
+        ),
+    )
+    rows = read_csv(files.conditions_csv)
+    # the cases are there: the CSV holds the missing numbers the pages must not spell out
+    assert rows[1]["trials"] == "0" and rows[1]["success_rate"] == "nan"
+    assert rows[2]["trials"] == "0" and rows[2]["aborted"] == "0"
+    assert all(r["p_value"] == "nan" for r in rows[1:3])
+    assert rows[3]["energy_per_step_j"] == "nan" and rows[3]["steps_std"] == "nan"
+    assert read_csv(files.trials_csv)[0]["mean_speed_m_s"] == "nan"
+    if model:
+        assert rows[0]["p_value"] != "nan" and rows[1]["model_p"] != "nan"
+    html = shown_text(files.index_html.read_text(encoding="utf-8"))
+    md = files.report_md.read_text(encoding="utf-8")
+    for name, text in (("index.html", html), ("report.md", md)):
+        assert python_values(text) == [], name
+        assert "max_steps no limit)" in text, name
+        assert DASH in text
+    assert "backend\nnot recorded" in html and "- **backend**: not recorded" in md
+    assert sorted(figure_texts) == sorted(f.name for f in files.figures)
+    for name, texts in figure_texts.items():
+        assert python_values("\n".join(texts)) == [], name
