@@ -130,7 +130,9 @@ class Report:
     protocol: Protocol
     options: ReportOptions
     trials: list[TrialEntry]
+    """In trials.csv's order (the order they ran)."""
     conditions: list[ConditionResult]
+    """In condition order (index 1, 2, ...): every per-condition table, plot and CSV."""
     trend: TrendFit
     chosen: TrialEntry | None
     model_trials: int
@@ -261,6 +263,7 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
                 max_steps_reached=max((t.row.steps for t in mine if t.finished), default=0),
             )
         )
+    conds.sort(key=lambda c: c.index)  # condition order, whatever order the trials ran in
     _compare(conds, options.test)
     done = [t.row for t in trials if t.finished]
     trend = logistic_trend(

@@ -116,10 +116,12 @@ def plot_success(report: Report, path: Path) -> None:
 
 
 def _groups(conds: list[ConditionResult]) -> dict[tuple[float, float], list[ConditionResult]]:
+    """(m_c, theta_c) -> its conditions by l_6 (a line's points left to right); the groups in
+    condition order (the first condition of each), so the legend lists them that way."""
     out: dict[tuple[float, float], list[ConditionResult]] = {}
-    for c in sorted(conds, key=lambda c: (c.m_c_kg, c.theta_c_rad, c.l_6_m)):
+    for c in sorted(conds, key=lambda c: c.index):
         out.setdefault((c.m_c_kg, c.theta_c_rad), []).append(c)
-    return out
+    return {k: sorted(cs, key=lambda c: c.l_6_m) for k, cs in out.items()}
 
 
 def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> None:

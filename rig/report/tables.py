@@ -363,8 +363,18 @@ def _fit_row(name: str, fit: LogisticFit) -> dict[str, Any]:
     return row
 
 
+def _masses_in_condition_order(report: Report) -> list[float]:
+    """The per-mass fits' masses, in the order their first condition comes."""
+    fitted = report.trend.per_mass
+    first = {}
+    for c in report.conditions:
+        first.setdefault(round(c.m_c_kg, 9), c.index)
+    return sorted(fitted, key=lambda m: (first.get(round(m, 9), math.inf), m))
+
+
 def trend_table(report: Report) -> Table:
-    rows = [_fit_row(f"m_c = {m:g} kg", f) for m, f in report.trend.per_mass.items()]
+    per_mass = report.trend.per_mass
+    rows = [_fit_row(f"m_c = {m:g} kg", per_mass[m]) for m in _masses_in_condition_order(report)]
     rows.append(_fit_row("pooled", report.trend.pooled))
     cols = [
         Column("fit", "fit"),

@@ -600,3 +600,144 @@ def test_pages_show_no_python_none_nan_or_inf(tmp_path, model, figure_texts):
     assert sorted(figure_texts) == sorted(f.name for f in files.figures)
     for name, texts in figure_texts.items():
         assert python_values("\n".join(texts)) == [], name
+
+
+class _Tables(HTMLParser):
+    """Table id -> its header and body rows, as the cells' text."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, list[list[str]]] = {}
+        self._rows: list[list[str]] | None = None
+        self._cell: list[str] | None = None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "table":
+            self._rows = self.tables.setdefault(dict(attrs).get("id", ""), [])
+        elif tag == "tr" and self._rows is not None:
+            self._rows.append([])
+        elif tag in ("td", "th") and self._rows is not None:
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag == "table":
+            self._rows = None
+        elif tag in ("td", "th") and self._rows is not None and self._cell is not None:
+            self._rows[-1].append("".join(self._cell))
+            self._cell = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def html_tables(html: str) -> dict[str, list[dict[str, str]]]:
+    """Table id -> its rows as {header: shown text}."""
+    parser = _Tables()
+    parser.feed(html)
+    out = {}
+    for id_, (head, *body) in parser.tables.items():
+        out[id_] = [dict(zip(head, row, strict=True)) for row in body]
+    return out
+
+
+def md_tables(md: str) -> dict[str, list[dict[str, str]]]:
+    """Section title -> the rows of the table under it as {header: text}."""
+    out: dict[str, list[dict[str, str]]] = {}
+    title, lines = "", md.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("## "):
+            title = line[3:]
+        elif line.startswith("| ") and not lines[i - 1].startswith("|"):
+            head = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+            rows = []
+            for row in lines[i + 2 :]:
+                if not row.startswith("|"):
+                    break
+                cells = [c.strip() for c in re.split(r"(?<!\\)\|", row)[1:-1]]
+                rows.append(dict(zip(head, cells, strict=True)))
+            out[title] = rows
+    return out
+
+
+#: Randomized blocks: each block runs every condition once, in a shuffled order.
+BLOCKS = [3, 1, 4, 2, 2, 4, 1, 3]
+
+
+@pytest.fixture(scope="module")
+def shuffled(tmp_path_factory):
+    """The mixed protocol's four conditions, run in randomized blocks, and its report."""
+    base = tmp_path_factory.mktemp("shuffled")
+    session = make_session(
+        base / "s",
+        {1: ["s", "f"], 2: ["f", "s"], 3: ["s", "s"], 4: ["f", "f"]},
+        protocol=mixed_protocol(),
+        order=BLOCKS,
+    )
+    options = ReportOptions(model_trials=N_MODEL, cache_dir=base / "cache", show_progress=False)
+    return make_report(session, options)
+
+
+def test_conditions_are_listed_in_condition_order(shuffled, monkeypatch):
+    files = shuffled
+    trials = read_csv(files.trials_csv)
+    assert [int(t["condition"]) for t in trials] == BLOCKS  # they ran shuffled
+    assert [int(t["trial"]) for t in trials] == list(range(1, 9))  # trials.csv: as they ran
+    labels = [c.label for c in files.report.conditions]
+    assert sorted(labels) != labels  # neither label order ...
+    masses = [c.m_c_kg for c in files.report.conditions]
+    assert sorted(masses) != masses  # ... nor mass order is condition order
+    assert [int(r["condition"]) for r in read_csv(files.conditions_csv)] == [1, 2, 3, 4]
+    html = html_tables(files.index_html.read_text(encoding="utf-8"))
+    md = md_tables(files.report_md.read_text(encoding="utf-8"))
+    for id_, title in (
+        ("conditions", "Success per condition"),
+        ("outcomes", "Outcomes"),
+        ("gait", "Gait: rig and model"),
+        ("survival", "Step survival"),
+    ):
+        for page, rows in (("html", html[id_]), ("md", md[title])):
+            assert [r["#"] for r in rows] == ["1", "2", "3", "4"], (page, id_)
+    assert [r["#"] for r in html["trials"]] == [str(i) for i in BLOCKS]
+    # the trend's masses in the order of their first condition (0.1 kg is condition 1)
+    for rows in (html["trend"], md["Success against counterweight length"]):
+        assert [r["fit"] for r in rows][:2] == ["m_c = 0.1 kg", "m_c = 0.05 kg"]
+        assert rows[-1]["fit"] == "pooled"
+
+
+def test_plot_legends_and_axes_in_condition_order(shuffled, tmp_path, figure_texts):
+    from rig.report.plots import write_plots
+
+    report = shuffled.report
+    write_plots(report, tmp_path)
+    # one text per line, a wrapped tick label's lines rejoined with spaces
+    texts = {
+        name: "\n" + "\n".join(x.replace("\n", " ") for x in t) + "\n"
+        for name, t in figure_texts.items()
+    }
+
+    def positions(name: str, needles: list[str]) -> list[int]:
+        where = [texts[name].find(n) for n in needles]
+        assert -1 not in where, (name, needles, texts[name])
+        return where
+
+    conds = report.conditions
+    # survival: one curve per condition, the rig's then the model's, by condition
+    survival = [c.label for c in conds]
+    assert positions("survival.png", survival) == sorted(positions("survival.png", survival))
+    model_curves = [f"{c.label} (model" for c in conds if c.prediction.steps_reached]
+    assert model_curves
+    where = positions("survival.png", model_curves)
+    assert where == sorted(where)
+    # success against l_6: the masses' lines in condition order
+    mass_lines = [
+        "m_c 0.1 kg (rig",
+        "m_c 0.1 kg (model)",
+        "m_c 0.05 kg (rig",
+        "m_c 0.05 kg (model)",
+    ]
+    where = positions("success_rate.png", mass_lines)
+    assert where == sorted(where)
+    # stride: the x axis, condition by condition
+    where = positions("stride.png", [f"\n{c.label}\n" for c in conds])
+    assert where == sorted(where)
