@@ -6,6 +6,10 @@ Boschloo's unconditional test is more powerful, but with 2000 model launches it 
 per condition, while Fisher's takes milliseconds and is conservative (it can only miss a
 disagreement, not invent one). Holm's correction runs over the conditions that have a
 p-value; ``agree`` is False where the corrected test rejects at 5 %.
+
+The logistic trend of success with the arm length l_6 leaves out the trials without a
+counterweight (m_c = 0): their l_6 is whatever the preset or the grid left there, and with
+no mass on the arm it means nothing, so it must not pull the fitted slope.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from typing import Any
 from rig.predict import Prediction
 from rig.protocol import Protocol
 from rig.report.descriptors import TrialDescriptors, read_descriptors
+from rig.report.labels import has_counterweight, shown_labels
 from rig.report.model import predictions
 from rig.session import SESSION_FILE, Session, TrialRow, load_session
 from rig.stats import (
@@ -95,6 +100,7 @@ class ConditionResult:
 
     index: int
     label: str
+    """The protocol's (conditions.csv, trials.csv)."""
     m_c_kg: float
     l_6_m: float
     theta_c_rad: float
@@ -106,6 +112,13 @@ class ConditionResult:
     agree: bool | None = None
     """None where there is no test (no finished trial, or no model)."""
     max_steps_reached: int = 0
+    shown_label: str = ""
+    """The label on the pages and figures (``rig.report.labels``)."""
+
+    @property
+    def has_counterweight(self) -> bool:
+        """False for m_c = 0, where l_6 and theta_c mean nothing."""
+        return has_counterweight(self.m_c_kg)
 
     @property
     def ci(self) -> tuple[float, float]:
@@ -264,8 +277,11 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
             )
         )
     conds.sort(key=lambda c: c.index)  # condition order, whatever order the trials ran in
+    shown = shown_labels((c.index, c.label, c.m_c_kg) for c in conds)
+    for c in conds:
+        c.shown_label = shown[c.index]
     _compare(conds, options.test)
-    done = [t.row for t in trials if t.finished]
+    done = [t.row for t in trials if t.finished and has_counterweight(t.row.m_c_kg)]
     trend = logistic_trend(
         [r.outcome == "success" for r in done],
         [r.l_6_m for r in done],

@@ -3,7 +3,10 @@ nothing fetched from the network), so it can be mailed or archived as a single f
 
 The conditions table has ``id="conditions"``; each of its cells carries ``data-col`` (the
 conditions.csv column) and ``data-value`` (the cell's exact conditions.csv text), and shows
-``rig.report.fmt.display_csv`` of it.
+``rig.report.fmt.display_csv`` of it, with two exceptions that the pages make on purpose: the
+label column shows the page's label (``rig.report.labels``), and a condition without a
+counterweight shows "–" for l_6 and theta_c, its cells' ``title`` saying why (the CSV keeps
+the numbers; see ``rig.report.tables``).
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ def _cell(table: Table, row: dict, col) -> str:
     text = escape(table.text(row, col))
     num = col.key not in ("label", "fit", "formula", "status", "note", "outcome", "reason")
     cls = ' class="num"' if num else ""
+    if title := table.cell_title(row, col):
+        cls += f' title="{escape(title, quote=True)}"'
     if table.csv_cells:
         value = escape(csv_text(row.get(col.key)), quote=True)
         return f'<td{cls} data-col="{escape(col.key)}" data-value="{value}">{text}</td>'

@@ -18,16 +18,19 @@ from typing import TextIO
 
 from rig.predict import Prediction, PredictionRequest, predict_many
 from rig.protocol import Protocol
+from rig.report.labels import shown_labels
 
 
 def requests(protocol: Protocol) -> list[PredictionRequest]:
-    """One request per condition, in the protocol's order."""
+    """One request per condition, in the protocol's order, labelled as the pages label
+    the condition (the label is not part of the cache key)."""
+    shown = shown_labels((c.index, c.label, c.m_c_kg) for c in protocol.conditions)
     return [
         PredictionRequest(
             params=protocol.params_for(c),
             min_steps=protocol.success.min_steps,
             launch=protocol.launch,
-            label=c.label,
+            label=shown[c.index],
         )
         for c in protocol.conditions
     ]

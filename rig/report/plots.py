@@ -1,8 +1,9 @@
 """The report's figures as PNG files (matplotlib, Agg backend: no display needed).
 
 (a) success rate against the counterweight arm l_6, one line per mass, the model dashed
-    (the experimental counterpart of the paper's Figs. 5-8 and 13); per condition label when
-    the session does not vary l_6;
+    (the experimental counterpart of the paper's Figs. 5-8 and 13), a condition without a
+    counterweight a horizontal line (its l_6 means nothing); per condition label when the
+    session does not vary l_6;
 (b) mean stride length per condition (Fig. 14 style; error bars: sample sd over trials);
 (c) Kaplan-Meier curves of the steps reached, censored trials marked;
 (d) one trial's heel-strike periods, step by step (and its leg lengths, if logged).
@@ -68,10 +69,17 @@ def _figure(path: Path, **kw) -> Iterator[tuple]:
             plt.close(fig)
 
 
-def _legend_outside(ax) -> None:
-    """Right of the axes, so it never hides a point (constrained layout makes room)."""
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+def _legend_outside(ax, order: list[str] | None = None) -> None:
+    """Right of the axes, so it never hides a point (constrained layout makes room).
+    ``order``: the labels in the order to list them (matplotlib's own order is by kind of
+    artist: lines before error bars)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if order is not None:
+        rank = {label: i for i, label in enumerate(order)}
+        pairs = sorted(zip(handles, labels, strict=True), key=lambda hl: rank.get(hl[1], 1e9))
+        handles, labels = [h for h, _ in pairs], [lab for _, lab in pairs]
+    if handles:
+        ax.legend(handles, labels, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
 
 
 def _legend_above(ax, ncols: int) -> None:
@@ -95,7 +103,8 @@ def _yerr(centre: float, lo: float, hi: float) -> list[list[float]]:
 
 
 def varies_l6(conds: list[ConditionResult]) -> bool:
-    return len({round(c.l_6_m, 9) for c in conds}) > 1
+    """More than one arm length among the conditions with a counterweight."""
+    return len({round(c.l_6_m, 9) for c in conds if c.has_counterweight}) > 1
 
 
 def plot_success(report: Report, path: Path) -> None:
@@ -103,8 +112,9 @@ def plot_success(report: Report, path: Path) -> None:
     conds = report.conditions
     ci = "Jeffreys" if report.options.jeffreys else "Wilson"
     with _figure(path, figsize=(9.5, 4.5)) as (fig, ax):
+        order = None
         if varies_l6(conds):
-            _success_by_l6(ax, conds, ci)
+            order = _success_by_l6(ax, conds, ci)
             ax.set_xlabel("counterweight arm length l_6 [m]")
         else:
             _success_by_label(ax, conds, ci)
@@ -112,7 +122,7 @@ def plot_success(report: Report, path: Path) -> None:
         ax.set_ylim(-0.03, 1.05)
         ax.set_ylabel(f"success rate (≥ {report.protocol.success.min_steps} steps)")
         ax.set_title("Success rate: rig (solid, 95 % CI) and model (dashed)")
-        _legend_outside(ax)
+        _legend_outside(ax, order)
 
 
 def _groups(conds: list[ConditionResult]) -> dict[tuple[float, float], list[ConditionResult]]:
@@ -124,13 +134,32 @@ def _groups(conds: list[ConditionResult]) -> dict[tuple[float, float], list[Cond
     return {k: sorted(cs, key=lambda c: c.l_6_m) for k, cs in out.items()}
 
 
-def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> None:
-    groups = _groups(conds)
+def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> list[str]:
+    """One line per mass (and angle) against l_6; a condition without a counterweight is a
+    horizontal line (and band: its interval) at every l_6. Returns the legend's labels in
+    condition order (a mass line at its first condition)."""
+    arms = [c for c in conds if c.has_counterweight]
+    groups = _groups(arms)
     thetas = {th for _, th in groups}
-    span = max(c.l_6_m for c in conds) - min(c.l_6_m for c in conds)
+    lo_l6, hi_l6 = min(c.l_6_m for c in arms), max(c.l_6_m for c in arms)
+    span = hi_l6 - lo_l6
     dx = 0.008 * span
-    for i, ((m, th), cs) in enumerate(groups.items()):
+    ax.set_xlim(lo_l6 - 0.06 * span, hi_l6 + 0.06 * span)  # every planned arm, walked or not
+
+    def first(entry: tuple[float, float] | ConditionResult) -> int:
+        if isinstance(entry, ConditionResult):
+            return entry.index
+        return min(c.index for c in groups[entry])
+
+    levels = [c for c in conds if not c.has_counterweight]
+    order: list[str] = []
+    for i, entry in enumerate(sorted([*groups, *levels], key=first)):
         colour = COLOURS[i % len(COLOURS)]
+        if isinstance(entry, ConditionResult):
+            order += _success_level(ax, entry, colour, ci)
+            continue
+        m, th = entry
+        cs = groups[entry]
         name = f"m_c {m:g} kg" + (f", θ_c {th:g} rad" if len(thetas) > 1 else "")
         x = np.array([c.l_6_m for c in cs])
         obs = [c for c in cs if c.summary.trials > 0]
@@ -138,6 +167,7 @@ def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> None:
             r = np.array([c.summary.success_rate for c in obs])
             lo = np.array([c.ci[0] for c in obs])
             hi = np.array([c.ci[1] for c in obs])
+            order.append(f"{name} (rig, {ci})")
             ax.errorbar(
                 [c.l_6_m for c in obs],
                 r,
@@ -145,13 +175,14 @@ def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> None:
                 fmt="o-",
                 color=colour,
                 capsize=3,
-                label=f"{name} (rig, {ci})",
+                label=order[-1],
             )
         mod = [c.prediction for c in cs]
         if all(p is not None for p in mod):
             p = np.array([q.p_success for q in mod])
             lo = np.array([q.ci_low for q in mod])
             hi = np.array([q.ci_high for q in mod])
+            order.append(f"{name} (model)")
             ax.errorbar(
                 x + dx,
                 p,
@@ -162,8 +193,25 @@ def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> None:
                 alpha=0.7,
                 capsize=2,
                 mfc="none",
-                label=f"{name} (model)",
+                label=order[-1],
             )
+    return order
+
+
+def _success_level(ax, c: ConditionResult, colour, ci: str) -> list[str]:
+    """A condition without a counterweight on the l_6 axis: its rate as a horizontal line
+    over its interval's band, the model's dashed. Returns the legend labels it drew."""
+    s, p = c.summary, c.prediction
+    labels = []
+    if s.trials > 0:
+        lo, hi = c.ci
+        labels.append(f"{c.shown_label} (rig, {ci})")
+        ax.axhspan(lo, hi, color=colour, alpha=0.12, lw=0)
+        ax.axhline(s.success_rate, color=colour, lw=1.5, label=labels[-1])
+    if p is not None:
+        labels.append(f"{c.shown_label} (model)")
+        ax.axhline(p.p_success, color=colour, ls="--", lw=1.2, alpha=0.7, label=labels[-1])
+    return labels
 
 
 def _success_by_label(ax, conds: list[ConditionResult], ci: str) -> None:
@@ -200,7 +248,7 @@ def _success_by_label(ax, conds: list[ConditionResult], ci: str) -> None:
     ps = [c.prediction.p_success if c.prediction else math.nan for c in conds]
     if len(conds) > 1 and any(math.isfinite(v) for v in ps):
         ax.plot(xs + 0.08, ps, "--", color=COLOURS[1], alpha=0.5)
-    ax.set_xticks(xs, [_wrap(c.label) for c in conds])
+    ax.set_xticks(xs, [_wrap(c.shown_label) for c in conds])
     ax.set_xlim(-0.6, len(conds) - 0.4)
 
 
@@ -244,7 +292,7 @@ def plot_stride(report: Report, path: Path) -> None:
                     label=None if shown_model else "model (steady gait)",
                 )
                 shown_model = True
-        ax.set_xticks(xs, [_wrap(c.label) for c in conds])
+        ax.set_xticks(xs, [_wrap(c.shown_label) for c in conds])
         ax.set_xlim(-0.6, len(conds) - 0.4)
         ax.set_xlabel("condition")
         ax.set_ylabel("mean stride length [m]")
@@ -296,7 +344,7 @@ def plot_survival(report: Report, path: Path) -> None:
                     marker=marker,
                     ms=4,
                     markevery=_drops(sv.km_survival),
-                    label=c.label,
+                    label=c.shown_label,
                 )
                 done = [
                     t.row
@@ -322,7 +370,7 @@ def plot_survival(report: Report, path: Path) -> None:
                     lw=1.3,
                     alpha=0.6,
                     zorder=z,
-                    label=f"{c.label} (model, to {p.min_steps} steps)",
+                    label=f"{c.shown_label} (model, to {p.min_steps} steps)",
                 )
                 drawn = True
         ax.axvline(min_steps, color="0.4", ls=":", lw=1)
@@ -353,7 +401,7 @@ def plot_periods(report: Report, trial: TrialEntry, path: Path) -> None:
     except SessionError:
         states = []
     cond = next((c for c in report.conditions if c.index == trial.row.condition), None)
-    label = cond.label if cond else f"condition {trial.row.condition}"
+    label = cond.shown_label if cond else f"condition {trial.row.condition}"
     rows = 2 if states else 1
     with _figure(path, figsize=(8, 3.2 * rows + 0.6), nrows=rows, squeeze=False) as (fig, axes):
         if states:
@@ -397,14 +445,16 @@ def write_plots(report: Report, out: Path) -> tuple[list[Figure], list[str]]:
     figs = []
     notes = []
     plot_success(report, out / "success_rate.png")
-    figs.append(
-        Figure(
-            "success_rate.png",
-            "Success rate",
-            "Success rate per condition with its 95 % interval; model predictions dashed, "
-            "with their Wilson intervals.",
-        )
+    caption = (
+        "Success rate per condition with its 95 % interval; model predictions dashed, "
+        "with their Wilson intervals."
     )
+    if varies_l6(report.conditions) and not all(c.has_counterweight for c in report.conditions):
+        caption += (
+            " A condition without a counterweight is a horizontal line, its interval a band: "
+            "its arm length means nothing."
+        )
+    figs.append(Figure("success_rate.png", "Success rate", caption))
     plot_stride(report, out / "stride.png")
     figs.append(
         Figure(

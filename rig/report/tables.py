@@ -1,6 +1,18 @@
 """The report's tables as plain rows: conditions.csv, the enriched trials.csv, and the
 tables the HTML and Markdown pages show (the same rows, so the pages agree with each other
-and with the CSV files)."""
+and with the CSV files).
+
+Conditions without a counterweight (m_c = 0): the pages show "–" for their l_6 and theta_c
+and a label without them (``rig.report.labels``), since no mass hangs on the arm. The CSV
+files keep the numbers and the protocol's label, by choice: they are the parameters the
+model ran with, trials.csv (written by ``rig run``) holds the same numbers for the same
+trials, so the two files join and group on them without special cases, and a numeric
+column stays numeric for analysis (no text or empty cell among the floats); ``m_c_kg == 0``
+marks the rows where they do not matter.
+
+Per-condition rows are in condition order (``Report.conditions``), trials in the order they
+ran; the trend's per-mass fits in the order of each mass's first condition.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from rig.report.build import ConditionResult, Report
-from rig.report.fmt import csv_text, display
+from rig.report.fmt import DASH, csv_text, display
+from rig.report.labels import NO_COUNTERWEIGHT_NOTE
 from rig.session import COLUMNS as TRIAL_COLUMNS
 from rig.stats import LogisticFit, step_survival
 
@@ -228,9 +241,16 @@ class Column:
     """The fmt column whose format to use (default: ``key``)."""
 
 
+SHOWN = "_shown"
+"""A page row's key: {column: text} shown instead of ``display`` of the value."""
+TITLE = "_title"
+"""A page row's key: {column: explanation} (the HTML cell's title)."""
+
+
 @dataclass
 class Table:
-    """One table of the pages: cells are values, shown with ``rig.report.fmt.display``."""
+    """One table of the pages: cells are values, shown with ``rig.report.fmt.display``
+    unless the row's ``SHOWN`` says otherwise."""
 
     id: str
     title: str
@@ -242,7 +262,29 @@ class Table:
     extra: list[str] = field(default_factory=list)
 
     def text(self, row: dict[str, Any], col: Column) -> str:
+        shown = row.get(SHOWN, {})
+        if col.key in shown:
+            return shown[col.key]
         return display(col.kind_of or col.key, row.get(col.key))
+
+    def cell_title(self, row: dict[str, Any], col: Column) -> str:
+        """Why the cell shows what it shows ('' for a plain value)."""
+        return row.get(TITLE, {}).get(col.key, "")
+
+
+def page_rows(report: Report) -> list[dict[str, Any]]:
+    """The conditions.csv rows as the pages show them: the shown label, and "–" for l_6 and
+    theta_c where there is no counterweight (the values stay, for the HTML's data-value)."""
+    rows = []
+    for c, rec in zip(report.conditions, condition_records(report), strict=True):
+        shown = {"label": c.shown_label}
+        title = {}
+        if not c.has_counterweight:
+            for key in ("l_6_m", "theta_c_rad"):
+                shown[key] = DASH
+                title[key] = NO_COUNTERWEIGHT_NOTE
+        rows.append({**rec, SHOWN: shown, TITLE: title})
+    return rows
 
 
 def conditions_table(report: Report) -> Table:
@@ -261,7 +303,9 @@ def conditions_table(report: Report) -> Table:
     if not report.options.model:
         note = f"Success: at least {report.protocol.success.min_steps} heel strikes; "
         note += f"{ci} 95 % intervals. No model (--no-model)."
-    return Table("conditions", "Success per condition", cols, condition_records(report), note, True)
+    if any(not c.has_counterweight for c in report.conditions):
+        note += f" l_6 and θ_c read {DASH} where there is {NO_COUNTERWEIGHT_NOTE}."
+    return Table("conditions", "Success per condition", cols, page_rows(report), note, True)
 
 
 _HEADERS = {
@@ -311,12 +355,12 @@ def gait_table(report: Report) -> Table:
         "SR = energy / (M g stride). Model: the condition's steady gait (limit cycle); max |eig| "
         "of the step map, stable if < 1."
     )
-    return Table("gait", "Gait: rig and model", cols, condition_records(report), note)
+    return Table("gait", "Gait: rig and model", cols, page_rows(report), note)
 
 
 def survival_table(report: Report) -> Table:
     rows = []
-    for c, rec in zip(report.conditions, condition_records(report), strict=True):
+    for c, rec in zip(report.conditions, page_rows(report), strict=True):
         sv = c.summary.survival
         rows.append({**rec, "failures": sv.failures, "censored": sv.censored})
     cols = [
@@ -395,6 +439,8 @@ def trend_table(report: Report) -> Table:
         "mass and pooled with the mass; log-odds per unit, Wald 95 % intervals. A status "
         "other than ok says why there is no fit."
     )
+    if any(not c.has_counterweight for c in report.conditions):
+        note += " Trials without a counterweight (m_c = 0) are left out: their l_6 means nothing."
     return Table("trend", "Success against counterweight length", cols, rows, note)
 
 
@@ -449,7 +495,7 @@ def outcomes_table(report: Report) -> Table:
         Column("abort_reasons", "aborts by reason"),
     ]
     note = "Aborted trials (rig faults, the operator) are not walks: they enter no rate."
-    return Table("outcomes", "Outcomes", cols, condition_records(report), note)
+    return Table("outcomes", "Outcomes", cols, page_rows(report), note)
 
 
 def page_tables(report: Report) -> list[Table]:

@@ -723,9 +723,9 @@ def test_plot_legends_and_axes_in_condition_order(shuffled, tmp_path, figure_tex
 
     conds = report.conditions
     # survival: one curve per condition, the rig's then the model's, by condition
-    survival = [c.label for c in conds]
+    survival = [c.shown_label for c in conds]
     assert positions("survival.png", survival) == sorted(positions("survival.png", survival))
-    model_curves = [f"{c.label} (model" for c in conds if c.prediction.steps_reached]
+    model_curves = [f"{c.shown_label} (model" for c in conds if c.prediction.steps_reached]
     assert model_curves
     where = positions("survival.png", model_curves)
     assert where == sorted(where)
@@ -735,9 +735,83 @@ def test_plot_legends_and_axes_in_condition_order(shuffled, tmp_path, figure_tex
         "m_c 0.1 kg (model)",
         "m_c 0.05 kg (rig",
         "m_c 0.05 kg (model)",
+        "m_c=0 (no counterweight) (rig",
+        "m_c=0 (no counterweight) (model)",
     ]
     where = positions("success_rate.png", mass_lines)
     assert where == sorted(where)
     # stride: the x axis, condition by condition
-    where = positions("stride.png", [f"\n{c.label}\n" for c in conds])
+    where = positions("stride.png", [f"\n{c.shown_label}\n" for c in conds])
     assert where == sorted(where)
+
+
+# --- conditions without a counterweight ---------------------------------------------------
+
+
+def test_shown_labels_drop_the_arm_without_a_counterweight():
+    from rig.report.labels import shown_labels
+
+    shown = shown_labels(
+        [
+            (1, "m_c=0.05 l_6=0.17 theta_c=1.18", 0.05),
+            (2, "m_c=0.0 l_6=0.17 theta_c=1.18", 0.0),
+            (3, "m_c=0 l_6=0.1 theta_c=pi A=0.09", 0.0),
+            (4, "Model 1 (no counterweight)", 0.0),  # the experimenter's own: kept
+            (5, "", 0.05),
+        ]
+    )
+    assert shown == {
+        1: "m_c=0.05 l_6=0.17 theta_c=1.18",
+        2: "m_c=0 (no counterweight)",
+        3: "m_c=0 (no counterweight) A=0.09",
+        4: "Model 1 (no counterweight)",
+        5: "condition 5",
+    }
+    # an m_c = 0 row of a grid over l_6: the same setup twice, told apart by number
+    twice = shown_labels(
+        [(1, "m_c=0 l_6=0.1 theta_c=1.18", 0.0), (2, "m_c=0 l_6=0.17 theta_c=1.18", 0.0)]
+    )
+    assert twice == {1: "m_c=0 (no counterweight) (#1)", 2: "m_c=0 (no counterweight) (#2)"}
+    assert requests(mixed_protocol())[-1].label == "m_c=0 (no counterweight)"
+
+
+def test_no_counterweight_shows_no_arm(shuffled, tmp_path, figure_texts):
+    from rig.report.plots import write_plots
+
+    files = shuffled
+    report = files.report
+    no_cw = report.conditions[3]
+    assert no_cw.m_c_kg == 0 and no_cw.label.startswith("m_c=0.0 l_6=")
+    # the CSV keeps the protocol's numbers and label (see rig.report.tables)
+    rows = read_csv(files.conditions_csv)
+    assert float(rows[3]["l_6_m"]) == no_cw.l_6_m > 0
+    assert float(rows[3]["theta_c_rad"]) == no_cw.theta_c_rad
+    assert rows[3]["label"] == no_cw.label
+    html_text = files.index_html.read_text(encoding="utf-8")
+    html = html_tables(html_text)
+    md = md_tables(files.report_md.read_text(encoding="utf-8"))
+    for rows_shown in (html["conditions"], md["Success per condition"]):
+        assert [(r["l_6 [m]"], r["θ_c [rad]"]) for r in rows_shown] == [
+            ("0.170", "1.18"),
+            ("0.100", "1.18"),
+            ("0.170", "1.18"),
+            (DASH, DASH),
+        ]
+    # the HTML cell still carries the CSV's number, and says why it shows none
+    cell = re.search(r'<td[^>]*data-col="l_6_m" data-value="([^"]*)">–</td>', html_text)
+    assert cell and float(cell[1]) == no_cw.l_6_m
+    assert 'title="no counterweight (m_c = 0), so the arm&#x27;s length' in cell[0]
+    for table in ("conditions", "outcomes", "gait", "survival"):
+        assert html[table][3].get("condition label") == "m_c=0 (no counterweight)", table
+    assert "l_6 and θ_c read – where there is no counterweight" in html_text
+    # neither page nor figure shows the protocol's label with its meaningless arm
+    assert no_cw.label not in shown_text(html_text)
+    assert no_cw.label not in files.report_md.read_text(encoding="utf-8")
+    write_plots(report, tmp_path)
+    for name, texts in figure_texts.items():
+        assert no_cw.label not in "\n".join(t.replace("\n", " ") for t in texts), name
+    # the trend leaves the no-counterweight trials out: 6 finished trials with a mass
+    trend = {r["fit"]: r for r in html["trend"]}
+    assert "m_c = 0 kg" not in trend
+    assert trend["pooled"]["trials"] == "6"
+    assert report.trend.pooled.n_trials == 6

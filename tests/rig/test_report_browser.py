@@ -2,7 +2,10 @@
 its data URI, nothing is fetched from the network, and the conditions table shows what
 conditions.csv holds: cells carry the CSV text as data-value, and the number shown in each
 cell, parsed back here independently of ``rig.report.fmt``, is within half a display unit
-of the CSV's full-precision value ("–" for nan)."""
+of the CSV's full-precision value ("–" for nan), but for the page's two deliberate
+departures: the label column shows the page's label, and a condition without a
+counterweight shows "–" for l_6 and theta_c (its cells' title says why) while the CSV keeps
+the numbers. The session's trials ran shuffled; the table lists conditions 1, 2, 3, 4."""
 
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ import shutil
 import pytest
 
 from rig.report import CONDITION_COLUMNS, ReportOptions, make_report
-from tests.rig.report_fixtures import TrialSpec, make_session
+from tests.rig.report_fixtures import TrialSpec, make_session, mixed_protocol
 
 CHROMIUM = shutil.which("chromium")
 ARGS = [
@@ -38,7 +41,7 @@ pytestmark = [
 
 CELLS_JS = """() => Array.from(document.querySelectorAll('#conditions tbody tr')).map(tr =>
     Array.from(tr.querySelectorAll('td[data-col]')).map(td =>
-        [td.dataset.col, td.dataset.value, td.textContent]))"""
+        [td.dataset.col, td.dataset.value, td.textContent, td.title]))"""
 IMAGES_JS = """() => Array.from(document.images).map(i =>
     ({complete: i.complete, width: i.naturalWidth, src: i.src.slice(0, 22)}))"""
 
@@ -112,7 +115,10 @@ def page_data(tmp_path_factory):
     base = tmp_path_factory.mktemp("browser")
     session = make_session(
         base / "s",
-        {1: ["s", "f", "s", TrialSpec(mcap="missing")], 2: ["a"]},  # condition 2: no walks
+        # condition 2: no walks; 3: no trial; 4: no counterweight
+        {1: ["s", "f", "s", TrialSpec(mcap="missing")], 2: ["a"], 4: ["s", "f"]},
+        protocol=mixed_protocol(),
+        order=[4, 1, 2, 1, 4, 1, 1],
     )
     files = make_report(
         session, ReportOptions(model_trials=20, cache_dir=base / "cache", show_progress=False)
@@ -159,14 +165,26 @@ def test_nothing_is_fetched(page_data):
 
 
 def test_conditions_table_equals_the_csv(page_data):
-    _, _, cells, rows, *_ = page_data
-    assert len(cells) == len(rows) == 2
-    for shown, row in zip(cells, rows, strict=True):
-        cols = [c for c, _, _ in shown]
+    files, _, cells, rows, *_ = page_data
+    assert len(cells) == len(rows) == 4
+    labels = [c.shown_label for c in files.report.conditions]
+    for shown, row, label in zip(cells, rows, labels, strict=True):
+        cols = [c for c, *_ in shown]
         assert set(CONDITION_COLUMNS) <= set(cols)
-        for col, value, text in shown:
+        no_arm = float(row["m_c_kg"]) == 0.0
+        for col, value, text, title in shown:
             assert value == row[col], col
-            check_shown(col, text, row[col])
-    # the condition without a walk shows dashes, not numbers
-    second = {c: t for c, _, t in cells[1]}
-    assert second["trials"] == "0" and second["success_rate"] == "–"
+            if col == "label":
+                assert text == label
+            elif no_arm and col in ("l_6_m", "theta_c_rad"):
+                assert float(value) > 0 and text == DASH, (col, value, text)
+                assert title.startswith("no counterweight (m_c = 0)"), title
+            else:
+                check_shown(col, text, row[col])
+                assert title == "", (col, title)
+    assert [{c: t for c, _, t, _ in r}["condition"] for r in cells] == ["1", "2", "3", "4"]
+    # the conditions without a walk show dashes, not numbers
+    for second in ({c: t for c, _, t, _ in cells[i]} for i in (1, 2)):
+        assert second["trials"] == "0" and second["success_rate"] == DASH
+    # the one without a counterweight says so instead of its protocol label's arm
+    assert labels[3] == "m_c=0 (no counterweight)" != rows[3]["label"]
