@@ -111,7 +111,9 @@ class ConditionResult:
     p_holm: float = math.nan
     agree: bool | None = None
     """None where there is no test (no finished trial, or no model)."""
-    max_steps_reached: int = 0
+    max_steps_reached: int | None = None
+    """The most heel strikes a finished trial reached; None without one (not 0: nothing
+    walked)."""
     shown_label: str = ""
     """The label on the pages and figures (``rig.report.labels``)."""
 
@@ -273,7 +275,7 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
                 total_mass_kg=(
                     math.nan if isinstance(c, int) else protocol.params_for(c).total_mass_kg
                 ),
-                max_steps_reached=max((t.row.steps for t in mine if t.finished), default=0),
+                max_steps_reached=max((t.row.steps for t in mine if t.finished), default=None),
             )
         )
     conds.sort(key=lambda c: c.index)  # condition order, whatever order the trials ran in

@@ -585,6 +585,7 @@ def test_pages_show_no_python_none_nan_or_inf(tmp_path, model, figure_texts):
     # the cases are there: the CSV holds the missing numbers the pages must not spell out
     assert rows[1]["trials"] == "0" and rows[1]["success_rate"] == "nan"
     assert rows[2]["trials"] == "0" and rows[2]["aborted"] == "0"
+    assert rows[1]["max_steps_reached"] == ""  # nothing walked, not 0 steps
     assert all(r["p_value"] == "nan" for r in rows[1:3])
     assert rows[3]["energy_per_step_j"] == "nan" and rows[3]["steps_std"] == "nan"
     assert read_csv(files.trials_csv)[0]["mean_speed_m_s"] == "nan"
