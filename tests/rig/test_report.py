@@ -816,3 +816,41 @@ def test_no_counterweight_shows_no_arm(shuffled, tmp_path, figure_texts):
     assert "m_c = 0 kg" not in trend
     assert trend["pooled"]["trials"] == "6"
     assert report.trend.pooled.n_trials == 6
+
+
+# --- paths and commands -------------------------------------------------------------------
+
+
+def test_paths_and_commands_are_printed_on_one_line(tmp_path, capsys):
+    """A path longer than any terminal or editor width, in the warnings of both pages and
+    of the terminal, and the commands the pages name: each on one line, whole."""
+    deep = tmp_path / ("a-long-folder-name-" * 4) / "20261213-142501-counterweight-sweep-session"
+    session = make_session(deep, {1: [TrialSpec(mcap="missing"), "s", "f"], 2: ["s"]})
+    bad = session / "trials" / "0003.mcap"
+    bad.write_bytes(b"not an mcap file")
+    assert len(str(bad)) > 120
+    assert main(["report", str(session), "--no-model"]) == 0
+    out, err = capsys.readouterr()
+    assert out.splitlines() == [str(session / "report" / "index.html")]
+    warnings = err.splitlines()
+    assert "warning: trial 1: trials/0001.mcap is missing; its per-step data are left out" in (
+        warnings
+    )
+    assert any(w.startswith(f"warning: trial 3: {bad}: ") for w in warnings), warnings
+    md = (session / "report" / "report.md").read_text(encoding="utf-8").splitlines()
+    html = (session / "report" / "index.html").read_text(encoding="utf-8").splitlines()
+    for lines in (md, html):
+        for whole in (
+            str(bad),
+            "trials/0001.mcap is missing",
+            "not run (--no-model)",
+            f"walker-rig report: {session.name}",
+        ):
+            assert any(whole in line for line in lines), whole
+    # nothing else in report.md is broken across lines: only table rows and list items
+    # follow each other without a blank line, each kind its own
+    for line, after in zip(md, md[1:], strict=False):
+        if line and after:
+            rows = line.startswith("|") and after.startswith("|")
+            items = line.startswith("- ") and after.startswith("- ")
+            assert rows or items, (line, after)
