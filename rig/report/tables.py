@@ -5,10 +5,11 @@ and with the CSV files).
 Conditions without a counterweight (m_c = 0): the pages show "–" for their l_6 and theta_c
 and a label without them (``rig.report.labels``), since no mass hangs on the arm. The CSV
 files keep the numbers and the protocol's label, by choice: they are the parameters the
-model ran with, trials.csv (written by ``rig run``) holds the same numbers for the same
-trials, so the two files join and group on them without special cases, and a numeric
-column stays numeric for analysis (no text or empty cell among the floats); ``m_c_kg == 0``
-marks the rows where they do not matter.
+model ran with, and trials.csv (written by ``rig run``) holds the same numbers for the same
+trials, so the two files join and group on them without special cases; l_6_m and
+theta_c_rad stay plain floats for analysis (no text among them, and no nan, which would say
+a setting is unknown when it is known and merely irrelevant). ``m_c_kg == 0`` marks the rows
+where they do not matter.
 
 Per-condition rows are in condition order (``Report.conditions``), trials in the order they
 ran; the trend's per-mass fits in the order of each mass's first condition.
