@@ -286,6 +286,8 @@ class TrialRecorder:
         self._finished = False
         self.error: str | None = None
         """Why recording stopped early (a failed write, the disk nearly full), or None."""
+        self._low = False
+        """Stopped for the reserve (the disk still works): events are still written."""
         self.dropped = 0
         """Records not written because recording had stopped or the file was finished."""
         self._chunk_bytes = 0
@@ -352,8 +354,10 @@ class TrialRecorder:
     def _add(self, channel: int, ns: int, d: dict[str, Any]) -> None:
         data = _encode_record(d)
         with self._lock:
-            if self._finished or self.error is not None:
-                # a frame that arrives as the trial ends, or after recording stopped
+            stopped = self.error is not None and not (self._low and channel == self._ch_event)
+            if self._finished or stopped:
+                # a frame that arrives as the trial ends, or after recording stopped (but
+                # for a disk nearly full, how the trial ended still goes in: events)
                 self.dropped += 1
                 return
             try:
@@ -379,7 +383,8 @@ class TrialRecorder:
         """Write the open chunk and hand it to the OS (Writer.flush finalises the chunk),
         unless that would leave less than RESERVE_BYTES free on the disk."""
         free = shutil.disk_usage(self.path.parent).free
-        if free < RESERVE_BYTES + self._chunk_bytes:
+        if self.error is None and free < RESERVE_BYTES + self._chunk_bytes:
+            self._low = True
             self._stop(
                 f"the disk is nearly full ({free // 1024} KiB free on {self.path.parent}): "
                 "recording stopped"

@@ -55,8 +55,9 @@ from rig.trial import TrialRun, TrialSetup
 
 __all__ = ["Interrupted", "Operator", "RunnerError", "SessionRunner", "resume_protocol"]
 
-#: Free space a trial needs before it starts (a walking trial records ~0.3 MB/s).
-MIN_FREE_BYTES = 8 * 1024 * 1024
+#: Free space a trial needs before it starts: a walking trial records ~0.3 MB/s, so this
+#: is some 14 s of walking (a trial of the paper's 8 steps takes about 5).
+MIN_FREE_BYTES = 4 * 1024 * 1024
 #: Aborts that say the link itself is down; a trial whose every attempt ended so stops
 #: the session.
 LINK_DOWN = frozenset(
@@ -188,7 +189,8 @@ class SessionRunner:
         self.resume = resume
         self.writer = writer or SessionWriter(self.dir)
         self.plan = plan_trials(protocol)
-        self.tally = Tally()
+        # in condition order, whatever order the trials run in
+        self.tally = Tally({c.label: [0, 0] for c in protocol.conditions})
         self.sigint = SigInt()
         self._link: Link | None = None
         self.clock = SessionClock(time.time(), backend.simulated)

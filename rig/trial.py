@@ -295,10 +295,11 @@ class TrialRun:
         bad = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items()) if v) or "none"
         if j.n == 0:
             return f"no commands sent; rejected frames: {bad}"
+        last = c.last_command.cmd.mode.name if c.last_command else "none"
         return (
             f"{j.n} commands, period {j.mean_period_s * 1e3:.4f} ms, error p50 "
             f"{j.p50_s * 1e3:.3f} p99 {j.p99_s * 1e3:.3f} max {j.max_s * 1e3:.3f} ms; "
-            f"rejected frames: {bad}"
+            f"rejected frames: {bad}; last command {last}"
         )
 
     def _drain(self) -> None:

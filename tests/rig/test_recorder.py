@@ -259,8 +259,12 @@ def test_a_nearly_full_disk_stops_recording_before_it_is_full(tmp_path, monkeypa
     for k in range(100):
         rec.state(state(0.001 * k))
     assert rec.error is not None and rec.error.startswith("the disk is nearly full (4 KiB free")
+    rec.state(state(0.2))  # high-rate records are dropped from here on...
+    rec.event(TrialEvent(0.2, 0.2, "abort", "host_error", rec.error))  # ...how it ended is not
     rec.finish(RESULT)  # the footer still fits: that is what the reserve is for
-    assert read_trial(path).result == RESULT
+    log = read_trial(path)
+    assert log.result == RESULT
+    assert log.events[-1].kind == "abort" and all(s.t_host_s < 0.2 for s in log.states)
 
 
 def test_never_overwrites_a_recording(tmp_path):

@@ -79,6 +79,7 @@ def test_session_records_every_trial_with_an_explicit_outcome(tmp_path: Path) ->
         assert log.commands[-1].mode == "HOLD"  # the walk is over: the legs are held
         link = log.events[-2].detail  # the command stream's jitter, logged with the trial
         assert "commands, period 1.0000 ms" in link and "rejected frames: none" in link
+        assert link.endswith("last command HOLD")
     meta = load_session(d).meta
     assert meta["protocol"]["name"] == "runner-test" and len(meta["plan"]) == 4
     # a file the runner wrote passes Rerun's MCAP check: every channel ok, no problem
@@ -337,3 +338,47 @@ def test_second_ctrl_c_e_stops_the_board(tmp_path: Path) -> None:
     kinds = [e.kind for e in read_trial(tmp_path / "s" / row["mcap"]).events]
     assert "estop" in kinds
     assert estops == ["ESTOP"]  # the board latched it
+
+
+# --- a full disk -----------------------------------------------------------------------
+
+LONG_WALKS = (
+    PROTOCOL.replace("max_steps: 5", "max_steps: 60")
+    .replace("track_length_m: 4.0", "track_length_m: 100.0")
+    .replace("    - {m_c: 1.0, l_6: 0.3, label: falls}\n", "")
+)
+
+
+def test_a_disk_that_fills_mid_trial_ends_it_held_and_stops_the_session(tmp_path, small_disk):
+    """A 5 MiB disk: the first trial starts (4 MiB free is enough to start), fills it
+    while walking, and ends as abort/host_error with the legs held; its row and file are
+    kept; the next trial does not start: one line, exit 1, nothing lost."""
+    disk = small_disk("5m")
+    (tmp_path / "p.yaml").write_text(LONG_WALKS)
+    p = rig("run", str(tmp_path / "p.yaml"), "--out", str(disk))
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 1, err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert "MiB free on its disk" in last and "rig run --resume" in last, last
+    (d,) = list(disk.iterdir())
+    (row,) = rows(d)
+    assert row["outcome"] == "abort" and row["reason"] == "host_error", row
+    assert "recording stopped: the disk is nearly full" in row["detail"]
+    log = read_trial(d / row["mcap"])
+    assert log.result is not None and log.result.reason == "host_error"  # the file finished
+    # the high-rate records stopped with the disk; how the trial ended is still there
+    kinds = [e.kind for e in log.events]
+    assert kinds[-2:] == ["link", "abort"]
+    assert log.events[-2].detail.endswith("last command HOLD")  # held, not walking on
+
+
+def test_a_disk_too_full_to_start_is_one_line_before_anything_runs(tmp_path, small_disk):
+    disk = small_disk("1m")
+    (tmp_path / "p.yaml").write_text(LONG_WALKS)
+    p = rig("run", str(tmp_path / "p.yaml"), "--out", str(disk))
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 1 and "Traceback" not in err, err
+    assert "MiB free on its disk" in err.strip().splitlines()[-1]
+    (d,) = list(disk.iterdir())
+    assert rows(d) == [] and not list((d / "trials").iterdir())
