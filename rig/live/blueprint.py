@@ -67,7 +67,7 @@ def make_blueprint(track_length_m: float = 4.0) -> rrb.Blueprint:
             ),
             row_shares=[3, 3, 3],
         ),
-        rrb.TimePanel(timeline=paths.HOST_TIME, play_state="following", state="collapsed"),
+        rrb.TimePanel(timeline=paths.HOST_TIME, state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         auto_views=False,
