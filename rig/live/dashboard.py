@@ -7,14 +7,24 @@ append to a queue: a few microseconds. A worker thread drains the queue every
 draws the walker at ``display_rate_hz``. Everything Rerun sees comes from that one thread,
 in the order of the calls. Entity paths and timelines: rig/live/paths.py.
 
-The dashboard never stops a session: if its worker or Rerun fails, it warns once on
-stderr ("dashboard stopped: ...; the session goes on without it"), ``enabled`` turns
-False and every later call is a no-op; ``flush`` and ``close`` never raise.
+The dashboard never stops a session. A value that cannot work (a serve port in use) is a
+``SinkError`` from the constructor, before anything starts. Anything else that fails, at
+the start (the viewer cannot be spawned, a sink, the blueprint: any exception from Rerun)
+or later (the worker, a sink, a viewer process that exits), prints one line on stderr
+("dashboard off: ..." or "dashboard stopped: ...; the session goes on without it; use
+--rerun ..."), stops every process the dashboard started, turns ``enabled`` False and
+makes every later call a no-op; ``flush`` and ``close`` never raise. With
+``required=True`` (``rig replay``, which has nothing else to do) a failure at the start
+raises ``DashboardError`` instead, and one later on is only recorded in ``stopped``.
+
+Rerun runs in strict mode on the dashboard's calls, so a misuse of its API raises (and
+stops the dashboard, in one line) instead of warning at every call.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import functools
 import math
 import sys
@@ -28,7 +38,15 @@ import numpy as np
 
 from rig.live import drawing, paths
 from rig.live.drawing import LEG_COLOURS, LEG_COLOURS_DESIRED, Pose
-from rig.live.sinks import OpenSinks, SinkSpec
+from rig.live.sinks import (
+    STOP_TIMEOUT_S,
+    DashboardError,
+    OpenSinks,
+    SinkSpec,
+    alternatives,
+    check_sinks,
+    import_rerun,
+)
 from rig.records import (
     CommandSample,
     HeelStrike,
@@ -125,41 +143,84 @@ class LiveDashboard:
         flush_period_s: float = 0.05,
         track_length_m: float = 4.0,
         recording_id: str | None = None,
+        required: bool = False,
     ):
         self.sinks = sinks
         self.enabled = sinks.enabled
         self.track_length_m = track_length_m
+        self.required = required
         self._closed = False
+        self._started = False
         self.stopped: str | None = None
         """Why the dashboard stopped after a failure (None while it works or when off)."""
         self._fail_lock = threading.Lock()
+        self._open = OpenSinks()
+        self._rec: Any = None
+        self._reaper: threading.Thread | None = None
         if not self.enabled:
             return
-        import rerun as rr
+        check_sinks(sinks)  # SinkError: nothing started
+        try:
+            self._start(application_id, recording_id, track_length_m)
+            self._series_bin = _Binner(series_rate_hz)
+            self._command_bin = _Binner(series_rate_hz)
+            self._display_bin = _Binner(display_rate_hz)
+            self._queue: collections.deque = collections.deque()
+            self._flush_period_s = flush_period_s
+            self._wake = threading.Event()
+            self._stop = False
+            self._painter = _Painter(self._rec, track_length_m)
+            self._thread = threading.Thread(target=self._run, name="rerun-dashboard", daemon=True)
+            self._thread.start()
+        except BaseException as e:
+            self._abandon()
+            if not isinstance(e, Exception):
+                raise
+            if isinstance(e, DashboardError):
+                err = e
+            else:
+                err = DashboardError("Rerun failed to start", _reason(e), alternatives(sinks))
+            self.enabled = False
+            self.stopped = f"{err.what} ({err.reason})"
+            if required:
+                raise err from None
+            print(
+                f"dashboard off: {self.stopped}; the session goes on without it; use {err.instead}",
+                file=sys.stderr,
+                flush=True,
+            )
+            return
+        self._started = True
 
-        from rig.live.blueprint import make_blueprint
-        from rig.live.sinks import open_sinks
+    def _start(self, application_id: str, recording_id: str | None, track_length_m: float):
+        """Rerun's recording, its sinks (processes started for them in ``self._open``)
+        and the blueprint."""
+        from rig.live.sinks import open_sinks, preflight
 
-        self._rr = rr
-        self._rec = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4())
-        self._rec.set_log_tick_enabled(False)
-        self._rec.set_log_time_enabled(False)
-        self._open: OpenSinks = open_sinks(sinks, self._rec)
-        bp = make_blueprint(track_length_m)
-        self._rec.set_sinks(*self._open.sinks)
-        # sent as data (not as set_sinks' default), so it also replaces the blueprint a
-        # viewer still holds from an earlier session, and lands in saved .rrd files
-        self._rec.send_blueprint(bp, make_active=True, make_default=True)
-        self._series_bin = _Binner(series_rate_hz)
-        self._command_bin = _Binner(series_rate_hz)
-        self._display_bin = _Binner(display_rate_hz)
-        self._queue: collections.deque = collections.deque()
-        self._flush_period_s = flush_period_s
-        self._wake = threading.Event()
-        self._stop = False
-        self._painter = _Painter(self._rec, track_length_m)
-        self._thread = threading.Thread(target=self._run, name="rerun-dashboard", daemon=True)
-        self._thread.start()
+        preflight(self.sinks)  # e.g. no display for a viewer: before importing Rerun
+        rr = import_rerun()
+        with _strict():
+            from rig.live.blueprint import make_blueprint
+
+            self._rr = rr
+            rid = recording_id or str(uuid.uuid4())
+            self._rec = rr.RecordingStream(application_id, recording_id=rid)
+            self._rec.set_log_tick_enabled(False)
+            self._rec.set_log_time_enabled(False)
+            open_sinks(self.sinks, rr, into=self._open)
+            bp = make_blueprint(track_length_m)
+            self._rec.set_sinks(*self._open.sinks)
+            # sent as data (not as set_sinks' default), so it also replaces the blueprint a
+            # viewer still holds from an earlier session, and lands in saved .rrd files
+            self._rec.send_blueprint(bp, make_active=True, make_default=True)
+
+    def _abandon(self) -> None:
+        """After a failed start: stop the processes, close what Rerun opened."""
+        self._open.close(keep_viewer=False)
+        rec, self._rec = self._rec, None
+        if rec is not None:
+            with contextlib.suppress(Exception):  # nothing more to release
+                rec.disconnect()
 
     @property
     def web_url(self) -> str | None:
@@ -233,39 +294,62 @@ class LiveDashboard:
                     return
                 if time.monotonic() > t_end:
                     break  # a slow sink: go on, the rows still arrive later
-            self._rec.flush(timeout_sec=timeout_s)
+            with _strict():
+                self._rec.flush(timeout_sec=timeout_s)
         except Exception as e:  # noqa: BLE001 (the control loop must go on)
             self._fail(_reason(e))
 
     def close(self) -> None:
-        """Flush, stop the worker and close the sinks (a served viewer loses the server).
+        """Flush, stop the worker and close the sinks (a served viewer loses the server; a
+        spawned viewer stays up, unless the dashboard failed).
 
         Never raises; after a failure it only releases what is still open."""
-        if not self.sinks.enabled or self._closed:
+        if not self._started or self._closed:
             return
         self.flush()
         self._closed = True
         self._stop = True
         self._wake.set()
         self._thread.join(timeout=10.0)
-        steps = (lambda: self._rec.flush(timeout_sec=10.0), self._rec.disconnect, self._open.close)
-        for step in steps:
+        if self.stopped is None:
             try:
-                step()
+                with _strict():
+                    self._rec.flush(timeout_sec=10.0)
             except Exception as e:  # noqa: BLE001 (closing must not stop the caller either)
                 self._fail(_reason(e))
+        try:
+            self._rec.disconnect()
+        except Exception as e:  # noqa: BLE001
+            self._fail(_reason(e))
+        if self._reaper is not None:
+            self._reaper.join(timeout=2 * STOP_TIMEOUT_S + 1.0)
+        self._open.close(keep_viewer=self.stopped is None)
 
     def _fail(self, reason: str) -> None:
-        """Stop the dashboard: warn once, and make every later call a no-op."""
+        """Stop the dashboard: say it once, stop the processes it started (reaped by a
+        thread of their own: the caller may be the control loop) and make every later
+        call a no-op."""
         with self._fail_lock:
             if self.stopped is not None:
                 return
             self.stopped = reason
             self.enabled = False
-        if self.sinks.enabled and hasattr(self, "_queue"):
+        if self._started:
             self._queue.clear()
             self._wake.set()
-        print(f"dashboard stopped: {reason}; the session goes on without it", file=sys.stderr)
+        self._open.terminate()
+        self._reaper = threading.Thread(
+            target=self._open.close, kwargs={"keep_viewer": False}, name="rerun-dashboard-stop",
+            daemon=True,
+        )  # fmt: skip
+        self._reaper.start()
+        if not self.required:
+            print(
+                f"dashboard stopped: {reason}; the session goes on without it; "
+                f"use {alternatives(self.sinks)}",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def __enter__(self) -> LiveDashboard:
         return self
@@ -277,12 +361,17 @@ class LiveDashboard:
 
     def _run(self) -> None:
         try:
-            while self.enabled:
-                self._wake.wait(self._flush_period_s)
-                self._wake.clear()
-                self._drain()
-                if self._stop and not self._queue:
-                    return
+            with _strict():
+                while self.enabled:
+                    self._wake.wait(self._flush_period_s)
+                    self._wake.clear()
+                    self._drain()
+                    gone = self._open.exited()
+                    if gone is not None:
+                        self._fail(gone)
+                        return
+                    if self._stop and not self._queue:
+                        return
         except BaseException as e:  # noqa: BLE001 (the session goes on without the dashboard)
             self._fail(_reason(e))
 
@@ -298,6 +387,14 @@ class LiveDashboard:
             else:
                 getattr(p, kind)(*item[1:])
         p.send_series()
+
+
+def _strict() -> Any:
+    """Rerun in strict mode for the calls in this block (this thread only): a misuse of
+    its API raises instead of warning."""
+    from rerun.error_utils import catch_and_log_exceptions
+
+    return catch_and_log_exceptions(context="walker-rig dashboard", strict=True)
 
 
 def _reason(e: BaseException) -> str:

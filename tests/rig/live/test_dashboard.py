@@ -25,6 +25,8 @@ def run_session(path, trials, **kw):
             tally[log.info.condition_label] = (s + (log.result.outcome == "success"), n + 1)
             p = MODEL2 if log.info.m_c_kg > 0 else MODEL1
             stream_trial(dash, log, realtime=False, params=p, tally=dict(tally))
+    # Rerun runs in strict mode under the dashboard: any misuse of its API would stop it
+    assert dash.stopped is None, dash.stopped
 
 
 @pytest.fixture(scope="module")
@@ -133,8 +135,8 @@ def test_a_failing_worker_warns_once_and_the_session_goes_on(tmp_path, monkeypat
     assert time.perf_counter() - t < 1.0
     assert not dash._queue
     err = capsys.readouterr().err
-    want = "dashboard stopped: OSError: sink gone; the session goes on without it\n"
-    assert err == want
+    want = "dashboard stopped: OSError: sink gone; the session goes on without it"
+    assert err == want + "; use --rerun serve\n"
 
 
 def test_a_dead_worker_thread_or_a_failing_flush_never_raises(tmp_path, monkeypatch, capsys):
@@ -159,3 +161,73 @@ def test_a_dead_worker_thread_or_a_failing_flush_never_raises(tmp_path, monkeypa
     assert dash.stopped == "RuntimeError: gRPC sink closed"
     dash.close()
     assert capsys.readouterr().err.count("dashboard stopped:") == 1
+
+
+def _raise(*a, **kw):
+    raise RuntimeError("boom")
+
+
+@pytest.mark.parametrize(
+    ("target", "what"),
+    [
+        ("RecordingStream", "Rerun failed to start (RuntimeError: boom)"),
+        ("FileSink", "cannot write {path} (RuntimeError: boom)"),
+        ("RecordingStream.set_sinks", "Rerun failed to start (RuntimeError: boom)"),
+        ("RecordingStream.send_blueprint", "Rerun failed to start (RuntimeError: boom)"),
+        ("blueprint", "Rerun failed to start (RuntimeError: boom)"),
+    ],
+)
+def test_rerun_failing_at_the_start_turns_the_dashboard_off_in_one_line(
+    tmp_path, monkeypatch, capsys, target, what
+):
+    import rerun as rr
+
+    from rig.live import blueprint
+
+    if target == "blueprint":
+        monkeypatch.setattr(blueprint, "make_blueprint", _raise)
+    elif "." in target:
+        cls, name = target.split(".")
+        monkeypatch.setattr(getattr(rr, cls), name, _raise)
+    else:
+        monkeypatch.setattr(rr, target, _raise)
+    path = tmp_path / "x.rrd"
+    dash = LiveDashboard(save_spec(path))
+    assert not dash.enabled and dash.stopped == what.format(path=path)
+    stream_trial(dash, synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
+    dash.flush()
+    dash.close()
+    instead = "--rerun save with another FILE.rrd, or --rerun serve"
+    instead = instead if target == "FileSink" else "--rerun serve"
+    want = f"dashboard off: {dash.stopped}; the session goes on without it; use {instead}"
+    assert capsys.readouterr().err.splitlines() == [want]
+
+
+def test_a_required_dashboard_raises_at_the_start(tmp_path, monkeypatch, capsys):
+    import rerun as rr
+
+    from rig.live.sinks import DashboardError
+
+    monkeypatch.setattr(rr.RecordingStream, "send_blueprint", _raise)
+    with pytest.raises(DashboardError) as e:
+        LiveDashboard(save_spec(tmp_path / "x.rrd"), required=True)
+    assert str(e.value) == "Rerun failed to start (RuntimeError: boom): use --rerun serve"
+    assert capsys.readouterr().err == ""
+
+
+def test_a_misuse_of_rerun_stops_the_dashboard_instead_of_warning(tmp_path, monkeypatch, capsys):
+    import warnings
+
+    from rig.live import drawing
+
+    monkeypatch.setattr(drawing, "to_view", lambda pts: np.zeros((len(pts), 5)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RerunWarning would fail the test
+        dash = LiveDashboard(save_spec(tmp_path / "m.rrd"))
+        dash.begin_session("misuse", ["model2"])
+        stream_trial(dash, synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
+        dash.flush()
+        dash.close()
+    assert dash.stopped is not None and "ValueError" in dash.stopped
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith("dashboard stopped: ValueError: ")
