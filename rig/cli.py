@@ -385,15 +385,18 @@ def cmd_run(args) -> int:
 
 
 def _keep_serving(err, sinks, dash) -> None:
-    """After the session, the served dashboard stays up until Ctrl-C or SIGTERM."""
+    """After the session, the served dashboard stays up until Ctrl-C or SIGTERM (unless
+    it has stopped: then there is nothing to serve)."""
     import signal
     import threading
 
+    if not dash.enabled:
+        return
     stop = threading.Event()
     old = signal.signal(signal.SIGTERM, lambda *a: stop.set())
     err.print(f"done; still serving the dashboard ({sinks.describe()}): Ctrl-C to quit")
     try:
-        while not stop.wait(0.2):
+        while not stop.wait(0.2) and dash.enabled:
             pass
     except KeyboardInterrupt:
         pass
@@ -408,10 +411,7 @@ def cmd_replay(args) -> int:
 
     from rich.console import Console
 
-    from rig.live import from_args
-    from rig.live.replay import replay
-    from rig.live.sinks import SinkError
-    from rig.session import SessionError
+    from rig.live.sinks import DashboardError, SinkError, check_sinks, from_args, preflight
 
     for p in args.paths:
         if not Path(p).exists():
@@ -420,11 +420,24 @@ def cmd_replay(args) -> int:
         sinks = from_args(args)
         if not sinks.enabled:
             raise RigError("replay needs a dashboard: --rerun spawn|serve|connect|save", EXIT_USAGE)
-        keep = None
-        if sinks.serve_address is not None:
-            keep = functools.partial(_keep_serving, Console(stderr=True), sinks)
+        # a sink that cannot work fails now, before the heavy imports (e.g. no display)
+        check_sinks(sinks)
+        preflight(sinks)
+    except SinkError as e:
+        raise RigError(str(e), EXIT_USAGE) from None
+    except DashboardError as e:
+        raise RigError(str(e)) from None
+    from rig.live.replay import replay
+    from rig.session import SessionError
+
+    keep = None
+    if sinks.serve_address is not None:
+        keep = functools.partial(_keep_serving, Console(stderr=True), sinks)
+    try:
         n = replay([Path(p) for p in args.paths], sinks, realtime=not args.fast, keep_serving=keep)
-    except (SinkError, SessionError) as e:
+    except SinkError as e:
+        raise RigError(str(e), EXIT_USAGE) from None
+    except (DashboardError, SessionError) as e:
         raise RigError(str(e)) from None
     print(f"replayed {n} trial{'s' if n != 1 else ''} into {sinks.describe()}", file=sys.stderr)
     return 0

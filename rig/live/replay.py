@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from rig.live.dashboard import LiveDashboard
-from rig.live.sinks import SinkSpec
+from rig.live.sinks import DashboardError, SinkSpec, alternatives
 from rig.monitor import rolled_contact_x
 from rig.records import StateSample, TrialLog, TrialResult
 from sim_model.params import WalkerParams, resolve_name
@@ -135,6 +135,8 @@ def stream_trial(
     wall0 = time.monotonic()
     t_first: float | None = None
     for t, _, kind, rec in _timeline(log):
+        if dash.stopped is not None:
+            return  # the dashboard failed: nothing goes anywhere any more
         if t_first is None:
             t_first, health_next = t, t + HEALTH_PERIOD_S
         if realtime:
@@ -262,21 +264,27 @@ def replay(
     ``keep_serving``, if given, is called with the dashboard once every trial is streamed
     and before it closes (a served dashboard goes away on close): e.g. wait for Ctrl-C so
     a viewer can still connect. ``progress`` (default: when ``realtime``) shows trial k/N
-    on stderr. Returns the number of trials streamed."""
+    on stderr. Returns the number of trials streamed.
+
+    The dashboard is the replay's only output, so it must work: it starts before the
+    files are read (a viewer that cannot start fails at once), and a failure raises
+    ``DashboardError`` (one line) at the start or as soon as it is seen."""
     paths = list(paths)
-    logs = list(iter_logs(paths))
-    labels: list[str] = []
-    for log in logs:
-        if log.info.condition_label not in labels:
-            labels.append(log.info.condition_label)
-    tally: dict[str, list[int]] = defaultdict(lambda: [0, 0])
-    dash = LiveDashboard(sinks)
-    bar = ReplayProgress(len(logs)) if (realtime if progress is None else progress) else None
+    dash = LiveDashboard(sinks, required=True)
+    bar: ReplayProgress | None = None
     try:
+        logs = list(iter_logs(paths))
+        labels: list[str] = []
+        for log in logs:
+            if log.info.condition_label not in labels:
+                labels.append(log.info.condition_label)
+        tally: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+        bar = ReplayProgress(len(logs)) if (realtime if progress is None else progress) else None
         dash.begin_session(name or ", ".join(Path(p).name for p in paths), labels)
         for i, log in enumerate(logs):
             if realtime and i:
                 time.sleep(MAX_GAP_S)
+            _check(dash)
             if bar is not None:
                 bar.trial(i + 1, log)
             _tallied(tally, log.info.condition_label, log.result)
@@ -290,11 +298,19 @@ def replay(
         if bar is not None:
             bar.close()
             bar = None
+        dash.flush()
+        _check(dash)
         if keep_serving is not None:
-            dash.flush()
             keep_serving(dash)
     finally:
         if bar is not None:
             bar.close()
         dash.close()
+    _check(dash)
     return len(logs)
+
+
+def _check(dash: LiveDashboard) -> None:
+    """Raise DashboardError if the dashboard has stopped."""
+    if dash.stopped is not None:
+        raise DashboardError("the dashboard stopped", dash.stopped, alternatives(dash.sinks))

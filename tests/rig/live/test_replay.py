@@ -1,3 +1,9 @@
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,7 +13,10 @@ from rig.live.replay import ContactTracker, replay, stream_trial
 from rig.live.sinks import SinkSpec
 from rig.live.synthetic import stride_contacts, synthetic_trial
 from sim_model.params import MODEL1, MODEL2
+from tests.rig.live.procs import descendants, free_port, use_fake_viewer
 from tests.rig.live.rrd import row_counts, scalars, verify
+
+ROOT = Path(__file__).resolve().parents[3]
 
 session = pytest.importorskip("rig.session")
 recorder = pytest.importorskip("rig.recorder")
@@ -83,8 +92,6 @@ def test_replaying_a_session_gives_the_same_series(tmp_path, session_dir, trials
 
 
 def test_replaying_one_trial_file_in_real_time_keeps_pace(tmp_path, session_dir):
-    import time
-
     f = session_dir / "trials" / "0002.mcap"
     t = time.monotonic()
     assert replay([f], SinkSpec.parse([["save", str(tmp_path / "one.rrd")]]), realtime=True) == 1
@@ -126,3 +133,52 @@ def test_replay_keeps_serving_and_shows_plain_progress_off_a_terminal(
         "replaying trial 1/2: model2 (trial 1, 3.0 s)",
         "replaying trial 2/2: model1 (trial 2, 2.0 s)",
     ]
+
+
+def test_replay_spawn_without_a_display_fails_at_once_in_one_line(session_dir):
+    """`rig replay`'s default --rerun spawn on a machine without a display: an error
+    naming the sinks that work, within a moment, and no viewer output."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    t = time.monotonic()
+    out = subprocess.run(
+        [sys.executable, "-m", "rig.cli", "replay", str(session_dir)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    elapsed = time.monotonic() - t
+    assert out.returncode == 1
+    assert out.stderr.splitlines() == [
+        "rig replay: error: cannot start the Rerun viewer (no display: DISPLAY and "
+        "WAYLAND_DISPLAY are unset): use --rerun serve or --rerun save FILE.rrd"
+    ]
+    assert out.stdout == ""
+    assert elapsed < 2.0, f"{elapsed:.2f} s"  # a generous bound: it fails before loading
+
+
+def test_replay_into_a_viewer_that_exits_fails_in_one_line(
+    session_dir, monkeypatch, tmp_path, capfd
+):
+    """The viewer listens, then cannot open its window and exits: the replay stops."""
+    from rig.live import sinks
+    from rig.live.sinks import DashboardError
+
+    use_fake_viewer(monkeypatch, tmp_path)
+    real = sinks.spawn_viewer
+
+    def spawn_then_exit(host, port, timeout_s=sinks.START_TIMEOUT_S):
+        child = real(host, port, timeout_s)
+        child.proc.terminate()  # as a viewer without a window does, once it listens
+        return child
+
+    monkeypatch.setattr(sinks, "spawn_viewer", spawn_then_exit)
+    spec = SinkSpec.parse([["spawn", str(free_port())]])
+    with pytest.raises(DashboardError) as e:
+        replay([session_dir], spec, realtime=True, progress=False)
+    text = str(e.value)
+    assert text.startswith("the dashboard stopped (the Rerun viewer exited with ")
+    assert text.endswith("): use --rerun serve or --rerun save FILE.rrd")
+    assert capfd.readouterr().err == ""  # the error is the caller's to print
+    assert not descendants()
