@@ -1,4 +1,4 @@
-"""Reading an .rrd back through Rerun's own chunk API (0.41 has no rr.dataframe)."""
+"""Reading an .rrd back through Rerun's own chunk API (rerun.chunk.RrdReader, 0.46)."""
 
 from __future__ import annotations
 
@@ -31,6 +31,21 @@ def row_counts(path: Path) -> Counter:
 
 def blueprint_count(path: Path) -> int:
     return len(RrdReader(path).blueprints())
+
+
+def blueprint_values(path: Path, entity: str) -> dict[str, list]:
+    """The components logged on ``entity`` in the file's (first) blueprint, by column
+    name (e.g. "TimePanelBlueprint:timeline"), every row's value."""
+    reader = RrdReader(path)
+    out: dict[str, list] = {}
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        if str(chunk.entity_path) != entity:
+            continue
+        rb = chunk.to_record_batch()
+        for i, name in enumerate(rb.schema.names):
+            if ":" in name:
+                out.setdefault(name, []).extend(rb.column(i).to_pylist())
+    return out
 
 
 def scalars(
@@ -74,3 +89,28 @@ def per_trial(path: Path, entity: str) -> list[tuple[np.ndarray, np.ndarray]]:
     t, v = scalars(path, entity, index="trial_time", order_by="sent")
     cuts = np.flatnonzero(np.diff(t) < 0) + 1
     return list(zip(np.split(t, cuts), np.split(v, cuts), strict=True))
+
+
+def sent_times(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(host times, trial times) in s of a Scalars entity's rows, in the order sent."""
+    host: list[np.ndarray] = []
+    trial: list[np.ndarray] = []
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        names = rb.schema.names
+        for out, index in ((host, "host_time"), (trial, "trial_time")):
+            col = rb.column(names.index(index)).cast("int64")
+            out.append(col.to_numpy(zero_copy_only=False) / 1e9)
+    if not host:
+        return np.array([]), np.array([])
+    return np.concatenate(host), np.concatenate(trial)
+
+
+def host_time_at_trial_starts(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(host time of each trial's last row, of the next trial's first row) of a Scalars
+    entity: a new trial starts where the trial time goes back, in the order sent."""
+    host, trial = sent_times(path, entity)
+    starts = np.flatnonzero(np.diff(trial) < 0) + 1
+    return host[starts - 1], host[starts]

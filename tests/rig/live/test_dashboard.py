@@ -9,7 +9,15 @@ from rig.live.replay import stream_trial
 from rig.live.sinks import SinkSpec
 from rig.live.synthetic import synthetic_trial
 from sim_model.params import MODEL1, MODEL2
-from tests.rig.live.rrd import blueprint_count, row_counts, scalars, verify
+from tests.rig.live.rrd import (
+    blueprint_count,
+    blueprint_values,
+    host_time_at_trial_starts,
+    row_counts,
+    scalars,
+    sent_times,
+    verify,
+)
 
 
 def save_spec(path):
@@ -44,6 +52,11 @@ def test_rrd_verifies_and_holds_one_blueprint(session_rrd):
     path, _ = session_rrd
     verify(path)
     assert blueprint_count(path) == 1
+    # the time panel shows host_time, collapsed (PanelState 2); the side panels collapsed
+    panel = blueprint_values(path, "/time_panel")
+    assert panel["TimePanelBlueprint:timeline"] == [["host_time"]]
+    assert panel["TimePanelBlueprint:state"] == [[2]]
+    assert blueprint_values(path, "/blueprint_panel")["PanelBlueprint:state"] == [[2]]
 
 
 def test_one_heel_strike_marker_per_heel_strike(session_rrd):
@@ -77,6 +90,28 @@ def test_walker_drawing_and_series_are_there(session_rrd):
     assert counts[paths.EVENTS] == sum(len(t.events) for t in trials)
     assert counts[paths.CAN_JITTER] > 0
     assert any(k.startswith(paths.CAN_RATE + "/") for k in counts)
+
+
+def test_host_time_runs_on_from_trial_to_trial(tmp_path):
+    """Nothing in the dashboard restarts host_time per trial or takes a trial to start at
+    0: it is the samples' host time less the session's first (here 10 s; the second trial
+    starts 990 s later, after the first ended)."""
+    path = tmp_path / "h.rrd"
+    trials = [
+        synthetic_trial(1, 4, t0_host_s=10.0, frames=False),
+        synthetic_trial(2, 4, t0_host_s=1000.0, frames=False),
+        synthetic_trial(3, 2, t0_host_s=1003.0, frames=False),
+    ]
+    run_session(path, trials)
+    for entity in (paths.angle(2), paths.length_desired(1)):
+        ends, begins = host_time_at_trial_starts(path, entity)
+        assert len(begins) == 2 and np.all(begins > ends), entity
+        host, trial = sent_times(path, entity)
+        assert np.all(np.diff(host) > 0), entity
+        # trial k's rows sit at their own host time, on the session's clock
+        np.testing.assert_allclose(host[0], 0.0, atol=1e-9)
+        np.testing.assert_allclose(begins, [990.0, 993.0], atol=1e-9)
+        assert trial.min() == 0.0
 
 
 def test_series_values_are_the_samples_decimated(session_rrd):

@@ -5,11 +5,20 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from rig.cli import main
 from rig.live import paths
 from rig.session import load_session
-from tests.rig.live.rrd import per_trial, row_counts, verify
+from tests.rig.live.rrd import (
+    host_time_at_trial_starts,
+    per_trial,
+    row_counts,
+    sent_times,
+    verify,
+)
+
+ROOT = Path(__file__).resolve().parents[3]
 
 PROTOCOL = """
 name: rrd-test
@@ -76,3 +85,38 @@ def test_a_recorded_run_has_one_marker_per_heel_strike_and_replays(tmp_path: Pat
         assert share >= 0.99, f"{entity}: {100 * share:.2f} % of the samples match"
         for (ta, _), (tb, _) in zip(live, rep, strict=True):
             assert abs(len(ta) - len(tb)) <= 1, entity
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory) -> tuple[Path, Path]:
+    """``rig run protocols/demo.yaml --rerun save demo.rrd``: (the .rrd, the session)."""
+    tmp = tmp_path_factory.mktemp("demo")
+    rrd = tmp / "demo.rrd"
+    args = ["run", str(ROOT / "protocols" / "demo.yaml"), "--out", str(tmp / "logs")]
+    assert main([*args, "--rerun", "save", str(rrd)]) == 0
+    return rrd, next((tmp / "logs").iterdir())
+
+
+def test_the_demo_saved_with_rerun_save_passes_rerun_rrd_verify(demo_run):
+    rrd, session_dir = demo_run
+    verify(rrd)  # the locked CLI's `rerun rrd verify`
+    trials = load_session(session_dir).trials
+    assert len(trials) == 6
+    assert row_counts(rrd)[paths.ANGLE_STRIKES] == sum(r.steps for r in trials)
+
+
+def test_host_time_increases_across_the_trials_of_a_session(demo_run):
+    """host_time is the duration since the session's first sample: trial after trial, it
+    goes on, so trials are drawn after each other and not over each other."""
+    rrd, session_dir = demo_run
+    n = len(load_session(session_dir).trials)
+    for entity in (paths.angle(1), paths.length_desired(2)):
+        ends, begins = host_time_at_trial_starts(rrd, entity)
+        assert len(begins) == n - 1, f"{entity}: {len(begins) + 1} trials seen, {n} run"
+        back = int(np.count_nonzero(begins <= ends))
+        assert back == 0, (
+            f"{entity}: host_time goes back at {back} of {n - 1} trial starts "
+            f"(e.g. {ends[0]:.3f} s -> {begins[0]:.3f} s)"
+        )
+        host, _ = sent_times(rrd, entity)
+        assert int(np.count_nonzero(np.diff(host) < 0)) == 0, f"{entity}: not monotonic"
