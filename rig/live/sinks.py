@@ -330,20 +330,23 @@ class Child:
     """Left running when the dashboard closes normally (the user's viewer window)."""
 
     def last_line(self) -> str:
-        """The last line the process wrote (Rerun's log prefix stripped), or ""."""
+        """The last line the process wrote (colour codes stripped), or ""."""
         if self.log is None or self.log.closed:
             return ""
-        try:
-            self.log.flush()
-            self.log.seek(0)
-            text = self.log.read()[-8192:].decode("utf-8", "replace")
+        try:  # pread: the file offset, shared with the process, stays where it is
+            fd = self.log.fileno()
+            size = os.fstat(fd).st_size
+            data = os.pread(fd, 8192, max(0, size - 8192))
         except (OSError, ValueError):
             return ""
-        lines = [ln for ln in _strip_ansi(text).splitlines() if ln.strip()]
+        text = _strip_ansi(data.decode("utf-8", "replace"))
+        lines = [ln for ln in text.splitlines() if ln.strip()]
         return one_line(lines[-1], 200) if lines else ""
 
     def exit_reason(self) -> str:
         code = self.proc.returncode
+        if code == 0 and self.keep:
+            return f"the {self.name} was closed"
         status = f"signal {-code}" if code is not None and code < 0 else f"status {code}"
         line = self.last_line()
         return f"the {self.name} exited with {status}" + (f": {line}" if line else "")
