@@ -135,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         on_dash = LiveDashboard(SinkSpec.parse(["save=" + str(rrd)]))
         on = walk(args.seconds, on_dash, args.seed)
         on_dash.close()
+        # a dashboard that stopped (one line on stderr) sent nothing: "on" would measure off
+        on["dashboard_stopped"] = on_dash.stopped
         rrd_bytes = rrd.stat().st_size if rrd.exists() else 0
 
     def ratio(k: str) -> float | None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 
 import numpy as np
@@ -148,7 +149,12 @@ def main(argv: list[str] | None = None) -> int:
 
     spec = sinks_mod.from_args(args)
     labels = ["model1", "model2"]
-    with LiveDashboard(spec) as dash:
+    try:  # a feeder without its dashboard has nothing to do
+        dash = LiveDashboard(spec, required=True)
+    except (sinks_mod.SinkError, sinks_mod.DashboardError) as e:
+        print(f"synthetic: error: {e}", file=sys.stderr)
+        return 1
+    with dash:
         if dash.web_url:
             print(f"web viewer: {dash.web_url}", flush=True)
         dash.begin_session("synthetic", labels)
@@ -172,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
             s, n = tally[label]
             tally[label] = (s + (outcome == "success"), n + 1)
             stream_trial(dash, log, realtime=not args.fast, params=p, tally=dict(tally))
+            if dash.stopped is not None:
+                print(f"synthetic: error: the dashboard stopped ({dash.stopped})", file=sys.stderr)
+                return 1
             print(f"trial {i} streamed", flush=True)
     return 0
 
