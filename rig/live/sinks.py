@@ -232,6 +232,12 @@ def check_sinks(spec: SinkSpec) -> None:
     """Raise SinkError for what cannot work whatever Rerun does: a serve or web port in
     use, an unknown host, a save path that is a directory. Starts nothing."""
     addr = spec.serve_address
+    spawn = spec.spawn_address
+    if addr is not None and spawn is not None and addr[1] == spawn[1]:
+        raise SinkError(
+            f"--rerun spawn and --rerun serve both use port {addr[1]}: give one of them "
+            "another, e.g. --rerun spawn 9877"
+        )
     if addr is not None:
         check_free(*addr)
         if spec.web_port:

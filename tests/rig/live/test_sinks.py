@@ -210,6 +210,8 @@ def test_a_web_port_in_use_and_a_directory_to_save_to_are_sink_errors(tmp_path):
             check_sinks(spec)
     with pytest.raises(SinkError, match="is a directory"):
         check_sinks(SinkSpec.parse([["save", str(tmp_path)]]))
+    with pytest.raises(SinkError, match="--rerun spawn and --rerun serve both use port 9876"):
+        check_sinks(SinkSpec.parse([["spawn"], ["serve"]]))
 
 
 def test_a_connect_url_must_be_a_rerun_url():
