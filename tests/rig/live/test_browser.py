@@ -30,7 +30,10 @@ from rig.live.sinks import start_web_viewer, stop_web_viewer
 ROOT = Path(__file__).resolve().parents[3]
 DOCS_SCREENSHOT = ROOT / "docs" / "dashboard.png"
 VIEWPORT = {"width": 1280, "height": 800}
-TIMEOUT_S = 90.0
+#: How long the leg colours may take to show. Chromium renders the viewer in software
+#: (SwiftShader): on 2 busy cores one screenshot takes up to ~30 s.
+TIMEOUT_S = 180.0
+SCREENSHOT_TIMEOUT_MS = 60_000
 CHROMIUM = shutil.which("chromium")
 
 try:
@@ -149,12 +152,12 @@ def test_dashboard_in_headless_chromium(tmp_path):
                 t_end = time.monotonic() + TIMEOUT_S
                 counts: dict[str, int] = {}
                 while time.monotonic() < t_end:
-                    png = page.screenshot()
+                    png = page.screenshot(timeout=SCREENSHOT_TIMEOUT_MS)
                     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
                     counts = all_drawn(img)
                     if min(counts.values()) >= 15:
                         time.sleep(1.0)  # one more second of walking for the picture
-                        png = page.screenshot()
+                        png = page.screenshot(timeout=SCREENSHOT_TIMEOUT_MS)
                         img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
                         counts = all_drawn(img)
                         break
