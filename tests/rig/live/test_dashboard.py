@@ -9,7 +9,15 @@ from rig.live.replay import stream_trial
 from rig.live.sinks import SinkSpec
 from rig.live.synthetic import synthetic_trial
 from sim_model.params import MODEL1, MODEL2
-from tests.rig.live.rrd import blueprint_count, row_counts, scalars, verify
+from tests.rig.live.rrd import (
+    blueprint_count,
+    blueprint_values,
+    host_time_at_trial_starts,
+    row_counts,
+    scalars,
+    sent_times,
+    verify,
+)
 
 
 def save_spec(path):
@@ -25,6 +33,8 @@ def run_session(path, trials, **kw):
             tally[log.info.condition_label] = (s + (log.result.outcome == "success"), n + 1)
             p = MODEL2 if log.info.m_c_kg > 0 else MODEL1
             stream_trial(dash, log, realtime=False, params=p, tally=dict(tally))
+    # Rerun runs in strict mode under the dashboard: any misuse of its API would stop it
+    assert dash.stopped is None, dash.stopped
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +52,11 @@ def test_rrd_verifies_and_holds_one_blueprint(session_rrd):
     path, _ = session_rrd
     verify(path)
     assert blueprint_count(path) == 1
+    # the time panel shows host_time, collapsed (PanelState 2); the side panels collapsed
+    panel = blueprint_values(path, "/time_panel")
+    assert panel["TimePanelBlueprint:timeline"] == [["host_time"]]
+    assert panel["TimePanelBlueprint:state"] == [[2]]
+    assert blueprint_values(path, "/blueprint_panel")["PanelBlueprint:state"] == [[2]]
 
 
 def test_one_heel_strike_marker_per_heel_strike(session_rrd):
@@ -75,6 +90,28 @@ def test_walker_drawing_and_series_are_there(session_rrd):
     assert counts[paths.EVENTS] == sum(len(t.events) for t in trials)
     assert counts[paths.CAN_JITTER] > 0
     assert any(k.startswith(paths.CAN_RATE + "/") for k in counts)
+
+
+def test_host_time_runs_on_from_trial_to_trial(tmp_path):
+    """Nothing in the dashboard restarts host_time per trial or takes a trial to start at
+    0: it is the samples' host time less the session's first (here 10 s; the second trial
+    starts 990 s later, after the first ended)."""
+    path = tmp_path / "h.rrd"
+    trials = [
+        synthetic_trial(1, 4, t0_host_s=10.0, frames=False),
+        synthetic_trial(2, 4, t0_host_s=1000.0, frames=False),
+        synthetic_trial(3, 2, t0_host_s=1003.0, frames=False),
+    ]
+    run_session(path, trials)
+    for entity in (paths.angle(2), paths.length_desired(1)):
+        ends, begins = host_time_at_trial_starts(path, entity)
+        assert len(begins) == 2 and np.all(begins > ends), entity
+        host, trial = sent_times(path, entity)
+        assert np.all(np.diff(host) > 0), entity
+        # trial k's rows sit at their own host time, on the session's clock
+        np.testing.assert_allclose(host[0], 0.0, atol=1e-9)
+        np.testing.assert_allclose(begins, [990.0, 993.0], atol=1e-9)
+        assert trial.min() == 0.0
 
 
 def test_series_values_are_the_samples_decimated(session_rrd):
@@ -133,8 +170,8 @@ def test_a_failing_worker_warns_once_and_the_session_goes_on(tmp_path, monkeypat
     assert time.perf_counter() - t < 1.0
     assert not dash._queue
     err = capsys.readouterr().err
-    want = "dashboard stopped: OSError: sink gone; the session goes on without it\n"
-    assert err == want
+    want = "dashboard stopped: OSError: sink gone; the session goes on without it"
+    assert err == want + "; use --rerun serve\n"
 
 
 def test_a_dead_worker_thread_or_a_failing_flush_never_raises(tmp_path, monkeypatch, capsys):
@@ -159,3 +196,73 @@ def test_a_dead_worker_thread_or_a_failing_flush_never_raises(tmp_path, monkeypa
     assert dash.stopped == "RuntimeError: gRPC sink closed"
     dash.close()
     assert capsys.readouterr().err.count("dashboard stopped:") == 1
+
+
+def _raise(*a, **kw):
+    raise RuntimeError("boom")
+
+
+@pytest.mark.parametrize(
+    ("target", "what"),
+    [
+        ("RecordingStream", "Rerun failed to start (RuntimeError: boom)"),
+        ("FileSink", "cannot write {path} (RuntimeError: boom)"),
+        ("RecordingStream.set_sinks", "Rerun failed to start (RuntimeError: boom)"),
+        ("RecordingStream.send_blueprint", "Rerun failed to start (RuntimeError: boom)"),
+        ("blueprint", "Rerun failed to start (RuntimeError: boom)"),
+    ],
+)
+def test_rerun_failing_at_the_start_turns_the_dashboard_off_in_one_line(
+    tmp_path, monkeypatch, capsys, target, what
+):
+    import rerun as rr
+
+    from rig.live import blueprint
+
+    if target == "blueprint":
+        monkeypatch.setattr(blueprint, "make_blueprint", _raise)
+    elif "." in target:
+        cls, name = target.split(".")
+        monkeypatch.setattr(getattr(rr, cls), name, _raise)
+    else:
+        monkeypatch.setattr(rr, target, _raise)
+    path = tmp_path / "x.rrd"
+    dash = LiveDashboard(save_spec(path))
+    assert not dash.enabled and dash.stopped == what.format(path=path)
+    stream_trial(dash, synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
+    dash.flush()
+    dash.close()
+    instead = "--rerun save with another FILE.rrd, or --rerun serve"
+    instead = instead if target == "FileSink" else "--rerun serve"
+    want = f"dashboard off: {dash.stopped}; the session goes on without it; use {instead}"
+    assert capsys.readouterr().err.splitlines() == [want]
+
+
+def test_a_required_dashboard_raises_at_the_start(tmp_path, monkeypatch, capsys):
+    import rerun as rr
+
+    from rig.live.sinks import DashboardError
+
+    monkeypatch.setattr(rr.RecordingStream, "send_blueprint", _raise)
+    with pytest.raises(DashboardError) as e:
+        LiveDashboard(save_spec(tmp_path / "x.rrd"), required=True)
+    assert str(e.value) == "Rerun failed to start (RuntimeError: boom): use --rerun serve"
+    assert capsys.readouterr().err == ""
+
+
+def test_a_misuse_of_rerun_stops_the_dashboard_instead_of_warning(tmp_path, monkeypatch, capsys):
+    import warnings
+
+    from rig.live import drawing
+
+    monkeypatch.setattr(drawing, "to_view", lambda pts: np.zeros((len(pts), 5)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RerunWarning would fail the test
+        dash = LiveDashboard(save_spec(tmp_path / "m.rrd"))
+        dash.begin_session("misuse", ["model2"])
+        stream_trial(dash, synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
+        dash.flush()
+        dash.close()
+    assert dash.stopped is not None and "ValueError" in dash.stopped
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith("dashboard stopped: ValueError: ")
