@@ -27,8 +27,8 @@ import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from drivers.codec import HostCmd, default_codec
-from drivers.virtual.faults import FaultPlan
-from drivers.virtual.realism import Realism
+from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
+from drivers.virtual.realism import REALISM_LIMITS, Realism
 from sim_model.montecarlo import SPREADS, LaunchDistribution
 from sim_model.params import FIELDS, PRESETS, STANCE_RULES, SYMBOLS, WalkerParams, preset
 
@@ -51,14 +51,29 @@ class Problem:
 
     def __str__(self) -> str:
         where = self.file if self.line is None else f"{self.file}:{self.line}"
-        return f"{where}: {self.path}: {self.message}" if self.path else f"{where}: {self.message}"
+        text = f"{where}: {self.path}: {self.message}" if self.path else f"{where}: {self.message}"
+        return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)  # one line, always
+
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f\x85\u2028\u2029]")
+"""Characters that would break a problem's line (a newline in a quoted key, a file name)."""
 
 
 class ProtocolError(Exception):
-    """A protocol that cannot be run; ``problems`` lists every reason, one line each."""
+    """A protocol that cannot be run; ``problems`` lists every reason, one line each.
+
+    At most MAX_PROBLEMS are kept (in file order), then one line says how many more.
+    """
 
     def __init__(self, problems: list[Problem]):
-        self.problems = sorted(problems, key=lambda p: p.line or 0)  # stable: file order
+        ordered = sorted(problems, key=lambda p: p.line or 0)  # stable: file order
+        if len(ordered) > MAX_PROBLEMS:
+            more = len(ordered) - MAX_PROBLEMS
+            ordered = [
+                *ordered[:MAX_PROBLEMS],
+                Problem(ordered[0].file, None, "", f"{more} more problems not shown"),
+            ]
+        self.problems = ordered
         super().__init__("\n".join(str(p) for p in self.problems))
 
 
@@ -80,6 +95,8 @@ class Spec:
     allow_inf: bool = False
     choices: tuple[str, ...] = ()
     nullable: bool = False
+    max_len: int | None = None
+    """``str``, ``text``: at most this many characters."""
 
 
 _UNITS = (
@@ -119,6 +136,46 @@ def _between(name: str, lo: float, hi: float) -> Spec:
     return Spec(unit=unit_of(name), lo=lo, hi=hi)
 
 
+# Caps: every protocol that validates finishes, in bounded time, memory and disk. Each
+# is in protocols/README.md (Limits, "Caps"), with its reason.
+
+#: Trials in a session (conditions x repetitions): at ~10 s each, 10,000 are a day of walks.
+MAX_TRIALS = 10_000
+#: Conditions of a grid (the product of its axes' lengths, checked before it is
+#: expanded) or of a list: a session compares conditions, it does not search a space.
+MAX_CONDITIONS = 1000
+#: Repetitions of each condition (20 give a success rate within about +-0.2).
+MAX_REPETITIONS = 1000
+#: ``success.max_steps``, and its default: a walk ends after at most this many steps.
+MAX_STEPS = 1000
+#: ``success.step_timeout_s``: this walker steps every 0.4-0.7 s (T_set 0.55 s), so a
+#: shorter timeout fails every walk; a longer one waits on a stalled walker for nothing.
+STEP_TIMEOUT_MIN_S = 0.2
+STEP_TIMEOUT_MAX_S = 10.0
+#: The longest a walk can last: each heel strike within step_timeout_s of the last (or
+#: of the launch), at most max_steps of them; derived, not set (``max_walk_s``).
+MAX_WALK_S = MAX_STEPS * STEP_TIMEOUT_MAX_S
+#: ``success.track_length_m``: a laboratory's floor (the paper's track is a few metres).
+MAX_TRACK_M = 100.0
+#: ``model.trials``: Monte Carlo launches per condition (2000 give +-0.01 on a rate).
+MAX_MODEL_TRIALS = 1_000_000
+#: ``retry_aborted``: a trial that aborts ten times in a row needs the operator, not more.
+MAX_RETRIES = 10
+#: ``seed`` is below this: session.yaml, trials.csv and ``--seed`` hold a signed 64-bit int.
+SEED_LIMIT = 2**63
+#: ``name`` and condition labels: the session directory is named after the name.
+MAX_NAME_CHARS = 100
+#: The file itself: read at most this much (a protocol is a few kB; its largest possible
+#: resolved form, 1000 conditions setting every parameter, about 0.5 MB).
+MAX_FILE_BYTES = 1 << 20
+#: YAML nesting (a protocol needs 5 levels): PyYAML's composer recurses per level.
+MAX_YAML_DEPTH = 32
+#: YAML nodes, with every alias counted as a copy of what it names ("billion laughs"):
+#: a protocol of MAX_CONDITIONS conditions, each setting every parameter, has ~56,000.
+MAX_YAML_NODES = 60_000
+#: Problems reported for one file (then one line says how many more).
+MAX_PROBLEMS = 100
+
 #: Stroke of the telescopic joint (Table IV: l_l2 0.3 m, +0 -0.12).
 STROKE_MAX_M = 0.12
 #: Counterweight limits. Table IV says "voluntarily mass"; these are the attachment's.
@@ -156,7 +213,7 @@ WALKER_SPECS: dict[str, Spec] = {
     "stroke_m": Spec(unit="m", lo=0.0, lo_open=True, hi=STROKE_MAX_M),
     "theta_fall_rad": Spec(unit="rad", lo=0.0, lo_open=True, hi=math.pi / 2),
     "hip_min_m": _nonneg("hip_min_m"),
-    "step_timeout_s": _positive("step_timeout_s"),
+    "step_timeout_s": _between("step_timeout_s", STEP_TIMEOUT_MIN_S, STEP_TIMEOUT_MAX_S),
 }
 
 
@@ -207,8 +264,8 @@ TOP_KEYS = (
 )
 REQUIRED_TOP = ("name", "robot", "conditions", "repetitions")
 LAUNCH_SIGMAS = ("sigma_theta_1_rad", "sigma_dtheta_1_rad_s", "sigma_dtheta_2_rad_s")
-#: FaultPlan checks these itself (probabilities, the switch number, the bounce count).
-_FAULTS_SELF_CHECKED = ("drop", "delay", "corrupt", "duplicate", "stuck_switch", "bounce")
+#: FaultPlan checks these itself, with its own messages (probabilities, the switch number).
+_FAULTS_SELF_CHECKED = ("drop", "delay", "corrupt", "duplicate", "stuck_switch")
 
 
 # --------------------------------------------------------------------------------------
@@ -236,8 +293,15 @@ class SuccessCriterion:
     """The walk ends (success if min_steps reached) at the end of the track."""
     step_timeout_s: float = 1.5
     """No heel strike for this long: the walker stalled or fell."""
-    max_steps: int | None = None
-    """End the walk after this many steps (bounds a session's time); None: no limit."""
+    max_steps: int | None = MAX_STEPS
+    """End the walk after this many steps (bounds a session's time). A protocol always has
+    one (null there means the default); None, from Python only, is no limit."""
+
+    @property
+    def max_walk_s(self) -> float:
+        """The longest a walk can last: max_steps heel strikes, each within step_timeout_s
+        of the last (else the walk ends at step_timeout). At most MAX_WALK_S."""
+        return math.inf if self.max_steps is None else self.max_steps * self.step_timeout_s
 
 
 @dataclass(frozen=True)
@@ -380,33 +444,144 @@ def _plural(n: int, word: str) -> str:
 def load_protocol(path: str | Path) -> Protocol:
     """Read and validate a protocol file; ProtocolError lists every problem."""
     file = str(path)
+    return parse_protocol(_read_text(path, file), file, source=file)
+
+
+def _read_text(path: str | Path, file: str) -> str:
+    """The file's text: at most MAX_FILE_BYTES of UTF-8; a one-line ProtocolError if not."""
+
+    def refuse(message: str, line: int | None = None) -> ProtocolError:
+        return ProtocolError([Problem(file, line, "", message)])
+
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        with Path(path).open("rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)  # never more: /dev/zero is a file too
     except FileNotFoundError:
-        raise ProtocolError([Problem(file, None, "", "no such file")]) from None
-    except UnicodeDecodeError:
-        raise ProtocolError([Problem(file, None, "", "not a UTF-8 text file")]) from None
+        raise refuse("no such file") from None
+    except IsADirectoryError:
+        raise refuse("is a directory, not a protocol file") from None
+    except PermissionError:
+        raise refuse("cannot read: permission denied") from None
     except OSError as e:
-        raise ProtocolError([Problem(file, None, "", f"cannot read: {e.strerror}")]) from None
-    return parse_protocol(text, file, source=file)
+        raise refuse(f"cannot read: {e.strerror or e}") from None
+    except ValueError as e:  # a NUL in the name
+        raise refuse(f"cannot read: {e}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise refuse(f"larger than {MAX_FILE_BYTES >> 20} MiB: not a protocol file")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise refuse(f"not a UTF-8 text file (byte 0x{data[e.start]:02x})", line) from None
+
+
+class _RefusedError(Exception):
+    """YAML this loader will not compose further (too deep, too many nodes)."""
+
+    def __init__(self, mark: Any, message: str):
+        super().__init__(message)
+        self.line = mark.line + 1 if mark is not None else None
+        self.message = message
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """SafeLoader that stops composing at MAX_YAML_DEPTH levels or MAX_YAML_NODES nodes,
+    so a hostile file costs neither the stack (the composer recurses per level) nor memory."""
+
+    def __init__(self, stream: str):
+        super().__init__(stream)
+        self._depth = 0
+        self._nodes = 0
+
+    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
+        self._nodes += 1
+        if self._depth >= MAX_YAML_DEPTH:
+            raise _RefusedError(
+                self.peek_event().start_mark, f"nested deeper than {MAX_YAML_DEPTH}"
+            )
+        if self._nodes > MAX_YAML_NODES:
+            raise _RefusedError(self.peek_event().start_mark, f"more than {MAX_YAML_NODES} nodes")
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _check_expansion(root: Node) -> None:
+    """_RefusedError if the tree, every alias counted as a copy of the node it names, is deeper
+    than MAX_YAML_DEPTH or larger than MAX_YAML_NODES, or contains itself.
+
+    Aliases share nodes, so a few lines can name 10^9 of them (each level a list of nine
+    aliases of the one before): whatever walks the tree as a tree (merge keys, the
+    reader) would never finish. Sizes are memoized per node: linear in the file.
+    """
+    sizes: dict[int, tuple[int, int]] = {}  # id -> (nodes, height)
+    open_: set[int] = set()
+
+    def visit(node: Node, depth: int) -> tuple[int, int]:
+        key = id(node)
+        if key in open_:
+            raise _RefusedError(node.start_mark, "an alias names a node that contains it")
+        if key not in sizes:
+            open_.add(key)
+            children: list[Node] = []
+            if isinstance(node, SequenceNode):
+                children = list(node.value)
+            elif isinstance(node, MappingNode):
+                children = [n for pair in node.value for n in pair]
+            count, height = 1, 1
+            for child in children:
+                n, h = visit(child, depth + 1)
+                count, height = count + n, max(height, h + 1)
+                if count > MAX_YAML_NODES:
+                    raise _RefusedError(
+                        child.start_mark,
+                        f"aliases expand this to more than {MAX_YAML_NODES} nodes",
+                    )
+            open_.discard(key)
+            sizes[key] = (count, height)
+        count, height = sizes[key]
+        if depth + height > MAX_YAML_DEPTH:
+            raise _RefusedError(node.start_mark, f"aliases nest this deeper than {MAX_YAML_DEPTH}")
+        return count, height
+
+    visit(root, 0)
 
 
 def parse_protocol(text: str, file: str = "<string>", source: str | None = None) -> Protocol:
     """Validate protocol text; ``file`` is what the problem lines name."""
-    loader = yaml.SafeLoader(text)
+
+    def refuse(message: str, line: int | None = None) -> ProtocolError:
+        return ProtocolError([Problem(file, line, "", message)])
+
+    if len(text) > MAX_FILE_BYTES:
+        raise refuse(f"larger than {MAX_FILE_BYTES >> 20} MiB: not a protocol")
+    try:
+        loader = _BoundedLoader(text)
+    except yaml.reader.ReaderError as e:  # a control character: checked before parsing
+        line = text.count("\n", 0, e.position) + 1 if isinstance(e.position, int) else None
+        what = "a NUL byte" if e.character == 0 else f"control character #x{e.character:04x}"
+        raise refuse(f"not a text file: {what} (YAML allows none)", line) from None
     try:
         node = loader.get_single_node()
+        if node is not None:
+            _check_expansion(node)
+    except _RefusedError as e:
+        raise refuse(f"YAML refused: {e.message}", e.line) from None
+    except RecursionError:  # the depth cap should come first; never a traceback
+        raise refuse(f"YAML refused: nested deeper than {MAX_YAML_DEPTH}") from None
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line = mark.line + 1 if mark else None
         what = e.problem or e.context or "unreadable"
-        raise ProtocolError([Problem(file, line, "", f"YAML syntax error: {what}")]) from None
+        raise refuse(f"YAML syntax error: {what}", line) from None
     except yaml.YAMLError as e:
-        raise ProtocolError([Problem(file, None, "", f"YAML error: {e}")]) from None
+        raise refuse(f"YAML error: {' '.join(str(e).split())}") from None
     finally:
         loader.dispose()
     if node is None:
-        raise ProtocolError([Problem(file, None, "", "the file is empty")])
+        raise refuse("the file is empty")
     return _build(node, loader, file, source)
 
 
@@ -426,13 +601,23 @@ def _fmt(v: Any) -> str:
     return repr(v) if isinstance(v, str) else str(v)
 
 
+def _bound(v: float) -> str:
+    """A range's end: ``0.0``, ``3.5``, ``pi``, ``1e+06`` (not ``1000000.0``)."""
+    return f"{v:g}" if isinstance(v, float) and abs(v) >= 1e5 else _fmt(v)
+
+
+def _clip(text: str, n: int = 40) -> str:
+    """At most about n characters of something the user wrote (a 1 MB string is one line)."""
+    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
+
+
 def _describe(v: Any) -> str:
     if v is None:
         return "null"
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return f"the string {v!r}"
+        return f"the string {_clip(repr(v))}"
     if isinstance(v, list):
         return "a list"
     if isinstance(v, dict):
@@ -464,6 +649,8 @@ class _Reader:
             return self.loader.construct_object(node, deep=True)
         except yaml.YAMLError as e:
             return _Unreadable(getattr(e, "problem", None) or str(e))
+        except (ValueError, OverflowError) as e:  # a 5000-digit int, a 13th month
+            return _Unreadable(" ".join(str(e).split()))
 
     def mapping(
         self,
@@ -490,7 +677,7 @@ class _Reader:
         out: dict[str, tuple[Node, Node]] = {}
         for k, v in node.value:
             key = self.plain(k)
-            kpath = f"{path}.{key}" if path else str(key)
+            kpath = f"{path}.{_clip(str(key))}" if path else _clip(str(key))
             if not isinstance(key, str):
                 self.problem(k, path or "(top)", f"keys must be names, got {_describe(key)}")
                 continue
@@ -523,14 +710,13 @@ class _Reader:
             return _BAD
         if v is None and spec.nullable:
             return None
-        if spec.kind == "text":
-            if not isinstance(v, str):
-                self.problem(node, path, f"expected a string, got {_describe(v)}")
+        if spec.kind in ("text", "str"):
+            if not isinstance(v, str) or (spec.kind == "str" and not v.strip()):
+                what = "a string" if spec.kind == "text" else "a non-empty string"
+                self.problem(node, path, f"expected {what}, got {_describe(v)}")
                 return _BAD
-            return v
-        if spec.kind == "str":
-            if not isinstance(v, str) or not v.strip():
-                self.problem(node, path, f"expected a non-empty string, got {_describe(v)}")
+            if spec.max_len is not None and len(v) > spec.max_len:
+                self.problem(node, path, f"{len(v)} characters; at most {spec.max_len}")
                 return _BAD
             return v
         if spec.kind == "enum":
@@ -541,6 +727,14 @@ class _Reader:
             return v
         if isinstance(v, str) and _NUMBER_TEXT.match(v.strip()):
             v = float(v)
+        written = node.value if isinstance(node, ScalarNode) else ""
+        if (
+            spec.kind == "int"
+            and isinstance(v, float)
+            and v.is_integer()
+            and "e" in written.lower()
+        ):
+            v = int(v)  # 1e3: an integer, written with an exponent
         unit = f" {spec.unit}" if spec.unit else ""
         if spec.kind == "int":
             if isinstance(v, bool) or not isinstance(v, int):
@@ -550,23 +744,29 @@ class _Reader:
             if isinstance(v, bool) or not isinstance(v, int | float):
                 self.problem(node, path, f"expected a number{' in' + unit}, got {_describe(v)}")
                 return _BAD
-            v = float(v)
+            try:
+                v = float(v)
+            except OverflowError:  # an integer of 400 digits
+                self.problem(node, path, f"{_clip(written)} is not a finite number")
+                return _BAD
             if math.isnan(v):
                 self.problem(node, path, "nan is not a number")
                 return _BAD
             if math.isinf(v) and not spec.allow_inf:
                 self.problem(node, path, f"{_fmt(v)} is not a finite number")
                 return _BAD
-        shown = node.value if isinstance(node, ScalarNode) else _fmt(v)  # as written
+            if v == math.inf:  # allowed: no limit, whatever the finite range
+                return v
+        shown = _clip(written) if isinstance(node, ScalarNode) else _fmt(v)  # as written
         if spec.lo is not None:
             if spec.lo_open and v <= spec.lo:
-                self.problem(node, path, f"{shown} must be above {_fmt(spec.lo)}{unit}")
+                self.problem(node, path, f"{shown} must be above {_bound(spec.lo)}{unit}")
                 return _BAD
             if v < spec.lo:
-                self.problem(node, path, f"{shown} is below {_fmt(spec.lo)}{unit}")
+                self.problem(node, path, f"{shown} is below {_bound(spec.lo)}{unit}")
                 return _BAD
         if spec.hi is not None and v > spec.hi:
-            self.problem(node, path, f"{shown} is above {_fmt(spec.hi)}{unit}")
+            self.problem(node, path, f"{shown} is above {_bound(spec.hi)}{unit}")
             return _BAD
         return v
 
@@ -668,22 +868,25 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
         return top[key][1] if key in top else None
 
     # --- scalars ---
-    name = r.value(get("name"), "name", Spec(kind="str")) if "name" in top else _BAD
+    name_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
+    name = r.value(get("name"), "name", name_spec) if "name" in top else _BAD
     description = ""
     if "description" in top:
         description = r.value(get("description"), "description", Spec(kind="text"))
     repetitions = (
-        r.value(get("repetitions"), "repetitions", Spec(kind="int", lo=1))
+        r.value(get("repetitions"), "repetitions", Spec(kind="int", lo=1, hi=MAX_REPETITIONS))
         if "repetitions" in top
         else _BAD
     )
     order = "sequential"
     if "order" in top:
         order = r.value(get("order"), "order", Spec(kind="enum", choices=ORDERS))
-    seed = r.value(get("seed"), "seed", Spec(kind="int", lo=0)) if "seed" in top else 0
+    seed_spec = Spec(kind="int", lo=0, hi=SEED_LIMIT - 1)
+    seed = r.value(get("seed"), "seed", seed_spec) if "seed" in top else 0
     retry = 2
     if "retry_aborted" in top:
-        retry = r.value(get("retry_aborted"), "retry_aborted", Spec(kind="int", lo=0))
+        retry_spec = Spec(kind="int", lo=0, hi=MAX_RETRIES)
+        retry = r.value(get("retry_aborted"), "retry_aborted", retry_spec)
 
     # --- robot ---
     preset_name: Any = _BAD
@@ -725,15 +928,17 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     # --- success ---
     success: SuccessCriterion | None = None
     suc_specs = {
-        "min_steps": Spec(kind="int", lo=1),
-        "track_length_m": _positive("track_length_m"),
+        "min_steps": Spec(kind="int", lo=1, hi=MAX_STEPS),
+        "track_length_m": Spec(unit="m", lo=0.0, lo_open=True, hi=MAX_TRACK_M),
         "step_timeout_s": WALKER_SPECS["step_timeout_s"],
-        "max_steps": Spec(kind="int", lo=1, nullable=True),
+        "max_steps": Spec(kind="int", lo=1, hi=MAX_STEPS, nullable=True),
     }
     sk = r.mapping(get("success"), "success", tuple(suc_specs)) if "success" in top else {}
     if sk is not None:
         n0 = len(r.problems)
         sv = r.section(sk, suc_specs, "success")
+        if sv.get("max_steps", MAX_STEPS) is None:  # null: the default (older session.yaml)
+            sv["max_steps"] = MAX_STEPS
         if len(r.problems) == n0:
             success = SuccessCriterion(**{**dataclasses.asdict(SuccessCriterion()), **sv})
             if success.max_steps is not None and success.max_steps < success.min_steps:
@@ -768,11 +973,24 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     if mk is None:
         model_trials = _BAD
     elif "trials" in mk:
-        model_trials = r.value(mk["trials"][1], "model.trials", Spec(kind="int", lo=1))
+        trials_spec = Spec(kind="int", lo=1, hi=MAX_MODEL_TRIALS)
+        model_trials = r.value(mk["trials"][1], "model.trials", trials_spec)
 
     # --- virtual robot and faults ---
     realism = _read_dataclass(r, get("virtual"), "virtual", Realism)
     faults = _read_dataclass(r, get("faults"), "faults", FaultPlan)
+
+    # --- the session's size: conditions x repetitions ---
+    if raw_conditions is not None and isinstance(repetitions, int):
+        n = len(raw_conditions) * repetitions
+        if n > MAX_TRIALS:
+            r.problem(
+                get("repetitions"),
+                "repetitions",
+                f"{_plural(len(raw_conditions), 'condition')} x {repetitions} = {n} trials; "
+                f"at most {MAX_TRIALS} in a session",
+            )
+            raw_conditions = None
 
     # --- combined: every condition must give a buildable walker within limits ---
     conditions: list[Condition] = []
@@ -890,7 +1108,8 @@ def _read_conditions(
         if not gk:
             r.problem(gnode, "conditions.grid", "needs at least one parameter")
             return None
-        axes: list[list[dict[str, Any]]] = []
+        # the axes' shapes first: a grid too large is refused before a value is read
+        shapes: list[tuple[str, str, list[Node]]] = []  # (path, field, value nodes)
         seen: dict[str, str] = {}
         ok = True
         for key, (knode, vnode) in gk.items():
@@ -913,6 +1132,20 @@ def _read_conditions(
                 r.problem(vnode, path, "needs at least one value")
                 ok = False
                 continue
+            shapes.append((path, fname, items))
+        if not ok:
+            return None
+        lengths = [len(items) for _, _, items in shapes]
+        size = math.prod(lengths)
+        if size > MAX_CONDITIONS:
+            r.problem(
+                gnode,
+                "conditions.grid",
+                f"{' x '.join(map(str, lengths))} = {size} conditions; at most {MAX_CONDITIONS}",
+            )
+            return None
+        axes: list[list[dict[str, Any]]] = []
+        for path, fname, items in shapes:
             axis: list[dict[str, Any]] = []
             for j, item in enumerate(items):
                 v = r.value(item, f"{path}[{j}]", walker_spec(fname))
@@ -926,18 +1159,16 @@ def _read_conditions(
             axes.append(axis)
         if not ok:
             return None
-        for combo in itertools.product(*axes):
-            overrides: dict[str, Any] = {}
-            for part in combo:
-                overrides.update(part)
-            out.append((gnode, "conditions.grid", overrides, None))
-        return out
+        return [(gnode, "conditions.grid", o, None) for o in _expand_grid(axes)]
     lnode = ck["list"][1]
     items = r.sequence(lnode, "conditions.list", " of conditions")
     if items is None:
         return None
     if not items:
         r.problem(lnode, "conditions.list", "needs at least one condition")
+        return None
+    if len(items) > MAX_CONDITIONS:
+        r.problem(lnode, "conditions.list", f"{len(items)} conditions; at most {MAX_CONDITIONS}")
         return None
     ok = True
     for j, item in enumerate(items):
@@ -948,7 +1179,8 @@ def _read_conditions(
             continue
         label = None
         if "label" in ik:
-            label = r.value(ik.pop("label")[1], f"{path}.label", Spec(kind="str"))
+            label_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
+            label = r.value(ik.pop("label")[1], f"{path}.label", label_spec)
             ok = ok and label is not _BAD
         overrides = r.walker_values(ik, path, "condition")
         if overrides is None or label is _BAD:
@@ -958,11 +1190,24 @@ def _read_conditions(
     return out if ok else None
 
 
+def _expand_grid(axes: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """The full factorial, first axis slowest: each condition's {symbol: value}. Called
+    only once the product of the axes' lengths is known to be at most MAX_CONDITIONS."""
+    out = []
+    for combo in itertools.product(*axes):
+        overrides: dict[str, Any] = {}
+        for part in combo:
+            overrides.update(part)
+        out.append(overrides)
+    return out
+
+
 def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
     """A Realism or FaultPlan: its defaults with the mapping's fields replaced.
 
-    Types and signs are checked here, with the line; the class's own range checks
-    (``__post_init__``) become a Problem on the key that fails them.
+    Types and ranges (the class's own ``REALISM_LIMITS``, ``FAULT_LIMITS``) are checked
+    here, with the line; what the class checks beyond (``__post_init__``: probabilities,
+    the switch number) becomes a Problem on the key that fails it, in the class's words.
     """
     if node is None:
         return cls()
@@ -971,15 +1216,23 @@ def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
     if keys is None:
         return None
     base = cls()
-    ideal = cls.ideal() if hasattr(cls, "ideal") else base
+    limits = REALISM_LIMITS if cls is Realism else FAULT_LIMITS
     values: dict[str, Any] = {}
     for key, (_, vnode) in keys.items():
-        kind = "int" if fields[key].type == "int" else "float"
-        inf_ok = any(_is_inf(getattr(d, key)) for d in (base, ideal))
-        self_checked = cls is FaultPlan and key in _FAULTS_SELF_CHECKED
-        spec = Spec(
-            kind=kind, unit=unit_of(key), lo=None if self_checked else 0.0, allow_inf=inf_ok
-        )
+        lim = limits[key]
+        kind = "int" if lim.integer else "float"
+        if cls is FaultPlan and key in _FAULTS_SELF_CHECKED:
+            spec = Spec(kind=kind)
+        else:
+            open_ended = math.isinf(lim.hi)
+            spec = Spec(
+                kind=kind,
+                unit=lim.unit,
+                lo=lim.lo,
+                hi=None if open_ended else lim.hi,
+                lo_open=lim.lo_open,
+                allow_inf=lim.inf_is_none or open_ended,
+            )
         v = r.value(vnode, f"{path}.{key}", spec)
         if v is not _BAD:
             values[key] = v
@@ -996,7 +1249,3 @@ def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
                 return None
         r.problem(node, path, str(e))
         return None
-
-
-def _is_inf(v: Any) -> bool:
-    return isinstance(v, float) and math.isinf(v)

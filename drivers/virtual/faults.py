@@ -11,7 +11,37 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from drivers.virtual.realism import Limit, check_limits
 from drivers.virtual.settings import parse_settings
+
+#: Spurious heel strikes per real one (``bounce``): each is a HEEL_STRIKE frame and a
+#: counted step, so more than this ends every walk at once (1e8 would queue 10^8 frames).
+MAX_BOUNCES = 100
+#: The longest ``delay_s`` and ``bounce_after_s``: 1 s is 50 command watchdogs; a frame
+#: later than that is a dropped one (use ``drop``).
+MAX_FAULT_DELAY_S = 1.0
+
+_PROBABILITY = Limit(0.0, 1.0, "", "a probability per frame")
+_AT = Limit(0.0, math.inf, "s", "since the robot was created; inf: never")
+
+#: The range of every FaultPlan field; protocols/README.md lists them.
+FAULT_LIMITS: dict[str, Limit] = {
+    "drop": _PROBABILITY,
+    "delay": _PROBABILITY,
+    "delay_s": Limit(0.0, MAX_FAULT_DELAY_S, "s", "a later frame is a dropped one"),
+    "corrupt": _PROBABILITY,
+    "duplicate": _PROBABILITY,
+    "bounce": Limit(0, MAX_BOUNCES, "", "spurious strikes per heel strike", integer=True),
+    "bounce_after_s": Limit(0.0, MAX_FAULT_DELAY_S, "s", "after the strike it follows"),
+    "stuck_switch": Limit(0, 2, "", "foot 1 or 2; 0: none", integer=True),
+    "reset_at_s": _AT,
+    "heartbeat_loss_at_s": _AT,
+    "silent_at_s": _AT,
+    "bus_off_at_s": _AT,
+    "fault_at_s": _AT,
+}
+#: Checked with their own messages (a protocol shows them as they are).
+_PROBABILITIES = ("drop", "delay", "corrupt", "duplicate")
 
 
 @dataclass(frozen=True)
@@ -43,14 +73,13 @@ class FaultPlan:
     """The board latches an OVERCURRENT fault at this time."""
 
     def __post_init__(self) -> None:
-        for name in ("drop", "delay", "corrupt", "duplicate"):
+        for name in _PROBABILITIES:
             v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 <= v <= 1.0:
                 raise ValueError(f"fault {name}={v} is a probability: use 0..1")
-        if self.stuck_switch not in (0, 1, 2):
+        if self.stuck_switch not in (0, 1, 2) or isinstance(self.stuck_switch, bool):
             raise ValueError(f"fault stuck_switch={self.stuck_switch}: use 1 or 2 (0: none)")
-        if self.bounce < 0:
-            raise ValueError(f"fault bounce={self.bounce} must be >= 0")
+        check_limits(self, FAULT_LIMITS, "fault ")
 
     @classmethod
     def parse(cls, text: str) -> FaultPlan:

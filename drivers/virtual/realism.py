@@ -13,6 +13,97 @@ from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
+class Limit:
+    """The range of one setting, and why: ``lo <= v <= hi`` (``lo < v`` if ``lo_open``).
+
+    ``inf`` is allowed only where it means "none" (``inf_is_none``); NaN never is. The
+    same ranges are checked by the classes themselves (``check``, one-line ValueError, for
+    the command line) and by a protocol's ``virtual:`` and ``faults:`` sections (with the
+    line; ``rig.protocol``).
+    """
+
+    lo: float
+    hi: float
+    unit: str = ""
+    why: str = ""
+    lo_open: bool = False
+    inf_is_none: bool = False
+    integer: bool = False
+
+    def describe(self) -> str:
+        """``0.0001..0.01 s``, ``more than 0 and at most 1e+06 N, or inf (none)``."""
+        unit = f" {self.unit}" if self.unit else ""
+        if math.isinf(self.hi):
+            text = f"{self.lo:g}{unit} or more"
+        elif self.lo_open:
+            text = f"more than {self.lo:g} and at most {self.hi:g}{unit}"
+        else:
+            text = f"{self.lo:g}..{self.hi:g}{unit}"
+        return text + (", or inf (none)" if self.inf_is_none else "")
+
+    def check(self, what: str, v: object) -> None:
+        """ValueError, one line naming ``what`` (``realism.watchdog_s``), unless v is in range."""
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ValueError(f"{what}={v!r} is not a number")
+        if self.integer and not isinstance(v, int):
+            raise ValueError(f"{what}={v!r} must be an integer ({self.describe()})")
+        if isinstance(v, float) and math.isnan(v):
+            raise ValueError(f"{what}=nan is not a number ({self.describe()})")
+        if v == math.inf and self.inf_is_none:
+            return
+        low = v <= self.lo if self.lo_open else v < self.lo
+        if low or v > self.hi:
+            raise ValueError(f"{what}={v!r} is out of range: use {self.describe()}")
+
+
+def check_limits(obj: object, limits: dict[str, Limit], prefix: str) -> None:
+    """Check every field of a dataclass against its Limit (a field without one is an error:
+    every setting has a range)."""
+    for f in dataclasses.fields(obj):
+        if f.name not in limits:
+            raise ValueError(f"{prefix}{f.name} has no documented range")
+        limits[f.name].check(f"{prefix}{f.name}", getattr(obj, f.name))
+
+
+#: The range of every Realism field: physical for a small lab robot, and such that the
+#: virtual robot always advances (a period of 1e-9 s would take 10^9 loops per second
+#: simulated) and its frames stay representable. protocols/README.md lists them.
+REALISM_LIMITS: dict[str, Limit] = {
+    "control_period_s": Limit(
+        1e-4, 0.01, "s", "the board's loop, 10 kHz to 100 Hz (1e-9 s: 10^9 loops a second)"
+    ),
+    "state_period_s": Limit(1e-4, 1.0, "s", "state frames every loop (10 kHz) down to 1 Hz"),
+    "heartbeat_period_s": Limit(0.005, 1.0, "s", "HEARTBEAT at 200 Hz down to 1 Hz"),
+    "watchdog_s": Limit(0.001, 5.0, "s", "the command watchdog, 1 ms to 5 s (a slow host)"),
+    "length_noise_m": Limit(0.0, 0.01, "m", "1 cm is a twelfth of the stroke"),
+    "angle_noise_rad": Limit(0.0, 0.1, "rad", "0.1 rad (6 deg) is far worse than any IMU"),
+    "rate_noise_rad_s": Limit(0.0, 1.0, "rad/s", "1 rad/s is a leg's own swing rate"),
+    "force_limit_n": Limit(
+        0.0,
+        1e6,
+        "N",
+        "a saturation above 0; 1 MN is beyond any actuator; inf: none",
+        lo_open=True,
+        inf_is_none=True,
+    ),
+    "actuator_bandwidth_hz": Limit(
+        1.0,
+        1e9,
+        "Hz",
+        "below 1 Hz the legs barely move within a step; inf: no lag",
+        inf_is_none=True,
+    ),
+    "can_latency_s": Limit(0.0, 0.1, "s", "100 ms is five times the design's watchdog"),
+    "switch_debounce_s": Limit(0.0, 0.05, "s", "50 ms is a tenth of a step"),
+    "switch_bounces": Limit(0, 10, "", "a worn microswitch bounces a few times", integer=True),
+    "switch_bounce_s": Limit(0.0, 0.01, "s", "a bounce is shorter than the debounce"),
+    "clock_drift_ppm": Limit(0.0, 1000.0, "ppm", "an RC oscillator's error (crystals: 100)"),
+    "clock_offset_s": Limit(0.0, 1e6, "s", "11 days of uptime: float seconds keep microseconds"),
+    "integrator_rtol": Limit(1e-10, 1e-3, "", "tighter crawls (atol is 1e-10); looser: no physics"),
+}
+
+
+@dataclass(frozen=True)
 class Realism:
     control_period_s: float = 0.001
     """The board's loop period: it reads sensors, runs eqs. 14-20 and sends BOARD_STATE
@@ -33,7 +124,7 @@ class Realism:
     rate_noise_rad_s: float = 1e-2
     """1-sigma noise on the measured leg angular rates (IMU gyro)."""
     force_limit_n: float = 450.0
-    """Actuator force saturation (N); the DBC's U1/U2 range is +-500 N."""
+    """Actuator force saturation (N); the DBC's U1/U2 range is +-500 N; inf: none."""
     actuator_bandwidth_hz: float = 80.0
     """First-order lag (-3 dB frequency) between commanded and delivered force; inf: none."""
     can_latency_s: float = 2e-4
@@ -53,12 +144,7 @@ class Realism:
     """Relative tolerance of the physics integration (per control period)."""
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, float) and (math.isnan(v) or v < 0):
-                raise ValueError(f"realism.{f.name} must be >= 0, got {v}")
-        if self.control_period_s <= 0 or self.heartbeat_period_s <= 0:
-            raise ValueError("realism: control and heartbeat periods must be > 0")
+        check_limits(self, REALISM_LIMITS, "realism.")
 
     @classmethod
     def ideal(cls) -> Realism:

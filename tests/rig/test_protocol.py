@@ -114,7 +114,7 @@ def test_every_walker_field_has_a_range():
 def test_defaults(write):
     p = load_protocol(write(BASE))
     assert p.name == "t" and p.preset == "model2" and p.robot_overrides == {}
-    assert p.success == SuccessCriterion(8, 4.0, 1.5, None)
+    assert p.success == SuccessCriterion(8, 4.0, 1.5, 1000) == SuccessCriterion()
     assert (p.controller.A_m, p.controller.T_set_s, p.controller.rate_hz) == (0.08, 0.55, 1000)
     assert (p.order, p.seed, p.retry_aborted, p.model_trials) == ("sequential", 0, 2, 2000)
     assert p.launch_spread == "nominal" and p.launch == SPREADS["nominal"]
@@ -318,7 +318,7 @@ def test_robot_limits(write, robot, expected):
         ("virtual: {switch_bounces: 1.5}", "virtual.switch_bounces: expected an integer, got 1.5"),
         (
             "virtual: {control_period_s: 0}",
-            "virtual.control_period_s: realism: control and heartbeat periods must be > 0",
+            "virtual.control_period_s: 0 is below 0.0001 s",
         ),
         ("virtual: {watchdog: 0.02}", "virtual.watchdog: unknown key; did you mean 'watchdog_s'?"),
         ("faults: {delay_s: -1}", "faults.delay_s: -1 is below 0.0 s"),
@@ -538,7 +538,7 @@ def test_resolved_fills_every_default(write):
         "min_steps": 8,
         "track_length_m": 4.0,
         "step_timeout_s": 1.5,
-        "max_steps": None,
+        "max_steps": 1000,
     }
     assert d["conditions"]["list"][0] == {"label": "m_c=0.05 l_6=0.1 theta_c=1.18", "l_6": 0.1}
     assert d["launch"] == {"spread": "nominal", **dataclasses.asdict(SPREADS["nominal"])}
