@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.protocol import Condition, Protocol
+from rig.protocol import MAX_TRIALS, Condition, Protocol
 
 
 @dataclass(frozen=True)
@@ -56,9 +56,18 @@ def block_order(protocol_seed: int, block: int, n_conditions: int) -> list[int]:
 
 
 def plan_trials(protocol: Protocol) -> list[PlannedTrial]:
-    """Every trial of the session, in order; deterministic in the protocol and its seed."""
+    """Every trial of the session, in order; deterministic in the protocol and its seed.
+
+    ValueError for more than MAX_TRIALS trials: validation refuses such a protocol, but a
+    Protocol changed in Python (``dataclasses.replace``) is not validated again.
+    """
     conds = protocol.conditions
     reps = protocol.repetitions
+    if protocol.n_trials > MAX_TRIALS:
+        raise ValueError(
+            f"{len(conds)} conditions x {reps} repetitions = {protocol.n_trials} trials; "
+            f"at most {MAX_TRIALS} in a session"
+        )
     if protocol.order == "sequential":
         pairs = [(c, r) for c in conds for r in range(1, reps + 1)]
     elif protocol.order == "randomized-blocks":

@@ -99,27 +99,36 @@ class SessionError(Exception):
 # --- layout -------------------------------------------------------------------------------
 
 
-def session_id(name: str, when: float | None = None) -> str:
-    """``20261213-142501-demo``: local time, then the name made path-safe."""
+def session_id(name: str, when: float | None = None, max_slug: int = 60) -> str:
+    """``20261213-142501-demo``: local time, then the name made path-safe (ASCII letters,
+    digits, ``_.-``) and cut to ``max_slug`` characters, so that the directory's name stays
+    far below every file system's 255 bytes, whatever the name."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(when))
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-.")
+    slug = slug[:max_slug].rstrip("-.")
     return f"{stamp}-{slug}" if slug else stamp
 
 
 def new_session_dir(out_dir: Path, name: str) -> Path:
     """Create ``out_dir/<session-id>``; ``-2``, ``-3``... when that id is already taken
-    (two sessions in the same second), so the directory is always new."""
+    (two sessions in the same second), so the directory is always new. SessionError (one
+    line) if it cannot be created."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     base = session_id(name)
-    for n in range(1, 10_000):
-        path = out_dir / (base if n == 1 else f"{base}-{n}")
-        try:
-            path.mkdir()
-        except FileExistsError:
-            continue
-        (path / TRIALS_DIR).mkdir()
-        return path
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for n in range(1, 10_000):
+            path = out_dir / (base if n == 1 else f"{base}-{n}")
+            try:
+                path.mkdir()
+            except FileExistsError:
+                continue
+            (path / TRIALS_DIR).mkdir()
+            return path
+    except OSError as e:
+        raise SessionError(
+            f"cannot create a session directory in {out_dir}: {e.strerror or e}"
+        ) from None
     raise SessionError(f"cannot create a session directory in {out_dir}: all ids taken")
 
 
