@@ -467,12 +467,16 @@ def _read_text(path: str | Path, file: str) -> str:
     except ValueError as e:  # a NUL in the name
         raise refuse(f"cannot read: {e}") from None
     if len(data) > MAX_FILE_BYTES:
-        raise refuse(f"larger than {MAX_FILE_BYTES >> 20} MiB: not a protocol file")
+        raise refuse(f"larger than {_size(MAX_FILE_BYTES)}: not a protocol file")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         line = data.count(b"\n", 0, e.start) + 1
         raise refuse(f"not a UTF-8 text file (byte 0x{data[e.start]:02x})", line) from None
+
+
+def _size(n: int) -> str:
+    return f"{n >> 20} MiB" if n % (1 << 20) == 0 else f"{n} bytes"
 
 
 class _RefusedError(Exception):
@@ -497,7 +501,7 @@ class _BoundedLoader(yaml.SafeLoader):
         self._nodes += 1
         if self._depth >= MAX_YAML_DEPTH:
             raise _RefusedError(
-                self.peek_event().start_mark, f"nested deeper than {MAX_YAML_DEPTH}"
+                self.peek_event().start_mark, f"nested deeper than {MAX_YAML_DEPTH} levels"
             )
         if self._nodes > MAX_YAML_NODES:
             raise _RefusedError(self.peek_event().start_mark, f"more than {MAX_YAML_NODES} nodes")
@@ -543,7 +547,9 @@ def _check_expansion(root: Node) -> None:
             sizes[key] = (count, height)
         count, height = sizes[key]
         if depth + height > MAX_YAML_DEPTH:
-            raise _RefusedError(node.start_mark, f"aliases nest this deeper than {MAX_YAML_DEPTH}")
+            raise _RefusedError(
+                node.start_mark, f"aliases nest this deeper than {MAX_YAML_DEPTH} levels"
+            )
         return count, height
 
     visit(root, 0)
@@ -556,7 +562,7 @@ def parse_protocol(text: str, file: str = "<string>", source: str | None = None)
         return ProtocolError([Problem(file, line, "", message)])
 
     if len(text) > MAX_FILE_BYTES:
-        raise refuse(f"larger than {MAX_FILE_BYTES >> 20} MiB: not a protocol")
+        raise refuse(f"larger than {_size(MAX_FILE_BYTES)}: not a protocol")
     try:
         loader = _BoundedLoader(text)
     except yaml.reader.ReaderError as e:  # a control character: checked before parsing
@@ -570,7 +576,7 @@ def parse_protocol(text: str, file: str = "<string>", source: str | None = None)
     except _RefusedError as e:
         raise refuse(f"YAML refused: {e.message}", e.line) from None
     except RecursionError:  # the depth cap should come first; never a traceback
-        raise refuse(f"YAML refused: nested deeper than {MAX_YAML_DEPTH}") from None
+        raise refuse(f"YAML refused: nested deeper than {MAX_YAML_DEPTH} levels") from None
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line = mark.line + 1 if mark else None
@@ -650,6 +656,8 @@ class _Reader:
         except yaml.YAMLError as e:
             return _Unreadable(getattr(e, "problem", None) or str(e))
         except (ValueError, OverflowError) as e:  # a 5000-digit int, a 13th month
+            if "integer string conversion" in str(e):
+                return _Unreadable(f"an integer of {len(node.value)} digits")
             return _Unreadable(" ".join(str(e).split()))
 
     def mapping(

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
+import rig.plan
 from rig.plan import PlannedTrial, block_order, condition_changes, plan_trials, trial_seed
-from rig.protocol import load_protocol, parse_protocol
+from rig.protocol import MAX_TRIALS, load_protocol, parse_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -124,3 +125,24 @@ def test_planned_trial_is_plain_frozen_data():
     with pytest.raises(dataclasses.FrozenInstanceError):
         t.seed = 1
     hash(t)
+
+
+def test_a_plan_over_the_trial_cap_is_refused_before_it_is_built(monkeypatch):
+    """A Protocol changed in Python is not validated again: the plan itself refuses more
+    than MAX_TRIALS trials, without drawing a block or a seed."""
+    calls = []
+    monkeypatch.setattr(rig.plan, "block_order", lambda *a: calls.append(a) or [])
+    monkeypatch.setattr(rig.plan, "trial_seed", lambda *a: calls.append(a) or 0)
+    p = sweep(repetitions=MAX_TRIALS // 9 + 1)  # 9 conditions
+    assert p.n_trials == 9 * (MAX_TRIALS // 9 + 1) > MAX_TRIALS
+    with pytest.raises(
+        ValueError, match=r"9 conditions x 1112 repetitions = 10008 trials; at most"
+    ):
+        plan_trials(p)
+    assert calls == []
+
+
+def test_a_plan_within_the_trial_cap_is_built():
+    p = dataclasses.replace(sweep("sequential"), repetitions=MAX_TRIALS // 9)
+    plan = plan_trials(p)
+    assert len(plan) == 9 * (MAX_TRIALS // 9) <= MAX_TRIALS
