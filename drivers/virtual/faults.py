@@ -28,11 +28,13 @@ _AT = Limit(0.0, math.inf, "s", "since the robot was created; inf: never")
 FAULT_LIMITS: dict[str, Limit] = {
     "drop": _PROBABILITY,
     "delay": _PROBABILITY,
-    "delay_s": Limit(0.0, MAX_FAULT_DELAY_S, "s", "a later frame is a dropped one"),
+    "delay_s": Limit(0.0, MAX_FAULT_DELAY_S, "s", "50 watchdogs: a later frame is a lost one"),
     "corrupt": _PROBABILITY,
     "duplicate": _PROBABILITY,
-    "bounce": Limit(0, MAX_BOUNCES, "", "spurious strikes per heel strike", integer=True),
-    "bounce_after_s": Limit(0.0, MAX_FAULT_DELAY_S, "s", "after the strike it follows"),
+    "bounce": Limit(
+        0, MAX_BOUNCES, "", "spurious strikes per heel strike, each a counted step", integer=True
+    ),
+    "bounce_after_s": Limit(0.0, MAX_FAULT_DELAY_S, "s", "later, it is the next step's strike"),
     "stuck_switch": Limit(0, 2, "", "foot 1 or 2; 0: none", integer=True),
     "reset_at_s": _AT,
     "heartbeat_loss_at_s": _AT,
