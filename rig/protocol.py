@@ -171,7 +171,7 @@ MAX_FILE_BYTES = 1 << 20
 #: YAML nesting (a protocol needs 5 levels): PyYAML's composer recurses per level.
 MAX_YAML_DEPTH = 32
 #: YAML nodes, with every alias counted as a copy of what it names ("billion laughs"):
-#: a protocol of MAX_CONDITIONS conditions, each setting every parameter, has ~56,000.
+#: a protocol of MAX_CONDITIONS conditions, each setting every parameter, has ~53,000.
 MAX_YAML_NODES = 60_000
 #: Problems reported for one file (then one line says how many more).
 MAX_PROBLEMS = 100
