@@ -105,7 +105,7 @@ model: {trials: 20}
 
 
 def mixed_protocol(max_steps: int | None = 12) -> Protocol:
-    """``MIXED``, with another ``success.max_steps`` (None: no limit)."""
+    """``MIXED``, with another ``success.max_steps`` (None: the protocol's default cap)."""
     limit = "null" if max_steps is None else str(max_steps)
     return parse_protocol(MIXED.replace("max_steps: 12", f"max_steps: {limit}"), file="mixed.yaml")
 

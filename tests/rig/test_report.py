@@ -595,7 +595,8 @@ def test_pages_show_no_python_none_nan_or_inf(tmp_path, model, figure_texts):
     md = files.report_md.read_text(encoding="utf-8")
     for name, text in (("index.html", html), ("report.md", md)):
         assert python_values(text) == [], name
-        assert "max_steps no limit)" in text, name
+        # a protocol without max_steps walks to the cap (protocols/README.md), shown as such
+        assert "max_steps 1000)" in text, name
         assert DASH in text
     assert "backend\nnot recorded" in html and "- **backend**: not recorded" in md
     assert sorted(figure_texts) == sorted(f.name for f in files.figures)
