@@ -52,7 +52,7 @@ from drivers.virtual.lockstep import open_lockstep
 from drivers.virtual.realism import Realism
 from drivers.virtual.slcan import read_first_line
 from rig.controller import GaitController
-from sim_model.montecarlo import SPREADS
+from sim_model.launch import SPREADS
 from sim_model.params import MODEL2
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -34,7 +34,7 @@ from rig.live import LiveDashboard, SinkSpec
 from rig.monitor import TrialMonitor
 from rig.protocol import SuccessCriterion
 from rig.records import CommandSample, StateSample, TrialInfo
-from sim_model.montecarlo import SPREADS
+from sim_model.launch import SPREADS
 from sim_model.params import MODEL2
 
 PARAMS = MODEL2

@@ -72,6 +72,15 @@ def _number(kind: type, low: float | None = None, high: float | None = None, *,
     return parse
 
 
+class _Version(argparse.Action):
+    """--version, reading the installed version only when asked (it costs a tenth of a
+    second of imports that every other command would pay)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"rig {software_version()}")
+        parser.exit(0)
+
+
 def console(**kw):
     """A rich console on stderr that never wraps a line it prints (a path or a command
     stays on one line, to copy), terminal or not."""
@@ -241,7 +250,7 @@ def cmd_virtual_board(args) -> int:
     from drivers.virtual.realism import Realism
     from drivers.virtual.realtime import realism_from_items, run_realtime, warm_up
     from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
-    from sim_model.montecarlo import SPREADS
+    from sim_model.launch import SPREADS
 
     params = _params(args)
     try:
@@ -561,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rig",
         description="Experiment rig for the parametrically excited walker with counterweights.",
     )
-    ap.add_argument("--version", action="version", version=f"rig {software_version()}")
+    ap.add_argument("--version", action=_Version, nargs=0, help="print the version and exit")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 

@@ -36,7 +36,8 @@ from pathlib import Path
 
 from rig.stats import wilson_interval
 from sim_model.gait import NoGaitError, find_limit_cycle
-from sim_model.montecarlo import LaunchDistribution, launch_centre, survival
+from sim_model.launch import LaunchDistribution
+from sim_model.montecarlo import launch_centre, survival
 from sim_model.params import WalkerParams
 
 #: Bumped when the cached JSON's layout changes.

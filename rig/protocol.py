@@ -15,125 +15,56 @@ exactly (``rig run --resume``). The resolved form is itself a valid protocol
 from __future__ import annotations
 
 import dataclasses
-import difflib
+import functools
 import itertools
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
-from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+from sim_model.launch import SPREADS, LaunchDistribution
+from yaml.nodes import Node
 
-from drivers.codec import HostCmd, default_codec
 from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
 from drivers.virtual.realism import REALISM_LIMITS, Realism
-from sim_model.montecarlo import SPREADS, LaunchDistribution
-from sim_model.params import FIELDS, PRESETS, STANCE_RULES, SYMBOLS, WalkerParams, preset
+from rig.yamlcheck import (
+    BAD,
+    Problem,
+    ProblemsError,
+    Reader,
+    Spec,
+    compose,
+    fmt,
+    read_text,
+)
+from sim_model.params import (
+    FIELDS,
+    PRESETS,
+    STEP_TIMEOUT_MAX_S,
+    SYMBOLS,
+    WalkerParams,
+    preset,
+    range_of,
+)
+from sim_model.units import unit_of
+
+__all__ = [
+    "Condition",
+    "Controller",
+    "Problem",
+    "Protocol",
+    "ProtocolError",
+    "SuccessCriterion",
+    "load_protocol",
+    "parse_protocol",
+]
 
 ORDERS = ("sequential", "randomized-blocks")
 
-# --------------------------------------------------------------------------------------
-# Problems
 
-
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong with a protocol, printed as one line an editor can jump to."""
-
-    file: str
-    line: int | None
-    """1-based line of the offending YAML node; None when there is no line (missing file)."""
-    path: str
-    """Key path, ``conditions.grid.l_6[2]`` (list items 0-based); empty for the whole file."""
-    message: str
-
-    def __str__(self) -> str:
-        where = self.file if self.line is None else f"{self.file}:{self.line}"
-        text = f"{where}: {self.path}: {self.message}" if self.path else f"{where}: {self.message}"
-        return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)  # one line, always
-
-
-_CONTROL = re.compile(r"[\x00-\x1f\x7f\x85\u2028\u2029]")
-"""Characters that would break a problem's line (a newline in a quoted key, a file name)."""
-
-
-class ProtocolError(Exception):
-    """A protocol that cannot be run; ``problems`` lists every reason, one line each.
-
-    At most MAX_PROBLEMS are kept (in file order), then one line says how many more.
-    """
-
-    def __init__(self, problems: list[Problem]):
-        ordered = sorted(problems, key=lambda p: p.line or 0)  # stable: file order
-        if len(ordered) > MAX_PROBLEMS:
-            more = len(ordered) - MAX_PROBLEMS
-            ordered = [
-                *ordered[:MAX_PROBLEMS],
-                Problem(ordered[0].file, None, "", f"{more} more problems not shown"),
-            ]
-        self.problems = ordered
-        super().__init__("\n".join(str(p) for p in self.problems))
-
-
-# --------------------------------------------------------------------------------------
-# Limits
-
-
-@dataclass(frozen=True)
-class Spec:
-    """What one value may be: its kind, unit and range."""
-
-    kind: str = "float"
-    """``float`` (int accepted), ``int``, ``str`` (non-empty), ``text`` (any string), ``enum``."""
-    unit: str = ""
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    """The lower bound itself is not allowed (a period, a gain)."""
-    allow_inf: bool = False
-    choices: tuple[str, ...] = ()
-    nullable: bool = False
-    max_len: int | None = None
-    """``str``, ``text``: at most this many characters."""
-
-
-_UNITS = (
-    ("_kg_m2", "kg m^2"),
-    ("_m_s2", "m/s^2"),
-    ("_1_s2", "1/s^2"),
-    ("_1_s", "1/s"),
-    ("_rad_s", "rad/s"),
-    ("_kg", "kg"),
-    ("_rad", "rad"),
-    ("_hz", "Hz"),
-    ("_ppm", "ppm"),
-    ("_m", "m"),
-    ("_s", "s"),
-    ("_N", "N"),
-    ("_n", "N"),
-)
-
-
-def unit_of(name: str) -> str:
-    """The unit a field name ends in (``l_6_m`` -> ``m``); empty if none."""
-    for suffix, unit in _UNITS:
-        if name.endswith(suffix):
-            return unit
-    return ""
-
-
-def _positive(name: str, **kw: Any) -> Spec:
-    return Spec(unit=unit_of(name), lo=0.0, lo_open=True, **kw)
-
-
-def _nonneg(name: str, **kw: Any) -> Spec:
-    return Spec(unit=unit_of(name), lo=0.0, **kw)
-
-
-def _between(name: str, lo: float, hi: float) -> Spec:
-    return Spec(unit=unit_of(name), lo=lo, hi=hi)
+class ProtocolError(ProblemsError):
+    """A protocol that cannot be run; ``problems`` lists every reason, one line each."""
 
 
 # Caps: every protocol that validates finishes, in bounded time, memory and disk. Each
@@ -148,10 +79,9 @@ MAX_CONDITIONS = 1000
 MAX_REPETITIONS = 1000
 #: ``success.max_steps``, and its default: a walk ends after at most this many steps.
 MAX_STEPS = 1000
-#: ``success.step_timeout_s``: this walker steps every 0.4-0.7 s (T_set 0.55 s), so a
-#: shorter timeout fails every walk; a longer one waits on a stalled walker for nothing.
-STEP_TIMEOUT_MIN_S = 0.2
-STEP_TIMEOUT_MAX_S = 10.0
+#: ``success.step_timeout_s``: STEP_TIMEOUT_MIN_S..STEP_TIMEOUT_MAX_S (sim_model.params,
+#: with the parameter): this walker steps every 0.4-0.7 s (T_set 0.55 s), so a shorter
+#: timeout fails every walk; a longer one waits on a stalled walker for nothing.
 #: The longest a walk can last: each heel strike within step_timeout_s of the last (or
 #: of the launch), at most max_steps of them; derived, not set (``max_walk_s``).
 MAX_WALK_S = MAX_STEPS * STEP_TIMEOUT_MAX_S
@@ -165,65 +95,38 @@ MAX_RETRIES = 10
 SEED_LIMIT = 2**63
 #: ``name`` and condition labels: the session directory is named after the name.
 MAX_NAME_CHARS = 100
-#: The file itself: read at most this much (a protocol is a few kB; its largest possible
-#: resolved form, 1000 conditions setting every parameter, about 0.5 MB).
-MAX_FILE_BYTES = 1 << 20
-#: YAML nesting (a protocol needs 5 levels): PyYAML's composer recurses per level.
-MAX_YAML_DEPTH = 32
-#: YAML nodes, with every alias counted as a copy of what it names ("billion laughs"):
-#: a protocol of MAX_CONDITIONS conditions, each setting every parameter, has ~53,000.
-MAX_YAML_NODES = 60_000
-#: Problems reported for one file (then one line says how many more).
-MAX_PROBLEMS = 100
+#: The file's size, its YAML's nesting and node count, and the problems shown: the
+#: checker's own caps (rig.yamlcheck: MAX_FILE_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES,
+#: MAX_PROBLEMS).
 
-#: Stroke of the telescopic joint (Table IV: l_l2 0.3 m, +0 -0.12).
-STROKE_MAX_M = 0.12
-#: Counterweight limits. Table IV says "voluntarily mass"; these are the attachment's.
-M_C_MAX_KG = 2.0
-L_6_MAX_M = 0.30
-#: The HOST_CMD length setpoints' range, read from walker_board.dbc (L1_D: 0..0.5 m).
-L_SETPOINT_MAX_M = float(default_codec().signal_for(HostCmd, "l1_d_m").maximum)
 
-#: Ranges of the walker's parameters. Table IV (the experimental machine) gives the
-#: masses and the stroke; the rest are physical sense (lengths >= 0, gains > 0), so
-#: that the virtual robot can still explore (R, m_1, l_4 ...) beyond the real machine.
-WALKER_SPECS: dict[str, Spec] = {
-    "m_1_kg": _positive("m_1_kg"),
-    "m_2_kg": _between("m_2_kg", 1.1, 1.6),  # Table IV: 1.6 (+0 -0.5) kg
-    "m_H_kg": _between("m_H_kg", 0.0, 2.2),  # Table IV: 0 (+0 -2.2) kg
-    "m_l_kg": _between("m_l_kg", 0.0, 3.5),  # Table IV: 0 (+0 -3.5) kg
-    "m_c_kg": _between("m_c_kg", 0.0, M_C_MAX_KG),
-    "l_1_m": _positive("l_1_m"),
-    "l_2max_m": Spec(unit="m", lo=0.0, lo_open=True, hi=L_SETPOINT_MAX_M),
-    "l_3_m": _nonneg("l_3_m"),
-    "l_4_m": _nonneg("l_4_m"),
-    "l_5_m": _nonneg("l_5_m"),
-    "l_6_m": _between("l_6_m", 0.0, L_6_MAX_M),
-    "theta_c_rad": _between("theta_c_rad", -math.pi, math.pi),
-    "R_m": _positive("R_m"),
-    "g_m_s2": _positive("g_m_s2"),
-    "I_1_kg_m2": _nonneg("I_1_kg_m2"),
-    "I_2_kg_m2": _nonneg("I_2_kg_m2"),
-    "A_m": _between("A_m", 0.0, STROKE_MAX_M),  # eq. 13 shortens the leg by up to A
-    "T_set_s": _positive("T_set_s"),
-    "K_P_1_s2": _positive("K_P_1_s2"),
-    "K_D_1_s": _positive("K_D_1_s"),
-    "u_max_N": _positive("u_max_N", allow_inf=True),
-    "stance_rule": Spec(kind="enum", choices=STANCE_RULES),
-    "stroke_m": Spec(unit="m", lo=0.0, lo_open=True, hi=STROKE_MAX_M),
-    "theta_fall_rad": Spec(unit="rad", lo=0.0, lo_open=True, hi=math.pi / 2),
-    "hip_min_m": _nonneg("hip_min_m"),
-    "step_timeout_s": _between("step_timeout_s", STEP_TIMEOUT_MIN_S, STEP_TIMEOUT_MAX_S),
-}
+@functools.cache
+def setpoint_max_m() -> float:
+    """The HOST_CMD length setpoints' range, read from walker_board.dbc (L1_D: 0..0.5 m):
+    the longest leg the board can be told to hold. Loaded only when a protocol sets
+    l_2max (the DBC's loader is most of what validation would otherwise import)."""
+    from drivers.codec import HostCmd, default_codec
+
+    return float(default_codec().signal_for(HostCmd, "l1_d_m").maximum)
 
 
 def walker_spec(field_name: str) -> Spec:
-    """The Spec of a WalkerParams field; a field added later is at least checked for sign."""
-    if field_name in WALKER_SPECS:
-        return WALKER_SPECS[field_name]
+    """The Spec of a WalkerParams field, from the range declared with it."""
+    rng = range_of(field_name)
+    if rng.choices:
+        return Spec(kind="enum", choices=rng.choices)
     if FIELDS[field_name].type == "str":
         return Spec(kind="str")
-    return _nonneg(field_name, allow_inf=True)
+    hi = rng.hi
+    if field_name == "l_2max_m":
+        hi = setpoint_max_m()
+    return Spec(
+        unit=unit_of(field_name),
+        lo=rng.lo,
+        hi=hi,
+        lo_open=rng.lo_open,
+        allow_inf=rng.allow_inf,
+    )
 
 
 def _canonical(field_name: str) -> str:
@@ -444,398 +347,57 @@ def _plural(n: int, word: str) -> str:
 def load_protocol(path: str | Path) -> Protocol:
     """Read and validate a protocol file; ProtocolError lists every problem."""
     file = str(path)
-    return parse_protocol(_read_text(path, file), file, source=file)
-
-
-def _read_text(path: str | Path, file: str) -> str:
-    """The file's text: at most MAX_FILE_BYTES of UTF-8; a one-line ProtocolError if not."""
-
-    def refuse(message: str, line: int | None = None) -> ProtocolError:
-        return ProtocolError([Problem(file, line, "", message)])
-
     try:
-        with Path(path).open("rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)  # never more: /dev/zero is a file too
-    except FileNotFoundError:
-        raise refuse("no such file") from None
-    except IsADirectoryError:
-        raise refuse("is a directory, not a protocol file") from None
-    except PermissionError:
-        raise refuse("cannot read: permission denied") from None
-    except OSError as e:
-        raise refuse(f"cannot read: {e.strerror or e}") from None
-    except ValueError as e:  # a NUL in the name
-        raise refuse(f"cannot read: {e}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise refuse(f"larger than {_size(MAX_FILE_BYTES)}: not a protocol file")
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = data.count(b"\n", 0, e.start) + 1
-        raise refuse(f"not a UTF-8 text file (byte 0x{data[e.start]:02x})", line) from None
-
-
-def _size(n: int) -> str:
-    return f"{n >> 20} MiB" if n % (1 << 20) == 0 else f"{n} bytes"
-
-
-class _RefusedError(Exception):
-    """YAML this loader will not compose further (too deep, too many nodes)."""
-
-    def __init__(self, mark: Any, message: str):
-        super().__init__(message)
-        self.line = mark.line + 1 if mark is not None else None
-        self.message = message
-
-
-class _BoundedLoader(yaml.SafeLoader):
-    """SafeLoader that stops composing at MAX_YAML_DEPTH levels or MAX_YAML_NODES nodes,
-    so a hostile file costs neither the stack (the composer recurses per level) nor memory."""
-
-    def __init__(self, stream: str):
-        super().__init__(stream)
-        self._depth = 0
-        self._nodes = 0
-
-    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
-        self._nodes += 1
-        if self._depth >= MAX_YAML_DEPTH:
-            raise _RefusedError(
-                self.peek_event().start_mark, f"nested deeper than {MAX_YAML_DEPTH} levels"
-            )
-        if self._nodes > MAX_YAML_NODES:
-            raise _RefusedError(self.peek_event().start_mark, f"more than {MAX_YAML_NODES} nodes")
-        self._depth += 1
-        try:
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-
-def _check_expansion(root: Node) -> None:
-    """_RefusedError if the tree, every alias counted as a copy of the node it names, is deeper
-    than MAX_YAML_DEPTH or larger than MAX_YAML_NODES, or contains itself.
-
-    Aliases share nodes, so a few lines can name 10^9 of them (each level a list of nine
-    aliases of the one before): whatever walks the tree as a tree (merge keys, the
-    reader) would never finish. Sizes are memoized per node: linear in the file.
-    """
-    sizes: dict[int, tuple[int, int]] = {}  # id -> (nodes, height)
-    open_: set[int] = set()
-
-    def visit(node: Node, depth: int) -> tuple[int, int]:
-        key = id(node)
-        if key in open_:
-            raise _RefusedError(node.start_mark, "an alias names a node that contains it")
-        if key not in sizes:
-            open_.add(key)
-            children: list[Node] = []
-            if isinstance(node, SequenceNode):
-                children = list(node.value)
-            elif isinstance(node, MappingNode):
-                children = [n for pair in node.value for n in pair]
-            count, height = 1, 1
-            for child in children:
-                n, h = visit(child, depth + 1)
-                count, height = count + n, max(height, h + 1)
-                if count > MAX_YAML_NODES:
-                    raise _RefusedError(
-                        child.start_mark,
-                        f"aliases expand this to more than {MAX_YAML_NODES} nodes",
-                    )
-            open_.discard(key)
-            sizes[key] = (count, height)
-        count, height = sizes[key]
-        if depth + height > MAX_YAML_DEPTH:
-            raise _RefusedError(
-                node.start_mark, f"aliases nest this deeper than {MAX_YAML_DEPTH} levels"
-            )
-        return count, height
-
-    visit(root, 0)
+        text = read_text(path, file)
+    except ProblemsError as e:
+        raise ProtocolError(e.problems) from None
+    return parse_protocol(text, file, source=file)
 
 
 def parse_protocol(text: str, file: str = "<string>", source: str | None = None) -> Protocol:
     """Validate protocol text; ``file`` is what the problem lines name."""
-
-    def refuse(message: str, line: int | None = None) -> ProtocolError:
-        return ProtocolError([Problem(file, line, "", message)])
-
-    if len(text) > MAX_FILE_BYTES:
-        raise refuse(f"larger than {_size(MAX_FILE_BYTES)}: not a protocol")
     try:
-        loader = _BoundedLoader(text)
-    except yaml.reader.ReaderError as e:  # a control character: checked before parsing
-        line = text.count("\n", 0, e.position) + 1 if isinstance(e.position, int) else None
-        what = "a NUL byte" if e.character == 0 else f"control character #x{e.character:04x}"
-        raise refuse(f"not a text file: {what} (YAML allows none)", line) from None
-    try:
-        node = loader.get_single_node()
-        if node is not None:
-            _check_expansion(node)
-    except _RefusedError as e:
-        raise refuse(f"YAML refused: {e.message}", e.line) from None
-    except RecursionError:  # the depth cap should come first; never a traceback
-        raise refuse(f"YAML refused: nested deeper than {MAX_YAML_DEPTH} levels") from None
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        line = mark.line + 1 if mark else None
-        what = e.problem or e.context or "unreadable"
-        raise refuse(f"YAML syntax error: {what}", line) from None
-    except yaml.YAMLError as e:
-        raise refuse(f"YAML error: {' '.join(str(e).split())}") from None
-    finally:
-        loader.dispose()
-    if node is None:
-        raise refuse("the file is empty")
+        node, loader = compose(text, file)
+    except ProblemsError as e:
+        raise ProtocolError(e.problems) from None
     return _build(node, loader, file, source)
 
 
 # --------------------------------------------------------------------------------------
 # Validation
 
-_BAD = object()
-"""A value that failed its check (the problem is already recorded)."""
-_NUMBER_TEXT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)$")
-"""``1e-3``: YAML 1.1 (PyYAML) reads exponents without a dot as strings; we take them."""
 
+def _walker_values(
+    r: Reader, keys: dict[str, tuple[Node, Node]], path: str, where: str
+) -> dict[str, Any] | None:
+    """Walker parameters by symbol or field name -> {canonical symbol: value}.
 
-def _fmt(v: Any) -> str:
-    """A value as the user would type it."""
-    if isinstance(v, float) and math.isfinite(v) and abs(abs(v) - math.pi) < 1e-15:
-        return "-pi" if v < 0 else "pi"
-    return repr(v) if isinstance(v, str) else str(v)
-
-
-def _bound(v: float) -> str:
-    """A range's end: ``0.0``, ``3.5``, ``pi``, ``1e+06`` (not ``1000000.0``)."""
-    return f"{v:g}" if isinstance(v, float) and abs(v) >= 1e5 else _fmt(v)
-
-
-def _clip(text: str, n: int = 40) -> str:
-    """At most about n characters of something the user wrote (a 1 MB string is one line)."""
-    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
-
-
-def _describe(v: Any) -> str:
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f"the string {_clip(repr(v))}"
-    if isinstance(v, list):
-        return "a list"
-    if isinstance(v, dict):
-        return "a mapping"
-    return _fmt(v)
-
-
-class _Reader:
-    """Walks the YAML node tree, converting values and recording problems."""
-
-    def __init__(self, file: str, loader: yaml.SafeLoader):
-        self.file = file
-        self.loader = loader
-        self.problems: list[Problem] = []
-
-    def problem(self, node: Node | None, path: str, message: str) -> None:
-        mark = getattr(node, "start_mark", None)
-        self.problems.append(Problem(self.file, mark.line + 1 if mark else None, path, message))
-
-    # --- structure ---
-
-    def plain(self, node: Node) -> Any:
-        """A scalar's value; a list or mapping as an empty list or dict (for messages)."""
-        if isinstance(node, SequenceNode):
-            return []
-        if isinstance(node, MappingNode):
-            return {}
-        try:
-            return self.loader.construct_object(node, deep=True)
-        except yaml.YAMLError as e:
-            return _Unreadable(getattr(e, "problem", None) or str(e))
-        except (ValueError, OverflowError) as e:  # a 5000-digit int, a 13th month
-            if "integer string conversion" in str(e):
-                return _Unreadable(f"an integer of {len(node.value)} digits")
-            return _Unreadable(" ".join(str(e).split()))
-
-    def mapping(
-        self,
-        node: Node,
-        path: str,
-        allowed: tuple[str, ...] | None,
-        required: tuple[str, ...] = (),
-        what: str = "",
-        hint: str = "",
-    ) -> dict[str, tuple[Node, Node]] | None:
-        """Keys -> (key node, value node); unknown, duplicate and missing keys are problems.
-
-        ``allowed`` None: any string key (the caller checks them).
-        """
-        if not isinstance(node, MappingNode):
-            got = _describe(self.plain(node))
-            self.problem(node, path, f"expected a mapping{what}, got {got}")
-            return None
-        try:
-            self.loader.flatten_mapping(node)
-        except yaml.YAMLError as e:
-            self.problem(node, path, f"bad merge key: {getattr(e, 'problem', e)}")
-            return None
-        out: dict[str, tuple[Node, Node]] = {}
-        for k, v in node.value:
-            key = self.plain(k)
-            kpath = f"{path}.{_clip(str(key))}" if path else _clip(str(key))
-            if not isinstance(key, str):
-                self.problem(k, path or "(top)", f"keys must be names, got {_describe(key)}")
-                continue
-            if key in out:
-                line = out[key][0].start_mark.line + 1 if out[key][0].start_mark else "?"
-                self.problem(k, kpath, f"duplicate key (first on line {line})")
-                continue
-            if allowed is not None and key not in allowed:
-                self.problem(k, kpath, _unknown(key, allowed, hint))
-                continue
-            out[key] = (k, v)
-        for key in required:
-            if key not in out:
-                self.problem(node, path, f"missing required key {key!r}")
-        return out
-
-    def sequence(self, node: Node, path: str, what: str = "") -> list[Node] | None:
-        if not isinstance(node, SequenceNode):
-            self.problem(node, path, f"expected a list{what}, got {_describe(self.plain(node))}")
-            return None
-        return list(node.value)
-
-    # --- values ---
-
-    def value(self, node: Node, path: str, spec: Spec) -> Any:
-        """The checked value of a scalar, or _BAD."""
-        v = self.plain(node)
-        if isinstance(v, _Unreadable):
-            self.problem(node, path, f"cannot read this value: {v.why}")
-            return _BAD
-        if v is None and spec.nullable:
-            return None
-        if spec.kind in ("text", "str"):
-            if not isinstance(v, str) or (spec.kind == "str" and not v.strip()):
-                what = "a string" if spec.kind == "text" else "a non-empty string"
-                self.problem(node, path, f"expected {what}, got {_describe(v)}")
-                return _BAD
-            if spec.max_len is not None and len(v) > spec.max_len:
-                self.problem(node, path, f"{len(v)} characters; at most {spec.max_len}")
-                return _BAD
-            return v
-        if spec.kind == "enum":
-            if not isinstance(v, str) or v not in spec.choices:
-                got = repr(v) if isinstance(v, str) else _describe(v)
-                self.problem(node, path, f"{got} is not one of {', '.join(spec.choices)}")
-                return _BAD
-            return v
-        if isinstance(v, str) and _NUMBER_TEXT.match(v.strip()):
-            v = float(v)
-        written = node.value if isinstance(node, ScalarNode) else ""
-        if (
-            spec.kind == "int"
-            and isinstance(v, float)
-            and v.is_integer()
-            and "e" in written.lower()
-        ):
-            v = int(v)  # 1e3: an integer, written with an exponent
-        unit = f" {spec.unit}" if spec.unit else ""
-        if spec.kind == "int":
-            if isinstance(v, bool) or not isinstance(v, int):
-                self.problem(node, path, f"expected an integer, got {_describe(v)}")
-                return _BAD
+    None if any is bad (so combined checks are not run on half a condition).
+    """
+    out: dict[str, Any] = {}
+    seen: dict[str, str] = {}
+    ok = True
+    for key, (knode, vnode) in keys.items():
+        kpath = f"{path}.{key}"
+        fname = _ALIASES.get(key)
+        if fname is None:
+            ok = False
+            continue  # reported by mapping()
+        if fname in _MISPLACED and (where == "robot" or fname == "step_timeout_s"):
+            r.problem(knode, kpath, f"not a {where} parameter: {_MISPLACED[fname]}")
+            ok = False
+            continue
+        if fname in seen:
+            r.problem(knode, kpath, f"same parameter as {seen[fname]} ({fname})")
+            ok = False
+            continue
+        seen[fname] = key
+        v = r.value(vnode, kpath, walker_spec(fname))
+        if v is BAD:
+            ok = False
         else:
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                self.problem(node, path, f"expected a number{' in' + unit}, got {_describe(v)}")
-                return _BAD
-            try:
-                v = float(v)
-            except OverflowError:  # an integer of 400 digits
-                self.problem(node, path, f"{_clip(written)} is not a finite number")
-                return _BAD
-            if math.isnan(v):
-                self.problem(node, path, "nan is not a number")
-                return _BAD
-            if math.isinf(v) and not spec.allow_inf:
-                self.problem(node, path, f"{_fmt(v)} is not a finite number")
-                return _BAD
-            if v == math.inf:  # allowed: no limit, whatever the finite range
-                return v
-        shown = _clip(written) if isinstance(node, ScalarNode) else _fmt(v)  # as written
-        if spec.lo is not None:
-            if spec.lo_open and v <= spec.lo:
-                self.problem(node, path, f"{shown} must be above {_bound(spec.lo)}{unit}")
-                return _BAD
-            if v < spec.lo:
-                self.problem(node, path, f"{shown} is below {_bound(spec.lo)}{unit}")
-                return _BAD
-        if spec.hi is not None and v > spec.hi:
-            self.problem(node, path, f"{shown} is above {_bound(spec.hi)}{unit}")
-            return _BAD
-        return v
-
-    def section(
-        self, keys: dict[str, tuple[Node, Node]], specs: dict[str, Spec], path: str
-    ) -> dict[str, Any]:
-        """Check every present key of a flat section; returns the good values."""
-        out = {}
-        for key, (_, vnode) in keys.items():
-            v = self.value(vnode, f"{path}.{key}", specs[key])
-            if v is not _BAD:
-                out[key] = v
-        return out
-
-    def walker_values(
-        self,
-        keys: dict[str, tuple[Node, Node]],
-        path: str,
-        where: str,
-    ) -> dict[str, Any] | None:
-        """Walker parameters by symbol or field name -> {canonical symbol: value}.
-
-        None if any is bad (so combined checks are not run on half a condition).
-        """
-        out: dict[str, Any] = {}
-        seen: dict[str, str] = {}
-        ok = True
-        for key, (knode, vnode) in keys.items():
-            kpath = f"{path}.{key}"
-            fname = _ALIASES.get(key)
-            if fname is None:
-                ok = False
-                continue  # reported by mapping()
-            if fname in _MISPLACED and (where == "robot" or fname == "step_timeout_s"):
-                self.problem(knode, kpath, f"not a {where} parameter: {_MISPLACED[fname]}")
-                ok = False
-                continue
-            if fname in seen:
-                self.problem(knode, kpath, f"same parameter as {seen[fname]} ({fname})")
-                ok = False
-                continue
-            seen[fname] = key
-            v = self.value(vnode, kpath, walker_spec(fname))
-            if v is _BAD:
-                ok = False
-            else:
-                out[CANONICAL[fname]] = v
-        return out if ok else None
-
-
-@dataclass(frozen=True)
-class _Unreadable:
-    why: str
-
-
-def _unknown(key: str, allowed: tuple[str, ...], hint: str = "") -> str:
-    """Name the nearest valid key, else say what is valid."""
-    near = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
-    if near:
-        return f"unknown key; did you mean {near[0]!r}?"
-    return f"unknown key; valid keys: {hint or ', '.join(allowed)}"
+            out[CANONICAL[fname]] = v
+    return out if ok else None
 
 
 _PARAM_HINT = "a paper symbol (m_c, l_6, theta_c, m_l, R, A, T_set, ...) or a WalkerParams field"
@@ -851,8 +413,8 @@ def _condition_names() -> tuple[str, ...]:
 
 def _default_label(m_c: float, l_6: float, theta_c: float, overrides: dict[str, Any]) -> str:
     """``m_c=0.05 l_6=0.17 theta_c=1.18``, then any other parameter the condition sets."""
-    parts = [f"m_c={_fmt(m_c)}", f"l_6={_fmt(l_6)}", f"theta_c={_fmt(theta_c)}"]
-    parts += [f"{k}={_fmt(v)}" for k, v in overrides.items() if k not in ("m_c", "l_6", "theta_c")]
+    parts = [f"m_c={fmt(m_c)}", f"l_6={fmt(l_6)}", f"theta_c={fmt(theta_c)}"]
+    parts += [f"{k}={fmt(v)}" for k, v in overrides.items() if k not in ("m_c", "l_6", "theta_c")]
     return " ".join(parts)
 
 
@@ -860,14 +422,14 @@ def _combined_checks(p: WalkerParams) -> list[str]:
     """Limits that involve two parameters."""
     out = []
     if p.A_m > p.stroke_m:
-        out.append(f"A {_fmt(p.A_m)} m is more than the stroke {_fmt(p.stroke_m)} m")
+        out.append(f"A {fmt(p.A_m)} m is more than the stroke {fmt(p.stroke_m)} m")
     if p.l_2min_m <= 0:
-        out.append(f"stroke {_fmt(p.stroke_m)} m is not less than l_2max {_fmt(p.l_2max_m)} m")
+        out.append(f"stroke {fmt(p.stroke_m)} m is not less than l_2max {fmt(p.l_2max_m)} m")
     return out
 
 
 def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -> Protocol:
-    r = _Reader(file, loader)
+    r = Reader(file, loader)
     top = r.mapping(node, "", TOP_KEYS, REQUIRED_TOP, what=" of protocol keys")
     if top is None:
         raise ProtocolError(r.problems)
@@ -877,14 +439,14 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
 
     # --- scalars ---
     name_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
-    name = r.value(get("name"), "name", name_spec) if "name" in top else _BAD
+    name = r.value(get("name"), "name", name_spec) if "name" in top else BAD
     description = ""
     if "description" in top:
         description = r.value(get("description"), "description", Spec(kind="text"))
     repetitions = (
         r.value(get("repetitions"), "repetitions", Spec(kind="int", lo=1, hi=MAX_REPETITIONS))
         if "repetitions" in top
-        else _BAD
+        else BAD
     )
     order = "sequential"
     if "order" in top:
@@ -897,7 +459,7 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
         retry = r.value(get("retry_aborted"), "retry_aborted", retry_spec)
 
     # --- robot ---
-    preset_name: Any = _BAD
+    preset_name: Any = BAD
     robot_overrides: dict[str, Any] | None = None
     if "robot" in top:
         rk = r.mapping(
@@ -908,16 +470,16 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
                 preset_name = r.value(
                     rk.pop("preset")[1], "robot.preset", Spec(kind="enum", choices=tuple(PRESETS))
                 )
-            robot_overrides = r.walker_values(rk, "robot", "robot")
+            robot_overrides = _walker_values(r, rk, "robot", "robot")
 
     # --- controller ---
     controller: Controller | None = None
     ctl_specs = {
-        "A": WALKER_SPECS["A_m"],
-        "T_set": WALKER_SPECS["T_set_s"],
+        "A": walker_spec("A_m"),
+        "T_set": walker_spec("T_set_s"),
         "rate_hz": RATE_SPEC,
-        "K_P": WALKER_SPECS["K_P_1_s2"],
-        "K_D": WALKER_SPECS["K_D_1_s"],
+        "K_P": walker_spec("K_P_1_s2"),
+        "K_D": walker_spec("K_D_1_s"),
     }
     ck = r.mapping(get("controller"), "controller", tuple(ctl_specs)) if "controller" in top else {}
     if ck is not None:
@@ -938,7 +500,7 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     suc_specs = {
         "min_steps": Spec(kind="int", lo=1, hi=MAX_STEPS),
         "track_length_m": Spec(unit="m", lo=0.0, lo_open=True, hi=MAX_TRACK_M),
-        "step_timeout_s": WALKER_SPECS["step_timeout_s"],
+        "step_timeout_s": walker_spec("step_timeout_s"),
         "max_steps": Spec(kind="int", lo=1, hi=MAX_STEPS, nullable=True),
     }
     sk = r.mapping(get("success"), "success", tuple(suc_specs)) if "success" in top else {}
@@ -965,7 +527,7 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     spread = "nominal"
     launch_specs = {
         "spread": Spec(kind="enum", choices=tuple(SPREADS)),
-        **{s: _nonneg(s) for s in LAUNCH_SIGMAS},
+        **{s: Spec(unit=unit_of(s), lo=0.0) for s in LAUNCH_SIGMAS},
     }
     lk = r.mapping(get("launch"), "launch", tuple(launch_specs)) if "launch" in top else {}
     if lk is not None:
@@ -979,7 +541,7 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     model_trials: Any = 2000
     mk = r.mapping(get("model"), "model", ("trials",)) if "model" in top else {}
     if mk is None:
-        model_trials = _BAD
+        model_trials = BAD
     elif "trials" in mk:
         trials_spec = Spec(kind="int", lo=1, hi=MAX_MODEL_TRIALS)
         model_trials = r.value(mk["trials"][1], "model.trials", trials_spec)
@@ -1054,7 +616,7 @@ def _base_params(
 
 
 def _check_conditions(
-    r: _Reader,
+    r: Reader,
     base: WalkerParams,
     raw: list[tuple[Node, str, dict[str, Any], str | None]],
     robot_node: Node | None,
@@ -1091,7 +653,7 @@ def _check_conditions(
 
 
 def _read_conditions(
-    r: _Reader, node: Node
+    r: Reader, node: Node
 ) -> list[tuple[Node, str, dict[str, Any], str | None]] | None:
     """Conditions in order, as (node, path, {symbol: value}, label or None); None if bad."""
     ck = r.mapping(node, "conditions", ("grid", "list"))
@@ -1157,10 +719,10 @@ def _read_conditions(
             axis: list[dict[str, Any]] = []
             for j, item in enumerate(items):
                 v = r.value(item, f"{path}[{j}]", walker_spec(fname))
-                if v is _BAD:
+                if v is BAD:
                     ok = False
                 elif {CANONICAL[fname]: v} in axis:
-                    r.problem(item, f"{path}[{j}]", f"duplicate value {_fmt(v)}")
+                    r.problem(item, f"{path}[{j}]", f"duplicate value {fmt(v)}")
                     ok = False
                 else:
                     axis.append({CANONICAL[fname]: v})
@@ -1189,9 +751,9 @@ def _read_conditions(
         if "label" in ik:
             label_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
             label = r.value(ik.pop("label")[1], f"{path}.label", label_spec)
-            ok = ok and label is not _BAD
-        overrides = r.walker_values(ik, path, "condition")
-        if overrides is None or label is _BAD:
+            ok = ok and label is not BAD
+        overrides = _walker_values(r, ik, path, "condition")
+        if overrides is None or label is BAD:
             ok = False
             continue
         out.append((item, path, overrides, label))
@@ -1210,7 +772,7 @@ def _expand_grid(axes: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
     return out
 
 
-def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
+def _read_dataclass(r: Reader, node: Node | None, path: str, cls: type) -> Any:
     """A Realism or FaultPlan: its defaults with the mapping's fields replaced.
 
     Types and ranges (the class's own ``REALISM_LIMITS``, ``FAULT_LIMITS``) are checked
@@ -1242,7 +804,7 @@ def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
                 allow_inf=lim.inf_is_none or open_ended,
             )
         v = r.value(vnode, f"{path}.{key}", spec)
-        if v is not _BAD:
+        if v is not BAD:
             values[key] = v
     complete = len(values) == len(keys)
     try:

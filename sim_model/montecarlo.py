@@ -21,36 +21,8 @@ from scipy.stats import binomtest
 
 from sim_model.gait import DEFAULT_GUESS, NoGaitError, find_limit_cycle
 from sim_model.hybrid import GaitState, simulate
+from sim_model.launch import SPREADS, LaunchDistribution
 from sim_model.params import WalkerParams
-
-
-@dataclass(frozen=True)
-class LaunchDistribution:
-    """Standard deviations of the launch error around the limit-cycle state."""
-
-    sigma_theta_1_rad: float = 0.03
-    sigma_dtheta_1_rad_s: float = 0.25
-    sigma_dtheta_2_rad_s: float = 0.5
-
-    def sample(self, centre: GaitState, rng: np.random.Generator) -> GaitState:
-        e = rng.standard_normal(3)
-        return GaitState(
-            theta_1_rad=centre.theta_1_rad + self.sigma_theta_1_rad * e[0],
-            l_1_m=centre.l_1_m,
-            l_2_m=centre.l_2_m,
-            dtheta_1_rad_s=centre.dtheta_1_rad_s + self.sigma_dtheta_1_rad_s * e[1],
-            dtheta_2_rad_s=centre.dtheta_2_rad_s + self.sigma_dtheta_2_rad_s * e[2],
-            tau0_s=centre.tau0_s,
-        )
-
-
-#: Named spreads, as protocols write them (``launch: {spread: nominal}``).
-SPREADS: dict[str, LaunchDistribution] = {
-    "none": LaunchDistribution(0.0, 0.0, 0.0),
-    "small": LaunchDistribution(0.01, 0.08, 0.15),
-    "nominal": LaunchDistribution(),
-    "wide": LaunchDistribution(0.06, 0.5, 1.0),
-}
 
 
 @dataclass

@@ -21,73 +21,150 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from sim_model.units import unit_of
+
+if TYPE_CHECKING:  # numpy only where the model runs: a protocol is checked without it
+    import numpy as np
 
 STANCE_RULES = ("finish", "hold")
+
+# Limits of the walker's parameters, declared with them (as Drake declares a named
+# vector's doc, unit and range): the protocol checker, the recorder and the report read
+# them here. Table IV (the experimental machine) gives the masses and the stroke; the
+# rest are physical sense (lengths >= 0, gains > 0), so that the virtual robot can still
+# explore (R, m_1, l_4 ...) beyond the real machine.
+
+#: Stroke of the telescopic joint (Table IV: l_l2 0.3 m, +0 -0.12).
+STROKE_MAX_M = 0.12
+#: Counterweight limits. Table IV says "voluntarily mass"; these are the attachment's.
+M_C_MAX_KG = 2.0
+L_6_MAX_M = 0.30
+#: A step timeout within which this walker (stepping every 0.4-0.7 s) can step at all,
+#: and past which a stalled walker is waited on for nothing.
+STEP_TIMEOUT_MIN_S = 0.2
+STEP_TIMEOUT_MAX_S = 10.0
+
+
+@dataclass(frozen=True)
+class Range:
+    """What a parameter may be. The unit is its name's (``sim_model.units``)."""
+
+    lo: float | None = 0.0
+    hi: float | None = None
+    lo_open: bool = False
+    """The lower bound itself is not allowed (a mass that must be there, a gain)."""
+    allow_inf: bool = False
+    """inf means "none" (no force limit)."""
+    choices: tuple[str, ...] = ()
+    """For a text parameter: what it may be."""
+
+
+def _param(default: float | str, doc: str, **limits) -> Any:
+    return field(default=default, metadata={"doc": doc, "range": Range(**limits)})
+
+
+_POSITIVE = {"lo": 0.0, "lo_open": True}
 
 
 @dataclass(frozen=True)
 class WalkerParams:
-    """Mechanics, controller and failure thresholds of one walker condition."""
+    """Mechanics, controller and failure thresholds of one walker condition.
 
-    # --- masses (Table I) ---
-    m_1_kg: float = 5.60
-    """m_i1: outer leg, fixed to the hip side of the telescopic joint."""
-    m_2_kg: float = 1.55
-    """m_i2: telescopic part and foot."""
-    m_H_kg: float = 0.56
-    """m_H: hip mass (counted once for the robot)."""
-    m_l_kg: float = 0.0
-    """m_l: extra leg mass, placed with m_1 (Table IV: 0 to 3.5 kg)."""
-    m_c_kg: float = 0.0
-    """m_c: one counterweight (each leg carries one)."""
+    Each field's doc and range are its metadata (``describe``, ``range_of``)."""
+
+    # --- masses (Table I; ranges Table IV) ---
+    m_1_kg: float = _param(
+        5.60, "m_i1: outer leg, fixed to the hip side of the telescopic joint.", **_POSITIVE
+    )
+    m_2_kg: float = _param(
+        1.55, "m_i2: telescopic part and foot (Table IV: 1.6 +0 -0.5 kg).", lo=1.1, hi=1.6
+    )
+    m_H_kg: float = _param(
+        0.56, "m_H: hip mass, counted once for the robot (Table IV: 0 to 2.2 kg).", lo=0.0, hi=2.2
+    )
+    m_l_kg: float = _param(
+        0.0, "m_l: extra leg mass, placed with m_1 (Table IV: 0 to 3.5 kg).", lo=0.0, hi=3.5
+    )
+    m_c_kg: float = _param(
+        0.0, "m_c: one counterweight (each leg carries one).", lo=0.0, hi=M_C_MAX_KG
+    )
     # --- lengths (Table I) ---
-    l_1_m: float = 0.56
-    """l_i1: outer leg length (drawing only; no mass depends on it)."""
-    l_2max_m: float = 0.42
-    """l_i2max: full telescopic length, held by the stance leg."""
-    l_3_m: float = 0.10
-    """l_i3: from the foot-arc centre to the telescopic joint's zero."""
-    l_4_m: float = 0.30
-    """l_i4: m_1 below the hip."""
-    l_5_m: float = 0.03
-    """l_i5: m_2 above the foot-arc centre."""
-    l_6_m: float = 0.17
-    """l_i6: counterweight arm length from the hip."""
-    theta_c_rad: float = 1.18
-    """theta_c: counterweight arm angle from the upward leg axis, positive forward."""
-    R_m: float = 0.50
-    """R: radius of the semicircular feet."""
-    g_m_s2: float = 9.81
+    l_1_m: float = _param(
+        0.56, "l_i1: outer leg length (drawing only; no mass depends on it).", **_POSITIVE
+    )
+    l_2max_m: float = _param(
+        0.42, "l_i2max: full telescopic length, held by the stance leg.", **_POSITIVE
+    )
+    l_3_m: float = _param(0.10, "l_i3: from the foot-arc centre to the telescopic joint's zero.")
+    l_4_m: float = _param(0.30, "l_i4: m_1 below the hip.")
+    l_5_m: float = _param(0.03, "l_i5: m_2 above the foot-arc centre.")
+    l_6_m: float = _param(
+        0.17, "l_i6: counterweight arm length from the hip.", lo=0.0, hi=L_6_MAX_M
+    )
+    theta_c_rad: float = _param(
+        1.18,
+        "theta_c: counterweight arm angle from the upward leg axis, positive forward.",
+        lo=-math.pi,
+        hi=math.pi,
+    )
+    R_m: float = _param(0.50, "R: radius of the semicircular feet.", **_POSITIVE)
+    g_m_s2: float = _param(9.81, "g: gravity.", **_POSITIVE)
     # --- rod inertias about each body's own mass point (not in the paper) ---
-    I_1_kg_m2: float = 0.0
-    I_2_kg_m2: float = 0.0
+    I_1_kg_m2: float = _param(0.0, "Outer leg's inertia about m_1 (not in the paper).")
+    I_2_kg_m2: float = _param(0.0, "Telescopic part's inertia about m_2 (not in the paper).")
     # --- controller (eqs. 13-20) ---
-    A_m: float = 0.08
-    """A: swing-leg shortening amplitude of eq. 13."""
-    T_set_s: float = 0.55
-    """T_set: duration of the eq. 13 swing trajectory."""
-    K_P_1_s2: float = 3600.0
-    """K_P: proportional gain of eq. 20 (same for both legs)."""
-    K_D_1_s: float = 120.0
-    """K_D: derivative gain of eq. 20 (critically damped with K_P)."""
-    u_max_N: float = math.inf
-    """Actuator force limit; the paper's controller has none."""
-    stance_rule: str = "finish"
-    """What the new stance leg does after a heel strike that comes before T_set:
-    ``finish`` keeps following eq. 13 on the clock it started as swing leg (so it
-    completes its extension); ``hold`` holds the length it had at impact."""
-    stroke_m: float = 0.12
-    """Telescopic stroke below l_2max (Table IV: 0.3 m +0 -0.12); setpoints are clamped to it."""
+    A_m: float = _param(
+        0.08,
+        "A: swing-leg shortening amplitude of eq. 13 (at most the stroke).",
+        lo=0.0,
+        hi=STROKE_MAX_M,
+    )
+    T_set_s: float = _param(0.55, "T_set: duration of the eq. 13 swing trajectory.", **_POSITIVE)
+    K_P_1_s2: float = _param(
+        3600.0, "K_P: proportional gain of eq. 20 (same for both legs).", **_POSITIVE
+    )
+    K_D_1_s: float = _param(
+        120.0, "K_D: derivative gain of eq. 20 (critically damped with K_P).", **_POSITIVE
+    )
+    u_max_N: float = _param(
+        math.inf,
+        "Actuator force limit; the paper's controller has none (inf).",
+        **_POSITIVE,
+        allow_inf=True,
+    )
+    stance_rule: str = _param(
+        "finish",
+        "What the new stance leg does after a heel strike that comes before T_set: "
+        "``finish`` keeps following eq. 13 on the clock it started as swing leg (so it "
+        "completes its extension); ``hold`` holds the length it had at impact.",
+        lo=None,
+        choices=STANCE_RULES,
+    )
+    stroke_m: float = _param(
+        0.12,
+        "Telescopic stroke below l_2max (Table IV: 0.3 m +0 -0.12); setpoints are clamped to it.",
+        lo=0.0,
+        lo_open=True,
+        hi=STROKE_MAX_M,
+    )
     # --- failure thresholds of the hybrid simulator ---
-    theta_fall_rad: float = 1.0
-    """Stance leg angle beyond which the walker has fallen forward."""
-    hip_min_m: float = 0.70
-    """Hip height below which the walker has collapsed."""
-    step_timeout_s: float = 1.5
-    """A step that lasts longer than this has failed (the walker stalled)."""
+    theta_fall_rad: float = _param(
+        1.0,
+        "Stance leg angle beyond which the walker has fallen forward.",
+        lo=0.0,
+        lo_open=True,
+        hi=math.pi / 2,
+    )
+    hip_min_m: float = _param(0.70, "Hip height below which the walker has collapsed.")
+    step_timeout_s: float = _param(
+        1.5,
+        "A step that lasts longer than this has failed (the walker stalled).",
+        lo=STEP_TIMEOUT_MIN_S,
+        hi=STEP_TIMEOUT_MAX_S,
+    )
 
     def __post_init__(self) -> None:
         if self.stance_rule not in STANCE_RULES:
@@ -110,6 +187,8 @@ class WalkerParams:
 
     def to_array(self, tau0_s: float = 1e9, l_hold_m: float = 0.0) -> np.ndarray:
         """Pack into the float array the compiled dynamics read (indices P_*)."""
+        import numpy as np
+
         a = np.zeros(N_P)
         a[P_M1] = self.m_1_kg + self.m_l_kg
         a[P_M2] = self.m_2_kg
@@ -208,6 +287,18 @@ SYMBOLS: dict[str, str] = {
 }
 
 FIELDS = {f.name: f for f in dataclasses.fields(WalkerParams)}
+
+
+def range_of(name: str) -> Range:
+    """The declared range of a field (or paper symbol)."""
+    return FIELDS[resolve_name(name)].metadata["range"]
+
+
+def describe(name: str) -> str:
+    """A field's one-line description, with its unit: ``m_c: one counterweight ... [kg]``."""
+    f = FIELDS[resolve_name(name)]
+    unit = unit_of(f.name)
+    return f"{f.metadata['doc']}{f' [{unit}]' if unit else ''}"
 
 
 def resolve_name(name: str) -> str:

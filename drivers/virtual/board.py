@@ -50,7 +50,8 @@ from drivers.codec import (
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.plant import Plant, board_actuation
 from drivers.virtual.realism import Realism
-from sim_model.montecarlo import SPREADS, LaunchDistribution, launch_centre
+from sim_model.launch import SPREADS, LaunchDistribution
+from sim_model.montecarlo import launch_centre
 from sim_model.params import P_UMAX, WalkerParams
 
 BOOT_S = 0.05

@@ -16,7 +16,7 @@ from drivers.clock import SimClock
 from drivers.virtual.board import VirtualBoard
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
-from sim_model.montecarlo import LaunchDistribution
+from sim_model.launch import LaunchDistribution
 from sim_model.params import WalkerParams
 
 _channels = itertools.count(1)

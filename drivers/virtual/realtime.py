@@ -135,7 +135,7 @@ def warm_up(params: WalkerParams, realism: Realism | None = None) -> int:
     from drivers.codec import Mode
     from drivers.virtual.lockstep import open_lockstep
     from sim_model.control import swing_trajectory
-    from sim_model.montecarlo import SPREADS
+    from sim_model.launch import SPREADS
 
     lmax, A, T = params.l_2max_m, params.A_m, params.T_set_s
     t_launch: list[float] = []

@@ -13,7 +13,7 @@ from drivers.virtual.faults import FaultPlan
 from drivers.virtual.lockstep import Lockstep, open_lockstep
 from drivers.virtual.realism import Realism
 from rig.controller import GaitController
-from sim_model.montecarlo import SPREADS
+from sim_model.launch import SPREADS
 from sim_model.params import MODEL2, WalkerParams
 
 

@@ -20,6 +20,7 @@ import yaml
 
 import rig.plan
 import rig.protocol as rp
+import rig.yamlcheck
 from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
 from drivers.virtual.realism import REALISM_LIMITS, Limit, Realism
 from rig.cli import main
@@ -27,15 +28,12 @@ from rig.monitor import TrialMonitor
 from rig.protocol import (
     FIELDS,
     MAX_CONDITIONS,
-    MAX_FILE_BYTES,
-    MAX_PROBLEMS,
     MAX_STEPS,
     MAX_WALK_S,
-    MAX_YAML_DEPTH,
-    MAX_YAML_NODES,
     load_protocol,
 )
 from rig.session import SessionError, new_session_dir, session_id
+from rig.yamlcheck import MAX_FILE_BYTES, MAX_PROBLEMS, MAX_YAML_DEPTH, MAX_YAML_NODES
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "protocols").glob("*.yaml"))
@@ -485,7 +483,7 @@ def test_a_huge_file_is_not_read_past_the_cap(validate, monkeypatch):
 
 
 def test_the_file_size_cap_edge(validate, monkeypatch):
-    monkeypatch.setattr(rp, "MAX_FILE_BYTES", 1000)
+    monkeypatch.setattr(rig.yamlcheck, "MAX_FILE_BYTES", 1000)
     padded = BASE + "#" * (1000 - len(BASE) - 1) + "\n"
     assert len(padded.encode()) == 1000
     accepted(validate, padded)
@@ -517,7 +515,7 @@ def test_aliases_count_toward_the_depth(validate):
 
 
 def test_the_node_cap_edge(validate, monkeypatch):
-    monkeypatch.setattr(rp, "MAX_YAML_NODES", 500)
+    monkeypatch.setattr(rig.yamlcheck, "MAX_YAML_NODES", 500)
     # BASE: the top mapping, 4 keys and 4 values; robot's key and value; conditions' grid
     # key and value (a mapping), its l_6 key and list, the list's 2 values
     n_base = 1 + 8 + 2 + 2 + 2 + 2
@@ -606,8 +604,11 @@ def test_readme_states_every_cap_and_range():
         "MAX_FILE_BYTES": 1 << 20, "MAX_YAML_DEPTH": 32, "MAX_YAML_NODES": 60_000,
         "MAX_PROBLEMS": 100,
     }  # fmt: skip
+    import sim_model.params
+
     for name, value in values.items():
-        assert getattr(rp, name) == value, name
+        owner = next(m for m in (rp, rig.yamlcheck, sim_model.params) if hasattr(m, name))
+        assert getattr(owner, name) == value, name
     import drivers.virtual.faults as vf
 
     assert (vf.MAX_BOUNCES, vf.MAX_FAULT_DELAY_S) == (100, 1.0)

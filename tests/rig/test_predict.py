@@ -9,7 +9,7 @@ import rig.predict as rp
 from rig.predict import PredictionRequest, cache_key, predict, predict_many
 from rig.stats import wilson_interval
 from sim_model.gait import find_limit_cycle
-from sim_model.montecarlo import SPREADS, LaunchDistribution
+from sim_model.launch import SPREADS, LaunchDistribution
 from sim_model.params import MODEL1, MODEL2, WalkerParams
 
 WIDE = SPREADS["wide"]

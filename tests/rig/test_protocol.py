@@ -15,7 +15,6 @@ from drivers.virtual.realism import Realism
 from rig.cli import main
 from rig.protocol import (
     FIELDS,
-    WALKER_SPECS,
     Problem,
     Protocol,
     ProtocolError,
@@ -23,8 +22,8 @@ from rig.protocol import (
     load_protocol,
     parse_protocol,
 )
-from sim_model.montecarlo import SPREADS
-from sim_model.params import MODEL1, MODEL2, WalkerParams
+from sim_model.launch import SPREADS
+from sim_model.params import MODEL1, MODEL2, Range, WalkerParams, range_of
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "protocols").glob("*.yaml"))
@@ -104,8 +103,9 @@ def test_sweep_protocol_varies_length_at_several_masses():
     assert len({c.l_6_m for c in p.conditions}) >= 3
 
 
-def test_every_walker_field_has_a_range():
-    assert set(WALKER_SPECS) == set(FIELDS)
+def test_every_walker_field_declares_its_range_and_doc():
+    for name, f in FIELDS.items():
+        assert isinstance(range_of(name), Range) and f.metadata["doc"], name
 
 
 # --- what a good protocol gives -------------------------------------------------------
