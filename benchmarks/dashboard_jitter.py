@@ -33,7 +33,7 @@ from rig.controller import GaitController
 from rig.live import LiveDashboard, SinkSpec
 from rig.monitor import TrialMonitor
 from rig.protocol import SuccessCriterion
-from rig.records import CommandSample, StateSample, TrialInfo
+from rig.records import CanFrame, CommandSample, StateSample, TrialInfo
 from sim_model.launch import SPREADS
 from sim_model.params import MODEL2
 
@@ -61,7 +61,8 @@ def walk(seconds: float, dash: LiveDashboard, seed: int) -> dict:
 
     def on_state(t, bs, la) -> None:
         s = StateSample.of(t, t0, bs, la, ctl.stance)
-        dash.state(s, mon.on_state(s))
+        mon.on_state(s)
+        dash.state(s)
 
     def on_command(sent) -> None:
         dash.command(CommandSample.of(sent, t0))
@@ -69,14 +70,18 @@ def walk(seconds: float, dash: LiveDashboard, seed: int) -> dict:
     def on_strike(ev) -> None:
         if ctl.on_heel_strike(ev).accepted:
             hs, step = mon.on_strike(ev.foot, ev.t_host_s, ev.t_board_s, ev.t_rx_s, ev.event_count)
-            dash.heel_strike(hs, mon.contact_x_m)
-            dash.step(step, mon.distance_m)
+            dash.heel_strike(hs)
+            dash.step(step)
+
+    def on_frame(direction, t, fid, data, status) -> None:
+        dash.frame(CanFrame(t, direction, fid, data, status))
 
     client = BoardClient(
         host_bus,
         RealClock(),
         stroke_m=(PARAMS.l_2min_m, PARAMS.l_2max_m),
         source=ctl.setpoint,
+        on_frame=on_frame,
         on_state=on_state,
         on_command=on_command,
         on_heel_strike=on_strike,
@@ -85,7 +90,7 @@ def walk(seconds: float, dash: LiveDashboard, seed: int) -> dict:
     )
     info = TrialInfo(1, 1, "model2", {}, 0.05, 0.17, 1.18, 1, seed)
     dash.begin_session("dashboard-jitter", ["model2"])
-    dash.begin_trial(info, PARAMS)
+    dash.begin(info, PARAMS)
     try:
         client.connect(timeout_s=2.0)
         client.wait_for(lambda: client.heartbeat.state.name == "IDLE", 1.0)
@@ -97,7 +102,6 @@ def walk(seconds: float, dash: LiveDashboard, seed: int) -> dict:
         t_end = time.monotonic() + seconds
         while time.monotonic() < t_end and client.fault is None:
             time.sleep(0.05)
-            dash.can_health(time.monotonic(), {}, {}, client.jitter().p99_s)
         j = client.jitter()
         fault = client.fault
         client.disarm()

@@ -17,8 +17,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from rig.recorder import TrialRecorder
 from rig.records import CanFrame, CommandSample, StateSample, TrialInfo
+from rig.trialfile import TrialRecorder
 
 
 def records(n: int) -> list:
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     baseline = (time.perf_counter() - t0) / len(recs)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.mcap"
-        with TrialRecorder(path, info, {"benchmark": "recording_cost"}) as rec:
+        with TrialRecorder.open(path, info, {"benchmark": "recording_cost"}) as rec:
             t0 = time.perf_counter()
             for r in recs:
                 if isinstance(r, CanFrame):

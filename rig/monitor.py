@@ -25,6 +25,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from rig.contact import ContactTracker
 from rig.protocol import SuccessCriterion
 from rig.records import HeelStrike, StateSample, Step
 from sim_model.params import WalkerParams
@@ -38,12 +39,6 @@ def outcome(reason: str, steps: int, min_steps: int) -> str:
     if reason not in WALK_ENDINGS:
         return "abort"
     return "success" if steps >= min_steps else "fall"
-
-
-def rolled_contact_x(strike_x_m: float, theta_at_strike: float, theta: float, R_m: float) -> float:
-    """The stance foot's contact point after rolling from its heel strike: the arc centre
-    moves by R dtheta (the model's x_1 = x_0 + R theta_1)."""
-    return strike_x_m + R_m * (theta - theta_at_strike)
 
 
 def separation_m(params: WalkerParams, s: StateSample, lead: int) -> float:
@@ -67,37 +62,39 @@ class TrialMonitor:
         self.params = params
         self.success = success
         self.steps: list[Step] = []
-        self.distance_m = 0.0
         self.launch_s: float | None = None
         self.t0_s = 0.0
         """Host time of the trial clock's zero (arming)."""
-        self.stance = 1
-        self.contact_x_m = 0.0
-        self._strike_x_m = 0.0
-        self._theta0: float | None = None
+        self.contact = ContactTracker(params.R_m, stance=1)
         self._last_strike_s: float | None = None
         self._history: deque[StateSample] = deque(maxlen=64)
         self.latest: StateSample | None = None
 
     # --- inputs --------------------------------------------------------------------
 
+    @property
+    def stance(self) -> int:
+        return self.contact.stance or 1
+
+    @property
+    def distance_m(self) -> float:
+        return self.contact.strike_x_m
+
+    @property
+    def contact_x_m(self) -> float:
+        return self.contact.x_m
+
     def launch(self, t_host_s: float, stance: int = 1) -> None:
         self.launch_s = t_host_s
-        self.stance = stance
-        self._theta0 = None
+        self.contact = ContactTracker(self.params.R_m, stance=stance)
 
     def on_state(self, s: StateSample) -> float:
         """Record a state; returns the stance foot's contact x (m from the launch point)."""
         self._history.append(s)
         self.latest = s
-        theta = s.theta1_rad if self.stance == 1 else s.theta2_rad
-        if self._theta0 is None:
-            self._theta0 = theta
         if self.launch_s is not None:
-            self.contact_x_m = rolled_contact_x(
-                self._strike_x_m, self._theta0, theta, self.params.R_m
-            )
-        return self.contact_x_m
+            self.contact.state(s)
+        return self.contact.x_m
 
     def on_strike(
         self, foot: int, t_strike_host_s: float, t_board_s: float, t_rx_s: float, count: int
@@ -111,15 +108,10 @@ class TrialMonitor:
         # the contact advanced by rolling on the old stance foot, then by the separation
         if s is not None:
             self.on_state(s)
-        stride = (self.contact_x_m - self._strike_x_m) + sep
-        if math.isfinite(stride):
-            self.distance_m += stride
-        self._strike_x_m = self.distance_m
-        self.contact_x_m = self.distance_m
-        self._theta0 = None
-        self.stance = foot
+        stride = (self.contact.x_m - self.contact.strike_x_m) + sep
+        self.contact.strike(foot, stride)
         self._last_strike_s = t_strike_host_s
-        step = Step(len(self.steps), foot, t_trial, period, stride)
+        step = Step(len(self.steps), foot, t_trial, period, stride, t_rx_s)
         self.steps.append(step)
         hs = HeelStrike(t_rx_s, t_trial, t_board_s, t_strike_host_s, foot, count, step.index)
         return hs, step

@@ -1,5 +1,9 @@
-"""What one trial produces, as plain records: the runner makes them, the recorder
-(MCAP) and the live dashboard (Rerun) consume them, the session reader gives them back.
+"""What one trial produces, as plain records, and who consumes them.
+
+The one record stream of the rig: the trial loop (``rig.trial``) makes these records and
+hands them to a list of ``TrialSink``s, the MCAP recorder (``rig.trialfile``) and the
+live dashboard (``rig.live``); ``rig replay`` drives the same sinks from a trial file;
+the session index (``rig.session``) and the statistics read ``TrialResult`` rows.
 
 Times: ``t_host_s`` is the session clock (``rig.runner.SessionClock``): seconds since the
 session started, increasing across all its trials on every backend (on the virtual
@@ -13,27 +17,10 @@ model's stance/swing labels.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
-
-from drivers.board_client import FAULT_REASONS
+from typing import Any, Literal, Protocol
 
 Outcome = Literal["success", "fall", "abort"]
 OUTCOMES: tuple[str, ...] = ("success", "fall", "abort")
-
-#: Why a trial ended, by outcome. ``success`` carries what ended the walk afterwards.
-REASONS: dict[str, str] = {
-    # the walk ended by itself (after min_steps: success; before: fall)
-    "track_end": "the walker reached the end of the track (track_length_m)",
-    "max_steps": "the protocol's max_steps was reached",
-    "step_timeout": "no heel strike within step_timeout_s: the walker stalled or fell",
-    "leg_angle_limit": "a leg angle passed the fall limit",
-    "hip_too_low": "the hip dropped below its minimum height",
-    # aborts: the rig, not the walker, ended it (the link's faults are the client's own)
-    "track_too_short": "the track ended the walk before min_steps",
-    "trial_too_long": "the walk went on past its time limit (a step timeout per step)",
-    **FAULT_REASONS,
-    "operator": "the operator stopped the trial (Ctrl-C)",
-}
 
 
 @dataclass(frozen=True)
@@ -138,6 +125,8 @@ class Step:
     stride_m: float
     """How far the contact point advanced over the step: rolling on the stance foot, then
     the feet's separation at the strike (the model's step length)."""
+    t_host_s: float = float("nan")
+    """When the host learned of it: its heel strike's arrival (session clock)."""
 
 
 @dataclass(frozen=True)
@@ -171,6 +160,23 @@ class TrialInfo:
     attempt: int = 1
     """1 for the first run of a planned trial; >1 when an aborted trial is repeated."""
 
+    @classmethod
+    def of(cls, planned: Any, seed: int, attempt: int = 1) -> TrialInfo:
+        """For a planned trial (``rig.plan.PlannedTrial``), drawn with ``seed``."""
+        c = planned.condition
+        return cls(
+            trial=planned.trial,
+            condition=c.index,
+            condition_label=c.label,
+            overrides=dict(c.overrides),
+            m_c_kg=c.m_c_kg,
+            l_6_m=c.l_6_m,
+            theta_c_rad=c.theta_c_rad,
+            repetition=planned.repetition,
+            seed=seed,
+            attempt=attempt,
+        )
+
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -200,9 +206,60 @@ class TrialLog:
 
     info: TrialInfo
     result: TrialResult | None = None
+    params: Any = None
+    """The trial's ``WalkerParams``, when its file recorded them."""
     states: list[StateSample] = field(default_factory=list)
     commands: list[CommandSample] = field(default_factory=list)
     heel_strikes: list[HeelStrike] = field(default_factory=list)
     steps: list[Step] = field(default_factory=list)
     events: list[TrialEvent] = field(default_factory=list)
     frames: list[CanFrame] = field(default_factory=list)
+
+
+class TrialSink(Protocol):
+    """What takes a trial's records as they happen (the MCAP recorder, the live
+    dashboard). Called in time order, from the trial loop's thread, except ``frame``,
+    which may come from the CAN receive thread; a sink never raises into the loop."""
+
+    def begin(self, info: TrialInfo, params: Any) -> None:
+        """A trial starts; ``params`` is its ``sim_model.params.WalkerParams``."""
+
+    def state(self, s: StateSample) -> None: ...
+
+    def command(self, c: CommandSample) -> None: ...
+
+    def heel_strike(self, h: HeelStrike) -> None: ...
+
+    def step(self, s: Step) -> None:
+        """Right after the heel strike that ends it."""
+
+    def event(self, e: TrialEvent) -> None: ...
+
+    def frame(self, f: CanFrame) -> None: ...
+
+    def end(self, result: TrialResult) -> None:
+        """The trial is over (its last records have been given)."""
+
+
+@dataclass
+class Tally:
+    """Finished (non-aborted) trials and successes per condition label, in the order the
+    labels were given (condition order), then any others as they come."""
+
+    counts: dict[str, list[int]] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, labels: list[str]) -> Tally:
+        return cls({label: [0, 0] for label in labels})
+
+    def add(self, label: str, result: TrialResult | None) -> None:
+        c = self.counts.setdefault(label, [0, 0])
+        if result is not None and result.outcome != "abort":
+            c[1] += 1
+            c[0] += result.outcome == "success"
+
+    def as_dict(self) -> dict[str, tuple[int, int]]:
+        return {k: (v[0], v[1]) for k, v in self.counts.items()}
+
+    def text(self) -> str:
+        return "  ".join(f"{k}: {s}/{n}" for k, (s, n) in self.as_dict().items())

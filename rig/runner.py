@@ -38,20 +38,21 @@ import platform
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from drivers.board_client import BoardError
 from drivers.codec import BoardStateCode
 from rig.backends import Backend, Link
+from rig.errors import RigError
 from rig.operator import Interrupted, Operator, SigInt
 from rig.plan import PlannedTrial, plan_trials, trial_seed
 from rig.protocol import Protocol
-from rig.recorder import TrialRecorder
-from rig.records import TrialEvent, TrialInfo, TrialResult
+from rig.records import Tally, TrialEvent, TrialInfo, TrialResult
 from rig.session import SessionError, SessionWriter, load_session, trial_relpath
 from rig.trial import TrialRun, TrialSetup
+from rig.trialfile import TrialRecorder
 
 __all__ = ["Interrupted", "Operator", "RunnerError", "SessionRunner", "resume_protocol"]
 
@@ -65,27 +66,8 @@ LINK_DOWN = frozenset(
 )
 
 
-class RunnerError(Exception):
+class RunnerError(RigError):
     """The session cannot go on (one line: what and what to do)."""
-
-
-@dataclass
-class Tally:
-    """Finished (non-aborted) trials and successes per condition label."""
-
-    counts: dict[str, list[int]] = field(default_factory=dict)
-
-    def add(self, label: str, result: TrialResult) -> None:
-        c = self.counts.setdefault(label, [0, 0])
-        if result.outcome != "abort":
-            c[1] += 1
-            c[0] += result.outcome == "success"
-
-    def as_dict(self) -> dict[str, tuple[int, int]]:
-        return {k: (v[0], v[1]) for k, v in self.counts.items()}
-
-    def text(self) -> str:
-        return "  ".join(f"{k}: {s}/{n}" for k, (s, n) in self.as_dict().items())
 
 
 #: What to do when every attempt of a session aborted, by the commonest reason.
@@ -190,7 +172,7 @@ class SessionRunner:
         self.writer = writer or SessionWriter(self.dir)
         self.plan = plan_trials(protocol)
         # in condition order, whatever order the trials run in
-        self.tally = Tally({c.label: [0, 0] for c in protocol.conditions})
+        self.tally = Tally.of([c.label for c in protocol.conditions])
         self.sigint = SigInt()
         self._link: Link | None = None
         self.clock = SessionClock(time.time(), backend.simulated)
@@ -257,7 +239,6 @@ class SessionRunner:
                 info, result = self._trial(planned, attempt, rig_aborts, task)
                 results.append((info, result))
                 self.tally.add(planned.condition.label, result)
-                self.dash.end_trial(result, self.tally.as_dict())
                 if result.reason == "operator":
                     raise Interrupted("Ctrl-C")
                 if result.outcome != "abort":
@@ -373,18 +354,7 @@ class SessionRunner:
         params = p.params_for(cond)
         # a repeat after a rig fault draws anew; an operator's stop does not change the draw
         seed = trial_seed(p.seed, planned.trial, rig_aborts + 1) if rig_aborts else planned.seed
-        info = TrialInfo(
-            trial=planned.trial,
-            condition=cond.index,
-            condition_label=cond.label,
-            overrides=dict(cond.overrides),
-            m_c_kg=cond.m_c_kg,
-            l_6_m=cond.l_6_m,
-            theta_c_rad=cond.theta_c_rad,
-            repetition=planned.repetition,
-            seed=seed,
-            attempt=attempt,
-        )
+        info = TrialInfo.of(planned, seed, attempt)
         try:
             path = self.writer.prepare_trial_path(planned.trial, attempt)
         except SessionError as e:
@@ -395,9 +365,13 @@ class SessionRunner:
             "channel": str(self.channel or ""),
             "host": platform.node(),
         }
-        with TrialRecorder(path, info, software) as rec:
-            result = self._attempt(rec, info, params, task)
-            rec.finish(result)
+        with TrialRecorder(path, software) as rec:
+            sinks = [rec, self.dash]
+            for sink in sinks:
+                sink.begin(info, params)
+            result = self._attempt(rec, sinks, info, params, task)
+            for sink in sinks:
+                sink.end(result)
             if rec.error is not None and result.reason != "host_error":
                 # the walk ended by itself, but its file is incomplete: say so in the row
                 result = _with_detail(result, f"recording stopped: {rec.error}")
@@ -406,13 +380,15 @@ class SessionRunner:
         self.clock.end_trial(result.t_start_s + result.duration_s)
         return info, result
 
-    def _attempt(self, rec: TrialRecorder, info: TrialInfo, params, task: Any) -> TrialResult:
+    def _attempt(self, rec: TrialRecorder, sinks: list, info: TrialInfo, params,
+                 task: Any) -> TrialResult:  # fmt: skip
         try:
             link = self.backend.open_trial(params, info.seed)
         except BoardError as e:
             t = self.clock.start_trial(0.0)
             result = TrialResult.abort("board_silent", str(e), t_start_s=t)
-            rec.event(TrialEvent(t, 0.0, "abort", result.reason, result.detail))
+            for sink in sinks:
+                sink.event(TrialEvent(t, 0.0, "abort", result.reason, result.detail))
             return result
         self._link = link
         try:
@@ -421,12 +397,13 @@ class SessionRunner:
                 success=self.protocol.success,
                 operator=self.operator,
                 sigint=self.sigint,
-                dashboard=self.dash,
+                recorder=rec,
+                sinks=sinks,
                 offset_s=self.clock.start_trial(link.clock.now()),
                 pace=self.pace,
                 describe=self._describer(task),
             )
-            return TrialRun(link, rec, info, params, setup).run()
+            return TrialRun(link, info, params, setup).run()
         finally:
             with contextlib.suppress(Exception):
                 self.backend.close_trial(link)

@@ -1,8 +1,9 @@
 """One trial's walk: arm, launch, watch, and end it safely, whatever happens.
 
-The session runner (``rig.runner``) hands a ``TrialRun`` a connected link, a recorder,
-the trial's identity and what it needs of the session (``TrialSetup``); it gets back a
-``TrialResult``, always: ``run`` never raises for anything that happens in the trial.
+The session runner (``rig.runner``) hands a ``TrialRun`` a connected link, the trial's
+identity and what it needs of the session (``TrialSetup``: the sinks its records go to,
+the MCAP recorder first); it gets back a ``TrialResult``, always: ``run`` never raises
+for anything that happens in the trial.
 Every end goes through ``_end``, in one order: HOLD first (the stream holds the
 measured lengths from the next command on), then the result, then the records of how
 it ended. An exception (a bug, a failed write) ends the trial as ``abort``/
@@ -30,14 +31,21 @@ from rig.controller import GaitController, StrikeVerdict
 from rig.monitor import TrialMonitor, outcome
 from rig.operator import Interrupted, Operator, SigInt
 from rig.protocol import SuccessCriterion
-from rig.recorder import TrialRecorder
-from rig.records import CanFrame, CommandSample, StateSample, TrialEvent, TrialInfo, TrialResult
+from rig.records import (
+    CanFrame,
+    CommandSample,
+    StateSample,
+    TrialEvent,
+    TrialInfo,
+    TrialResult,
+    TrialSink,
+)
+from rig.trialfile import TrialRecorder
 from sim_model.params import WalkerParams
 
 #: How often the loop looks at the walk (s); the command stream itself runs at rate_hz.
 MONITOR_PERIOD_S = 0.005
 ARM_TIMEOUT_S = 0.5
-CAN_HEALTH_PERIOD_S = 0.5
 HOLD_SETTLE_S = 0.01
 """After the end: a few HOLD commands go out before anything else happens."""
 STEP_CAP = 1000
@@ -59,8 +67,11 @@ class TrialSetup:
     success: SuccessCriterion
     operator: Operator
     sigint: SigInt
-    dashboard: Any
-    """A ``rig.live.LiveDashboard`` (or anything with its methods); never raises."""
+    recorder: TrialRecorder
+    """The trial's file: when it stops recording (a full disk), the trial ends."""
+    sinks: list[TrialSink]
+    """Where every record goes, in order (the recorder, the live dashboard...); the
+    caller begins and ends them."""
     offset_s: float
     """Link clock -> session clock."""
     pace: float | None = None
@@ -97,24 +108,22 @@ class _StrikeIn:
 class TrialRun:
     """The walk of one trial. ``run()`` returns its result and never raises."""
 
-    def __init__(self, link: Link, rec: TrialRecorder, info: TrialInfo,
-                 params: WalkerParams, setup: TrialSetup) -> None:  # fmt: skip
+    def __init__(self, link: Link, info: TrialInfo, params: WalkerParams,
+                 setup: TrialSetup) -> None:  # fmt: skip
         self.link = link
         self.client = link.client
         self.clock = link.clock
-        self.rec = rec
+        self.rec = setup.recorder
+        self.sinks = setup.sinks
         self.info = info
         self.setup = setup
-        self.dash = setup.dashboard
         self.ctl = GaitController(params)
         self.mon = TrialMonitor(params, setup.success)
         self.inbox: collections.deque = collections.deque()
         self.offset = setup.offset_s
         self.t0 = self.clock.now()
         self.mon.t0_s = self.now()
-        self._last_health = self.now()
         self._last_described = 0.0
-        self._frames_since: collections.Counter = collections.Counter()
         self._rejected0: collections.Counter = collections.Counter()
         self._ended: TrialResult | None = None
 
@@ -125,8 +134,9 @@ class TrialRun:
     # --- callbacks: they may run in the client's threads; the loop does the work ---------
 
     def _on_frame(self, direction, t, fid, data, status) -> None:
-        self.rec.frame(CanFrame(t + self.offset, direction, fid, data, status))
-        self._frames_since[direction, fid] += 1
+        f = CanFrame(t + self.offset, direction, fid, data, status)
+        for sink in self.sinks:
+            sink.frame(f)
 
     def _on_state(self, t: float, bs: BoardState, la: LegAngles) -> None:
         self.inbox.append(_StateIn(t, bs, la))
@@ -141,8 +151,8 @@ class TrialRun:
     def event(self, kind: str, reason: str = "", detail: str = "") -> None:
         t = self.clock.now()
         e = TrialEvent(t + self.offset, t - self.t0, kind, reason, detail)
-        self.rec.event(e)
-        self.dash.event(e)
+        for sink in self.sinks:
+            sink.event(e)
 
     # --- the trial -------------------------------------------------------------------
 
@@ -154,7 +164,6 @@ class TrialRun:
         c.on_command = self._on_command
         c.on_heel_strike = self._on_strike
         try:
-            self.dash.begin_trial(self.info, self.mon.params)
             result = self._walk()
         except Exception as e:  # a bug or a failed write: end it like any other end
             result = self._end("abort", "host_error", one_line(e))
@@ -211,7 +220,6 @@ class TrialRun:
                 return self._end(kind, end.reason, end.detail)
             if now - self.mon.t0_s > max_s:
                 return self._end("abort", "trial_too_long", f"still walking after {max_s:g} s")
-            self._health(now)
             self._describe()
 
     def _arm(self) -> tuple[str, str] | None:
@@ -274,7 +282,6 @@ class TrialRun:
         )
         self._settle(lambda: self.event("link", "", self._link_summary()))
         self._settle(lambda: self.event(kind, reason, detail))
-        self._settle(self.dash.flush)
         return self._ended
 
     @staticmethod
@@ -305,18 +312,19 @@ class TrialRun:
     def _drain(self) -> None:
         inbox = self.inbox
         off = self.offset
+        sinks = self.sinks
         while inbox:
             item = inbox.popleft()
             if isinstance(item, _StateIn):
                 s = StateSample.of(item.t_s, self.t0, item.board, item.angles, self.ctl.stance,
                                    off)  # fmt: skip
-                x = self.mon.on_state(s)
-                self.rec.state(s)
-                self.dash.state(s, x)
+                self.mon.on_state(s)
+                for sink in sinks:
+                    sink.state(s)
             elif isinstance(item, _CommandIn):
                 cs = CommandSample.of(item.sent, self.t0, off)
-                self.rec.command(cs)
-                self.dash.command(cs)
+                for sink in sinks:
+                    sink.command(cs)
             else:
                 ev = item.ev
                 if not item.verdict.accepted:
@@ -325,21 +333,9 @@ class TrialRun:
                 hs, step = self.mon.on_strike(
                     ev.foot, ev.t_host_s + off, ev.t_board_s, ev.t_rx_s + off, ev.event_count
                 )
-                self.rec.heel_strike(hs)
-                self.rec.step(step, ev.t_rx_s + off)
-                self.dash.heel_strike(hs, self.mon.contact_x_m)
-                self.dash.step(step, self.mon.distance_m)
-
-    def _health(self, now: float) -> None:
-        if now - self._last_health < CAN_HEALTH_PERIOD_S:
-            return
-        span = now - self._last_health
-        rates = {f"{d}_0x{fid:03x}": n / span for (d, fid), n in self._frames_since.items()}
-        self._frames_since.clear()
-        self._last_health = now
-        rejected = {str(k): int(v) for k, v in self.client.decoder.stats.items()}
-        j = self.client.jitter()
-        self.dash.can_health(now, rates, rejected, j.p99_s if math.isfinite(j.p99_s) else 0.0)
+                for sink in sinks:
+                    sink.heel_strike(hs)
+                    sink.step(step)
 
     def _describe(self) -> None:
         describe = self.setup.describe

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.monitor import rolled_contact_x  # noqa: F401 - the geometry lives with the monitor
 from sim_model.params import WalkerParams
 
 #: Each physical leg's colour, used in the drawing and in every series of that leg.

@@ -1,9 +1,8 @@
 """Stream recorded trials into a LiveDashboard, at their original pace or as fast as possible.
 
-A trial file holds what the runner saw, but not two things the dashboard is given live:
-the stance foot's contact point (rebuilt here from the strides and the rolling of the foot,
-x = x_strike + R (theta - theta_strike)) and the CAN health (rebuilt from the raw frames,
-every ``HEALTH_PERIOD_S``).
+A trial file holds every record the runner gave its sinks, so replaying is driving the
+same ``TrialSink`` calls (``stream_trial``) in the recorded order: the dashboard derives
+the contact point and the CAN health from them as it does live.
 """
 
 from __future__ import annotations
@@ -11,7 +10,6 @@ from __future__ import annotations
 import heapq
 import sys
 import time
-from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -20,17 +18,18 @@ import numpy as np
 
 from rig.live.dashboard import LiveDashboard
 from rig.live.sinks import DashboardError, SinkSpec, alternatives
-from rig.monitor import rolled_contact_x
-from rig.records import StateSample, TrialLog, TrialResult
+from rig.records import TrialLog, TrialSink
 from sim_model.params import WalkerParams, resolve_name
 
-HEALTH_PERIOD_S = 0.5
 #: Longest pause kept between two trials when replaying at the original pace (s).
 MAX_GAP_S = 0.5
 
 
 def params_of(log: TrialLog, base: WalkerParams | None = None) -> WalkerParams:
-    """The trial's walker: ``base`` (default: Table I) with the condition's parameters."""
+    """The trial's walker: as the file recorded it, else ``base`` (default: Table I) with
+    the condition's parameters (a file from before the walker was recorded)."""
+    if log.params is not None and base is None:
+        return log.params
     p = base or WalkerParams()
     info = log.info
     changes: dict[str, Any] = {"m_c_kg": info.m_c_kg, "l_6_m": info.l_6_m}
@@ -48,61 +47,15 @@ def params_of(log: TrialLog, base: WalkerParams | None = None) -> WalkerParams:
         return p.replace(m_c_kg=info.m_c_kg, l_6_m=info.l_6_m, theta_c_rad=info.theta_c_rad)
 
 
-class ContactTracker:
-    """The stance foot's contact x from heel strikes, strides and rolling."""
-
-    def __init__(self, R_m: float):
-        self.R = R_m
-        self.strike_x = 0.0
-        self.theta0: float | None = None
-        self.stance: int | None = None
-        self.x = 0.0
-
-    def state(self, s: StateSample) -> float:
-        if self.stance is None:
-            self.stance = s.stance_leg
-        # until its heel strike arrives, keep rolling on the foot that was struck last
-        theta = s.theta1_rad if self.stance == 1 else s.theta2_rad
-        if self.theta0 is None:
-            self.theta0 = theta
-        self.x = rolled_contact_x(self.strike_x, self.theta0, theta, self.R)
-        return self.x
-
-    def strike(self, foot: int, stride_m: float) -> float:
-        """The new contact: the stride (rolling included) ahead of the last strike's."""
-        self.strike_x = self.strike_x + stride_m
-        self.x = self.strike_x
-        self.stance, self.theta0 = foot, None
-        return self.strike_x
-
-
-def _health(frames: list, until: float, start: float) -> tuple[dict, dict, float]:
-    rates: Counter = Counter()
-    rejected: Counter = Counter()
-    tx: list[float] = []
-    for f in frames:
-        if f.status != "ok":
-            rejected[f.status] += 1
-        if start <= f.t_host_s < until:
-            rates[f"{f.direction}_0x{f.arbitration_id:03x}"] += 1
-            if f.direction == "tx":
-                tx.append(f.t_host_s)
-    span = until - start
-    rate = {k: v / span for k, v in rates.items()}
-    jitter = 0.0
-    if len(tx) > 2:
-        d = np.diff(np.sort(tx))
-        jitter = float(np.percentile(np.abs(d - np.median(d)), 99))
-    return rate, dict(rejected), jitter
-
-
 def _timeline(log: TrialLog) -> Iterator[tuple[float, int, str, Any]]:
-    """Every record as (host time, order, kind, record), sorted by host time."""
+    """Every record as (host time, order, kind, record), sorted by host time: frames
+    first at a tie, then states, commands, heel strikes (each with its step), events."""
     dt = 0.0
     if log.states:
         dt = log.states[0].t_host_s - log.states[0].t_trial_s
     steps = {s.index: s for s in log.steps}
     streams: list[Iterable[tuple[float, int, str, Any]]] = [
+        ((f.t_host_s, 0, "frame", f) for f in log.frames),
         ((s.t_host_s, 1, "state", s) for s in log.states),
         ((c.t_host_s, 2, "command", c) for c in log.commands),
         ((h.t_host_s, 3, "heel_strike", (h, steps.get(h.step_index))) for h in log.heel_strikes),
@@ -115,73 +68,48 @@ def _timeline(log: TrialLog) -> Iterator[tuple[float, int, str, Any]]:
 
 
 def stream_trial(
-    dash: LiveDashboard,
+    sinks: list[TrialSink],
     log: TrialLog,
     *,
     realtime: bool,
     params: WalkerParams | None = None,
-    tally: dict[str, tuple[int, int]] | None = None,
     sleep: Callable[[float], None] = time.sleep,
+    stopped: Callable[[], bool] = lambda: False,
 ) -> None:
-    """Feed one trial: begin_trial, its records in time order, end_trial (if it finished)."""
+    """Feed one trial to ``sinks`` through the TrialSink calls, in time order: begin, its
+    records, end (if it finished). ``stopped`` ends it early (a dashboard that failed)."""
     p = params or params_of(log)
-    dash.begin_trial(log.info, p)
-    contact = ContactTracker(p.R_m)
-    frames = sorted(log.frames, key=lambda f: f.t_host_s)
-    health_next: float | None = None
-    seen_frames: list = []
-    fi = 0
-    distance = 0.0
+    for sink in sinks:
+        sink.begin(log.info, p)
     wall0 = time.monotonic()
     t_first: float | None = None
     for t, _, kind, rec in _timeline(log):
-        if dash.stopped is not None:
-            return  # the dashboard failed: nothing goes anywhere any more
+        if stopped():
+            return  # nothing goes anywhere any more
         if t_first is None:
-            t_first, health_next = t, t + HEALTH_PERIOD_S
-        if realtime:
+            t_first = t
+        if realtime and kind != "frame":
             ahead = (t - t_first) - (time.monotonic() - wall0)
             if ahead > 0.002:
                 sleep(ahead)
-        while health_next is not None and t >= health_next and frames:
-            while fi < len(frames) and frames[fi].t_host_s < health_next:
-                seen_frames.append(frames[fi])
-                fi += 1
-            rates, rejected, jitter = _health(
-                seen_frames, health_next, health_next - HEALTH_PERIOD_S
-            )
-            dash.can_health(health_next, rates, rejected, jitter)
-            health_next += HEALTH_PERIOD_S
-        if kind == "state":
-            dash.state(rec, contact.state(rec))
-        elif kind == "command":
-            dash.command(rec)
-        elif kind == "heel_strike":
+        if kind == "heel_strike":
             h, step = rec
-            x = contact.strike(h.foot, step.stride_m if step is not None else 0.0)
-            dash.heel_strike(h, x)
-            if step is not None:
-                distance = x
-                dash.step(step, distance)
-        elif kind == "step":
-            distance += rec.stride_m
-            dash.step(rec, distance)
-        elif kind == "event":
-            dash.event(rec)
+            for sink in sinks:
+                sink.heel_strike(h)
+                if step is not None:
+                    sink.step(step)
+        else:
+            for sink in sinks:
+                getattr(sink, kind)(rec)
     if log.result is not None:
-        dash.end_trial(log.result, tally if tally is not None else {})
-
-
-def _tallied(tally: dict[str, list[int]], label: str, result: TrialResult | None) -> None:
-    if result is None or result.outcome == "abort":
-        return
-    tally[label][1] += 1
-    tally[label][0] += result.outcome == "success"
+        for sink in sinks:
+            sink.end(log.result)
 
 
 def iter_logs(paths: Iterable[Path | str]) -> Iterator[TrialLog]:
     """Trial logs of MCAP files and session directories (a session's trials in order)."""
-    from rig.session import load_session, read_trial
+    from rig.session import load_session
+    from rig.trialfile import read_trial
 
     for path in map(Path, paths):
         if path.is_dir():
@@ -278,7 +206,6 @@ def replay(
         for log in logs:
             if log.info.condition_label not in labels:
                 labels.append(log.info.condition_label)
-        tally: dict[str, list[int]] = defaultdict(lambda: [0, 0])
         bar = ReplayProgress(len(logs)) if (realtime if progress is None else progress) else None
         dash.begin_session(name or ", ".join(Path(p).name for p in paths), labels)
         for i, log in enumerate(logs):
@@ -287,13 +214,12 @@ def replay(
             _check(dash)
             if bar is not None:
                 bar.trial(i + 1, log)
-            _tallied(tally, log.info.condition_label, log.result)
             stream_trial(
-                dash,
+                [dash],
                 log,
                 realtime=realtime,
                 params=params_of(log, base),
-                tally={k: (v[0], v[1]) for k, v in tally.items()},
+                stopped=lambda: dash.stopped is not None,
             )
         if bar is not None:
             bar.close()

@@ -35,6 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from rig.errors import EXIT_FAILURE, EXIT_USAGE, RigError
+
 KINDS = ("off", "spawn", "serve", "connect", "save")
 DEFAULT_PORT = 9876
 DEFAULT_HOST = "127.0.0.1"
@@ -46,11 +48,13 @@ STOP_TIMEOUT_S = 5.0
 _UNIX_DESKTOPS = ("linux", "freebsd", "openbsd", "netbsd", "dragonfly")
 
 
-class SinkError(ValueError):
+class SinkError(RigError, ValueError):
     """A --rerun value that cannot be used, with what to type instead."""
 
+    exit_status = EXIT_USAGE
 
-class DashboardError(RuntimeError):
+
+class DashboardError(RigError, RuntimeError):
     """Rerun could not start, or keep up, the dashboard: what failed, why (one line), and
     which ``--rerun`` to use instead."""
 
@@ -58,7 +62,7 @@ class DashboardError(RuntimeError):
         self.what = what
         self.reason = one_line(reason)
         self.instead = instead
-        super().__init__(f"{what} ({self.reason}): use {instead}")
+        super().__init__(f"{what} ({self.reason}): use {instead}", EXIT_FAILURE)
 
 
 def one_line(text: str, limit: int = 300) -> str:

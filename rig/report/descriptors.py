@@ -47,7 +47,8 @@ from scipy.ndimage import uniform_filter1d
 from scipy.signal import savgol_filter
 
 from rig.records import TrialLog
-from rig.session import Session, SessionError, TrialRow
+from rig.session import Session, TrialRow
+from rig.trialfile import TrialFileError
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,7 @@ def read_descriptors(session: Session, row: TrialRow) -> tuple[TrialDescriptors,
         return TrialDescriptors(data="missing"), f"{where}: {row.mcap} is missing; {skip}"
     try:
         log = session.read(row)
-    except SessionError as e:
+    except TrialFileError as e:
         return TrialDescriptors(data="unreadable"), f"{where}: {e}; {skip}"
     if log.result is None:
         msg = f"{where}: {row.mcap} is unfinished (no result record); {skip}"

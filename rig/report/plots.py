@@ -26,8 +26,8 @@ import numpy as np  # noqa: E402
 
 from rig.live.drawing import LEG_COLOURS  # noqa: E402
 from rig.report.build import ConditionResult, Report, TrialEntry  # noqa: E402
-from rig.session import SessionError  # noqa: E402
 from rig.stats import CENSORING_REASONS, step_survival  # noqa: E402
+from rig.trialfile import TrialFileError
 
 DPI = 110
 STYLE = {
@@ -398,7 +398,7 @@ def plot_periods(report: Report, trial: TrialEntry, path: Path) -> None:
     d = trial.desc
     try:
         states = report.session.read(trial.row).states
-    except SessionError:
+    except TrialFileError:
         states = []
     cond = next((c for c in report.conditions if c.index == trial.row.condition), None)
     label = cond.shown_label if cond else f"condition {trial.row.condition}"

@@ -10,9 +10,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rig.protocol import Protocol, load_protocol, parse_protocol
-from rig.recorder import TrialRecorder
 from rig.records import HeelStrike, StateSample, Step, TrialEvent, TrialInfo, TrialResult
 from rig.session import SessionWriter, trial_relpath
+from rig.trialfile import TrialRecorder
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMO = ROOT / "protocols" / "demo.yaml"
@@ -118,7 +118,7 @@ def _write_trial(w: SessionWriter, info: TrialInfo, s: TrialSpec) -> None:
     t_strikes = [LAUNCH_S + sum(ps[: k + 1]) for k in range(n)]
     t_end = (t_strikes[-1] if n else LAUNCH_S) + 0.3
     path = w.prepare_trial_path(info.trial, info.attempt)
-    rec = TrialRecorder(path, info, {"version": "test", "backend": "synthetic"})
+    rec = TrialRecorder.open(path, info, {"version": "test", "backend": "synthetic"})
     rec.event(TrialEvent(0.0, 0.0, "arm"))
     rec.event(TrialEvent(LAUNCH_S, LAUNCH_S, "launch"))
     strike_i = 0
@@ -129,7 +129,7 @@ def _write_trial(w: SessionWriter, info: TrialInfo, s: TrialSpec) -> None:
             ts = t_strikes[strike_i]
             leg = 2 if strike_i % 2 == 0 else 1
             rec.heel_strike(HeelStrike(ts, ts, ts, ts, leg, strike_i + 1, strike_i))
-            rec.step(Step(strike_i, leg, ts, ps[strike_i], ss[strike_i]), t_host_s=ts)
+            rec.step(Step(strike_i, leg, ts, ps[strike_i], ss[strike_i], ts))
             strike_i += 1
         if s.states:
             l1, l2, u1, u2 = s.motion(t)

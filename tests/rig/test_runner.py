@@ -16,7 +16,8 @@ from rig.backends import VirtualBackend
 from rig.live import LiveDashboard, SinkSpec
 from rig.protocol import parse_protocol
 from rig.runner import Operator, SessionRunner
-from rig.session import COLUMNS, load_session, read_trial
+from rig.session import COLUMNS, load_session
+from rig.trialfile import read_trial
 
 PROTOCOL = """
 name: runner-test
@@ -299,7 +300,7 @@ class _CtrlC:
         self.box = runner_box
         self.steps = 0
 
-    def step(self, step, distance_m) -> None:
+    def step(self, step) -> None:
         self.steps += 1
         if self.steps == 3:
             sigint = self.box[0].sigint

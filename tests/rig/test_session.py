@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from rig import session as session_mod
-from rig.recorder import TrialRecorder
 from rig.records import (
     CommandSample,
     HeelStrike,
@@ -32,12 +31,11 @@ from rig.session import (
     TrialRow,
     load_session,
     new_session_dir,
-    read_trial,
     read_trials_csv,
     session_id,
-    trial_arrays,
     trial_relpath,
 )
+from rig.trialfile import TrialFileError, TrialRecorder, read_trial, trial_arrays
 
 FIXED = [
     "trial",
@@ -313,16 +311,16 @@ def test_corrupt_session_yaml(tmp_path):
 
 
 def test_missing_or_bad_mcap(tmp_path):
-    with pytest.raises(SessionError, match="no such MCAP file") as e:
+    with pytest.raises(TrialFileError, match="no such MCAP file") as e:
         read_trial(tmp_path / "trials" / "0001.mcap")
     one_line(e)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"this is not an mcap file at all")
-    with pytest.raises(SessionError, match="not an MCAP file") as e:
+    with pytest.raises(TrialFileError, match="not an MCAP file") as e:
         read_trial(bad)
     one_line(e)
     bad.write_bytes(b"")
-    with pytest.raises(SessionError, match="not an MCAP file") as e:
+    with pytest.raises(TrialFileError, match="not an MCAP file") as e:
         read_trial(bad)
     one_line(e)
 
@@ -333,7 +331,7 @@ def test_missing_or_bad_mcap(tmp_path):
 def record_trial(w: SessionWriter, i: TrialInfo, r: TrialResult, n: int = 300) -> TrialLog:
     path = w.prepare_trial_path(i.trial, i.attempt)
     log = TrialLog(info=i, result=r)
-    with TrialRecorder(path, i, {"version": "test"}) as rec:
+    with TrialRecorder.open(path, i, {"version": "test"}) as rec:
         for k in range(n):
             t = 10.0 + k * 1e-3
             s = StateSample(t, k * 1e-3, 0.2, 0.2, 0.0, 0.0, 0.0, k / n, -k / n, 1.0, -1.0, 1)
@@ -344,7 +342,7 @@ def record_trial(w: SessionWriter, i: TrialInfo, r: TrialResult, n: int = 300) -
             log.commands.append(c)
             if k % 100 == 99:
                 h = HeelStrike(t, k * 1e-3, k * 1e-3, t, 2 - k // 100 % 2, k // 100, k // 100)
-                st = Step(k // 100, h.foot, h.t_trial_s, 0.1, 0.17)
+                st = Step(k // 100, h.foot, h.t_trial_s, 0.1, 0.17, t)
                 rec.heel_strike(h)
                 rec.step(st)
                 log.heel_strikes.append(h)

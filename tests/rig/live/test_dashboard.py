@@ -7,7 +7,6 @@ from rig.live import paths
 from rig.live.dashboard import LiveDashboard
 from rig.live.replay import stream_trial
 from rig.live.sinks import SinkSpec
-from rig.live.synthetic import synthetic_trial
 from sim_model.params import MODEL1, MODEL2
 from tests.rig.live.rrd import (
     blueprint_count,
@@ -18,6 +17,7 @@ from tests.rig.live.rrd import (
     sent_times,
     verify,
 )
+from tests.rig.live.synthetic import synthetic_trial
 
 
 def save_spec(path):
@@ -25,14 +25,11 @@ def save_spec(path):
 
 
 def run_session(path, trials, **kw):
-    tally = {}
     with LiveDashboard(save_spec(path), **kw) as dash:
         dash.begin_session("test", sorted({t.info.condition_label for t in trials}))
         for log in trials:
-            s, n = tally.get(log.info.condition_label, (0, 0))
-            tally[log.info.condition_label] = (s + (log.result.outcome == "success"), n + 1)
             p = MODEL2 if log.info.m_c_kg > 0 else MODEL1
-            stream_trial(dash, log, realtime=False, params=p, tally=dict(tally))
+            stream_trial([dash], log, realtime=False, params=p)
     # Rerun runs in strict mode under the dashboard: any misuse of its API would stop it
     assert dash.stopped is None, dash.stopped
 
@@ -140,7 +137,7 @@ def test_off_is_a_cheap_no_op():
     dash = LiveDashboard(SinkSpec.off())
     log = synthetic_trial(1, 2, frames=False)
     t = time.perf_counter()
-    stream_trial(dash, log, realtime=False, params=MODEL2, tally={})
+    stream_trial([dash], log, realtime=False, params=MODEL2)
     dash.flush()
     dash.close()
     assert not dash.enabled
@@ -154,16 +151,16 @@ def test_a_failing_worker_warns_once_and_the_session_goes_on(tmp_path, monkeypat
     def broken(self, *a):
         raise OSError("sink gone")
 
-    monkeypatch.setattr(dashboard._Painter, "state", broken)
+    monkeypatch.setattr(dashboard.Painter, "state", broken)
     log = synthetic_trial(1, 2, frames=False)
     dash = LiveDashboard(save_spec(tmp_path / "f.rrd"))
     dash.begin_session("fail", ["model2"])
-    stream_trial(dash, log, realtime=False, params=MODEL2, tally={})
+    stream_trial([dash], log, realtime=False, params=MODEL2)
     dash.flush()  # the worker fails on the first state: no raise
     assert not dash.enabled
     assert dash.stopped == "OSError: sink gone"
     t = time.perf_counter()
-    stream_trial(dash, log, realtime=False, params=MODEL2, tally={})  # no-ops from now on
+    stream_trial([dash], log, realtime=False, params=MODEL2)  # no-ops from now on
     dash.flush()
     dash.close()
     dash.close()
@@ -229,7 +226,7 @@ def test_rerun_failing_at_the_start_turns_the_dashboard_off_in_one_line(
     path = tmp_path / "x.rrd"
     dash = LiveDashboard(save_spec(path))
     assert not dash.enabled and dash.stopped == what.format(path=path)
-    stream_trial(dash, synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
+    stream_trial([dash], synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
     dash.flush()
     dash.close()
     instead = "--rerun save with another FILE.rrd, or --rerun serve"
@@ -260,7 +257,7 @@ def test_a_misuse_of_rerun_stops_the_dashboard_instead_of_warning(tmp_path, monk
         warnings.simplefilter("error")  # a RerunWarning would fail the test
         dash = LiveDashboard(save_spec(tmp_path / "m.rrd"))
         dash.begin_session("misuse", ["model2"])
-        stream_trial(dash, synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
+        stream_trial([dash], synthetic_trial(1, 2, frames=False), realtime=False, params=MODEL2)
         dash.flush()
         dash.close()
     assert dash.stopped is not None and "ValueError" in dash.stopped

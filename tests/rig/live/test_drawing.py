@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 
+from rig.contact import rolled_contact_x
 from rig.live import drawing
 from rig.live.drawing import Pose, draw_walker, e, hip_position
 from sim_model.params import MODEL1, MODEL2
@@ -82,6 +83,6 @@ def test_tube_hangs_from_the_hip_and_telescope_rides_on_the_foot():
 
 
 def test_rolling_contact_and_view_flip():
-    assert drawing.rolled_contact_x(1.0, -0.2, 0.3, 0.5) == pytest.approx(1.25)
+    assert rolled_contact_x(1.0, -0.2, 0.3, 0.5) == pytest.approx(1.25)
     v = drawing.to_view(np.array([[1.0, 2.0]]))
     np.testing.assert_allclose(v, [[1.0, -2.0]])

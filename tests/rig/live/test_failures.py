@@ -120,14 +120,14 @@ def test_rerun_failing_mid_session_stops_the_spawned_viewer(tmp_path, monkeypatc
 
     monkeypatch.setattr(rr.RecordingStream, "send_columns", send_columns)
     ended = []
-    real_end = LiveDashboard.end_trial
+    real_end = LiveDashboard.end
 
-    def end_trial(self, result, tally):
+    def end(self, result):
         ended.append(result)
         broken.append(True)  # from the second trial on, Rerun raises
-        real_end(self, result, tally)
+        real_end(self, result)
 
-    monkeypatch.setattr(LiveDashboard, "end_trial", end_trial)
+    monkeypatch.setattr(LiveDashboard, "end", end)
     dash = LiveDashboard(SinkSpec.parse([["spawn", str(port)], ["save", str(tmp_path / "a.rrd")]]))
     assert dash.enabled and len(descendants()) >= 1  # the viewer runs
     d = run_session(tmp_path, dash)

@@ -1,3 +1,4 @@
+import dataclasses
 import os
 import subprocess
 import sys
@@ -7,23 +8,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rig.contact import ContactTracker
 from rig.live import paths
 from rig.live.dashboard import LiveDashboard
-from rig.live.replay import ContactTracker, replay, stream_trial
+from rig.live.replay import replay, stream_trial
 from rig.live.sinks import SinkSpec
-from rig.live.synthetic import stride_contacts, synthetic_trial
 from sim_model.params import MODEL1, MODEL2
 from tests.rig.live.procs import descendants, free_port, use_fake_viewer
 from tests.rig.live.rrd import row_counts, scalars, verify
+from tests.rig.live.synthetic import stride_contacts, synthetic_trial
 
 ROOT = Path(__file__).resolve().parents[3]
 
 session = pytest.importorskip("rig.session")
-recorder = pytest.importorskip("rig.recorder")
+recorder = pytest.importorskip("rig.trialfile")
 
 
 def record(path, log):
-    with recorder.TrialRecorder(path, log.info, {"software": "test"}) as rec:
+    with recorder.TrialRecorder.open(path, log.info, {"software": "test"}) as rec:
         for f in log.frames:
             rec.frame(f)
         for s in log.states:
@@ -33,7 +35,7 @@ def record(path, log):
         by_index = {st.index: st for st in log.steps}
         for h in log.heel_strikes:
             rec.heel_strike(h)
-            rec.step(by_index[h.step_index], h.t_host_s)
+            rec.step(dataclasses.replace(by_index[h.step_index], t_host_s=h.t_host_s))
         for e in log.events:
             rec.event(e)
         rec.finish(log.result)
@@ -64,7 +66,7 @@ def direct(path, trials):
     with LiveDashboard(spec) as dash:
         dash.begin_session("direct", ["model2", "model1"])
         for log in trials:
-            stream_trial(dash, log, realtime=False, params=MODEL2 if log.info.m_c_kg else MODEL1)
+            stream_trial([dash], log, realtime=False, params=MODEL2 if log.info.m_c_kg else MODEL1)
 
 
 def test_replaying_a_session_gives_the_same_series(tmp_path, session_dir, trials):

@@ -2,7 +2,7 @@
 
 Each step the stance leg sweeps from -a to +a while the swing leg mirrors it and shortens
 by A sin(pi tau / T), so at every heel strike both feet touch the ground (a consistent
-double support). ``python -m rig.live.synthetic --rerun serve`` feeds a dashboard forever:
+double support). ``python -m tests.rig.live.synthetic --rerun serve`` feeds a dashboard forever:
 the browser test's feeder, which ``rig run --rerun serve`` on the virtual robot can replace.
 """
 
@@ -122,7 +122,7 @@ def synthetic_trial(
                     k,
                 )
             )
-            log.steps.append(Step(k, foot, t_hs, T, stride))
+            log.steps.append(Step(k, foot, t_hs, T, stride, t0_host_s + next_t))
     t_end = n_steps * T
     distance = x_strike
     log.events.append(TrialEvent(t0_host_s + t_end, t_end, outcome, "max_steps"))
@@ -158,7 +158,6 @@ def main(argv: list[str] | None = None) -> int:
         if dash.web_url:
             print(f"web viewer: {dash.web_url}", flush=True)
         dash.begin_session("synthetic", labels)
-        tally = {k: (0, 0) for k in labels}
         i = 0
         t0 = time.monotonic()
         while args.trials == 0 or i < args.trials:
@@ -175,9 +174,7 @@ def main(argv: list[str] | None = None) -> int:
                 outcome=outcome,
                 t0_host_s=time.monotonic() - t0 if not args.fast else 10.0 * i,
             )
-            s, n = tally[label]
-            tally[label] = (s + (outcome == "success"), n + 1)
-            stream_trial(dash, log, realtime=not args.fast, params=p, tally=dict(tally))
+            stream_trial([dash], log, realtime=not args.fast, params=p)
             if dash.stopped is not None:
                 print(f"synthetic: error: the dashboard stopped ({dash.stopped})", file=sys.stderr)
                 return 1

@@ -14,14 +14,6 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from rig.recorder import (
-    CHANNELS,
-    CHUNK_SIZE,
-    TrialRecorder,
-    info_from_metadata,
-    json_schema,
-    result_from_metadata,
-)
 from rig.records import (
     CanFrame,
     CommandSample,
@@ -32,7 +24,16 @@ from rig.records import (
     TrialInfo,
     TrialResult,
 )
-from rig.session import SessionError, read_metadata, read_trial
+from rig.trialfile import (
+    CHANNELS,
+    CHUNK_SIZE,
+    TrialFileError,
+    TrialRecorder,
+    json_schema,
+    read_metadata,
+    read_trial,
+)
+from rig.trialfile.schema import info_from_metadata, result_from_metadata
 
 INFO = TrialInfo(
     trial=3,
@@ -90,7 +91,7 @@ def sample_records(t0: float = 100.0):
             CommandSample(t0 + 1e-3, 1e-3, "HOLD", 0.2, 0.2, 0.0, 2, clamped=True),
         ],
         "heel_strikes": [HeelStrike(t0 + 0.002, 0.0019, 5.123456, t0 + 0.0018, 2, 9, 0)],
-        "steps": [Step(0, 2, 0.0019, 0.61, 0.175)],
+        "steps": [Step(0, 2, 0.0019, 0.61, 0.175, t0 + 0.002)],
         "events": [
             TrialEvent(t0, 0.0, "arm"),
             TrialEvent(t0 + 0.004, 0.004, "fall", "hip_too_low", "hip 0.31 m, θ=0.2 ✓"),
@@ -116,7 +117,7 @@ def record_all(rec: TrialRecorder, recs: dict) -> None:
 def test_round_trip_of_every_record_type(tmp_path):
     path = tmp_path / "0003-2.mcap"
     recs = sample_records()
-    with TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         record_all(rec, recs)
         rec.finish(RESULT)
     log = read_trial(path)
@@ -128,7 +129,7 @@ def test_round_trip_of_every_record_type(tmp_path):
 
 def test_metadata_records(tmp_path):
     path = tmp_path / "t.mcap"
-    with TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         rec.finish(RESULT)
     meta = read_metadata(path)
     assert set(meta) == {"trial", "software", "result"}
@@ -149,7 +150,7 @@ def test_metadata_records(tmp_path):
 
 def test_channels_schemas_and_times(tmp_path):
     path = tmp_path / "t.mcap"
-    with TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         record_all(rec, sample_records())
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -167,7 +168,7 @@ def test_channels_schemas_and_times(tmp_path):
     for _schema, channel, msg in msgs:
         d = json.loads(msg.data)
         if channel.topic == "/trial/step":
-            assert msg.log_time == round(100.004 * 1e9)  # the latest time logged before it
+            assert msg.log_time == round(100.002 * 1e9)  # when the host learned of it
         else:
             assert msg.log_time == msg.publish_time == round(d["t_host_s"] * 1e9)
         if channel.topic == "/can/frames":
@@ -190,7 +191,7 @@ def test_schema_units_and_descriptions():
 def test_non_finite_floats_are_null_in_json_and_nan_back(tmp_path):
     path = tmp_path / "t.mcap"
     s = StateSample(1.0, 0.0, math.nan, math.inf, 0, 0, 0, 0, 0, 0, 0, 1)
-    with TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         rec.state(s)
     with open(path, "rb") as f:
         (_, _, msg), *_ = make_reader(f).iter_messages()
@@ -202,7 +203,7 @@ def test_non_finite_floats_are_null_in_json_and_nan_back(tmp_path):
 
 def test_exception_in_with_still_finishes_the_file(tmp_path):
     path = tmp_path / "t.mcap"
-    with pytest.raises(ZeroDivisionError), TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with pytest.raises(ZeroDivisionError), TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         record_all(rec, sample_records())
         1 / 0  # noqa: B018
     assert rec.finished
@@ -216,7 +217,7 @@ def test_exception_in_with_still_finishes_the_file(tmp_path):
 
 def test_finish_is_idempotent_and_final(tmp_path):
     path = tmp_path / "t.mcap"
-    rec = TrialRecorder(path, INFO, SOFTWARE)
+    rec = TrialRecorder.open(path, INFO, SOFTWARE)
     rec.finish(RESULT)
     rec.finish(None)
     # a frame that arrives from the receive thread as the trial ends is dropped, counted
@@ -230,7 +231,7 @@ def test_a_failing_disk_stops_recording_without_raising(tmp_path, monkeypatch):
     """ENOSPC in the middle of a trial: the control loop never sees an exception; the
     recorder says why it stopped, keeps what it had written, and still finishes."""
     path = tmp_path / "t.mcap"
-    rec = TrialRecorder(path, INFO, SOFTWARE, chunk_size=2048)
+    rec = TrialRecorder.open(path, INFO, SOFTWARE, chunk_size=2048)
     for k in range(50):
         rec.state(state(0.001 * k))
     real_write = rec._file.write
@@ -253,7 +254,7 @@ def test_a_nearly_full_disk_stops_recording_before_it_is_full(tmp_path, monkeypa
     import shutil
 
     path = tmp_path / "t.mcap"
-    rec = TrialRecorder(path, INFO, SOFTWARE, chunk_size=2048)
+    rec = TrialRecorder.open(path, INFO, SOFTWARE, chunk_size=2048)
     Usage = type(shutil.disk_usage(tmp_path))
     monkeypatch.setattr(shutil, "disk_usage", lambda p: Usage(10**9, 10**9 - 4096, 4096))
     for k in range(100):
@@ -269,10 +270,10 @@ def test_a_nearly_full_disk_stops_recording_before_it_is_full(tmp_path, monkeypa
 
 def test_never_overwrites_a_recording(tmp_path):
     path = tmp_path / "t.mcap"
-    TrialRecorder(path, INFO, SOFTWARE).finish(RESULT)
+    TrialRecorder.open(path, INFO, SOFTWARE).finish(RESULT)
     before = path.read_bytes()
     with pytest.raises(FileExistsError):
-        TrialRecorder(path, INFO, SOFTWARE)
+        TrialRecorder.open(path, INFO, SOFTWARE)
     assert path.read_bytes() == before
 
 
@@ -283,7 +284,7 @@ def chunk_indexes(path: Path):
 
 def test_chunks_are_small(tmp_path):
     path = tmp_path / "t.mcap"
-    with TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         for i in range(3000):  # 3 s at 1 kHz, ~5 messages a millisecond
             t = 100 + i * 1e-3
             rec.frame(CanFrame(t, "rx", 0x101, bytes(8)))
@@ -301,7 +302,7 @@ def test_chunks_are_small(tmp_path):
 
 def test_slow_channels_close_a_chunk_after_one_second(tmp_path):
     path = tmp_path / "t.mcap"
-    with TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         for i in range(100):  # 10 s at 10 Hz: never fills a chunk by size
             rec.event(TrialEvent(100 + i * 0.1, i * 0.1, "tick"))
     chunks = chunk_indexes(path)
@@ -316,11 +317,11 @@ CHILD = r"""
 import sys
 from pathlib import Path
 from rig.records import CanFrame, CommandSample, StateSample, TrialInfo
-from rig.recorder import TrialRecorder
+from rig.trialfile import TrialRecorder
 
 path, chunk_size = Path(sys.argv[1]), int(sys.argv[2])
 info = TrialInfo(1, 1, "c", {}, 0.05, 0.17, 0.0, 1, 0)
-rec = TrialRecorder(path, info, {"version": "test"}, chunk_size=chunk_size)
+rec = TrialRecorder.open(path, info, {"version": "test"}, chunk_size=chunk_size)
 for i in range(2001):  # 2 s of log time at 1 kHz
     t = 50.0 + i * 1e-3
     rec.frame(CanFrame(t, "rx", 0x101, bytes(8)))
@@ -361,7 +362,7 @@ def test_sigkill_mid_trial_loses_at_most_the_last_second(tmp_path, chunk_size):
 
 def test_a_file_cut_anywhere_reads_back_a_prefix(tmp_path):
     path = tmp_path / "full.mcap"
-    with TrialRecorder(path, INFO, SOFTWARE, chunk_size=2000) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE, chunk_size=2000) as rec:
         for i in range(200):
             rec.state(state(100 + i * 1e-3, i))
         rec.finish(RESULT)
@@ -373,7 +374,7 @@ def test_a_file_cut_anywhere_reads_back_a_prefix(tmp_path):
         cut.write_bytes(data[:n])
         try:
             log = read_trial(cut)
-        except SessionError as e:
+        except TrialFileError as e:
             assert n < 1000, e  # only a file cut inside its header and trial metadata
             continue
         assert log.info == INFO
@@ -395,7 +396,7 @@ def rerun_binary() -> str | None:
 @pytest.mark.skipif(rerun_binary() is None, reason="the rerun CLI (rerun-sdk) is not installed")
 def test_rerun_mcap_check_passes_and_rerun_converts_it(tmp_path):
     path = tmp_path / "t.mcap"
-    with TrialRecorder(path, INFO, SOFTWARE) as rec:
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
         for i in range(2500):
             t = 100 + i * 1e-3
             rec.frame(CanFrame(t, "rx", 0x101, bytes(range(8))))
@@ -424,3 +425,27 @@ def test_rerun_mcap_check_passes_and_rerun_converts_it(tmp_path):
     assert out.returncode == 0 and rrd.stat().st_size > 0, out.stderr
     out = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, timeout=120)
     assert out.returncode == 0, out.stderr
+
+
+def test_a_step_without_its_host_time_is_logged_at_the_latest_time_so_far(tmp_path):
+    path = tmp_path / "t.mcap"
+    with TrialRecorder.open(path, INFO, SOFTWARE) as rec:
+        rec.state(state(100.004, 0))
+        rec.step(Step(0, 2, 0.0019, 0.61, 0.175))  # t_host_s unknown (NaN)
+    with open(path, "rb") as f:
+        (msg,) = [m for _, c, m in make_reader(f).iter_messages() if c.topic == "/trial/step"]
+    assert msg.log_time == round(100.004 * 1e9)
+
+
+def test_the_walker_of_the_trial_is_in_the_file(tmp_path):
+    from sim_model.params import MODEL2
+
+    walker = MODEL2.replace(m_c=0.2, u_max_N=450.0)
+    path = tmp_path / "t.mcap"
+    with TrialRecorder.open(path, INFO, SOFTWARE, params=walker) as rec:
+        rec.finish(RESULT)
+    assert read_trial(path).params == walker  # every field, floats exactly
+    assert "walker" in read_metadata(path)
+    bare = tmp_path / "bare.mcap"
+    TrialRecorder.open(bare, INFO, SOFTWARE).finish(RESULT)
+    assert read_trial(bare).params is None  # a file that did not record it
