@@ -50,7 +50,7 @@ from rig.operator import Interrupted, Operator, SigInt
 from rig.plan import PlannedTrial, plan_trials, trial_seed
 from rig.protocol import Protocol
 from rig.records import Tally, TrialEvent, TrialInfo, TrialResult
-from rig.session import SessionError, SessionWriter, load_session, trial_relpath
+from rig.session import SessionError, SessionWriter, load_session, remaining, trial_relpath
 from rig.trial import TrialRun, TrialSetup
 from rig.trialfile import TrialRecorder
 
@@ -220,7 +220,7 @@ class SessionRunner:
             self.writer.write_session(self.meta())
         else:
             self._resume_clock()
-        todo = self._todo()
+        todo = remaining(self.writer.rows, self.plan, self.protocol.retry_aborted)
         for row in self.writer.rows:
             self.tally.add(row.condition_label, _result_of(row))
         self.dash.begin_session(self.protocol.name, [c.label for c in self.protocol.conditions])
@@ -228,7 +228,7 @@ class SessionRunner:
         if self.progress:
             self.progress.update(task, completed=len(self.plan) - len(todo))
         previous_label = None
-        for planned, attempt, rig_aborts in todo:
+        for planned, attempt, rig_aborts in ((t.planned, t.attempt, t.rig_aborts) for t in todo):
             # the first trial of this run (a resume too) and every counterweight change
             if previous_label is None or planned.change_counterweights:
                 self._fit_counterweights(planned)
@@ -293,23 +293,6 @@ class SessionRunner:
         for r in self.writer.rows:
             if math.isfinite(r.t_start_s) and math.isfinite(r.duration_s):
                 self.clock.end_trial(r.t_start_s + r.duration_s)
-
-    def _todo(self) -> list[tuple[PlannedTrial, int, int]]:
-        """(planned trial, next attempt number, rig-fault aborts so far) still to run."""
-        rows: dict[int, list] = collections.defaultdict(list)
-        for r in self.writer.rows:
-            rows[r.trial].append(r)
-        todo = []
-        for p in self.plan:
-            done = sorted(rows.get(p.trial, []), key=lambda r: r.attempt)
-            rig_aborts = sum(1 for r in done if r.outcome == "abort" and r.reason != "operator")
-            finished = any(r.outcome != "abort" for r in done) or (
-                rig_aborts > self.protocol.retry_aborted
-            )
-            if not finished:
-                attempt = 1 + max((r.attempt for r in done), default=0)
-                todo.append((p, attempt, rig_aborts))
-        return todo
 
     def _fit_counterweights(self, planned: PlannedTrial) -> None:
         c = planned.condition

@@ -414,6 +414,39 @@ class SessionWriter:
         return row
 
 
+# --- the resume rule ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Todo:
+    """A planned trial still to run, and how."""
+
+    planned: Any
+    """The ``rig.plan.PlannedTrial``."""
+    attempt: int
+    """The next attempt's number (1 for a trial never run)."""
+    rig_aborts: int
+    """Its attempts so far that the rig aborted (the operator's stops do not count)."""
+
+
+def remaining(rows: list[TrialRow], plan: list[Any], retry_aborted: int) -> list[Todo]:
+    """What a session (or its resume) still has to run, in plan order: every planned trial
+    that has neither an attempt that walked (success or fall) nor used up its retries
+    (more than ``retry_aborted`` rig-fault aborts)."""
+    by_trial: dict[int, list[TrialRow]] = {}
+    for r in rows:
+        by_trial.setdefault(r.trial, []).append(r)
+    todo = []
+    for p in plan:
+        done = by_trial.get(p.trial, [])
+        rig_aborts = sum(1 for r in done if r.outcome == "abort" and r.reason != "operator")
+        walked = any(r.outcome != "abort" for r in done)
+        if not walked and rig_aborts <= retry_aborted:
+            attempt = 1 + max((r.attempt for r in done), default=0)
+            todo.append(Todo(p, attempt, rig_aborts))
+    return todo
+
+
 # --- reading a session --------------------------------------------------------------------
 
 
@@ -424,18 +457,6 @@ class Session:
     dir: Path
     meta: dict[str, Any]
     trials: list[TrialRow]
-
-    def finished_trials(self) -> set[tuple[int, int]]:
-        """(trial, attempt) pairs with a row in trials.csv: what ``--resume`` skips."""
-        return {(r.trial, r.attempt) for r in self.trials}
-
-    def done_trials(self) -> set[int]:
-        """Planned trials that need no new attempt: finished with an outcome not ``abort``."""
-        return {r.trial for r in self.trials if r.outcome != "abort"}
-
-    def next_attempt(self, trial: int) -> int:
-        """1 for a trial never run, else one more than its last finished attempt."""
-        return 1 + max((r.attempt for r in self.trials if r.trial == trial), default=0)
 
     def mcap_path(self, row: TrialRow) -> Path:
         return self.dir / row.mcap

@@ -8,6 +8,7 @@ import os
 import re
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -32,6 +33,7 @@ from rig.session import (
     load_session,
     new_session_dir,
     read_trials_csv,
+    remaining,
     session_id,
     trial_relpath,
 )
@@ -175,9 +177,11 @@ def test_trials_csv_columns_and_typed_rows(tmp_path):
             assert type(getattr(row, f.name)) is want, f.name
     assert s.trials[1].detail == 'said "stop", then, left'
     assert s.trials[2].mcap == "trials/0002-2.mcap"
-    assert s.finished_trials() == {(1, 1), (2, 1), (2, 2)}
-    assert s.done_trials() == {1, 2}
-    assert s.next_attempt(2) == 3 and s.next_attempt(3) == 1
+    # the resume rule: trial 1 walked, trial 2 walked at its second attempt; 3 never ran
+    plan = [SimpleNamespace(trial=k) for k in (1, 2, 3)]
+    assert [(t.planned.trial, t.attempt, t.rig_aborts) for t in remaining(s.trials, plan, 2)] == [
+        (3, 1, 0)
+    ]
 
 
 def test_a_failed_append_leaves_the_old_file_intact(tmp_path, monkeypatch):
@@ -422,3 +426,19 @@ def test_a_read_only_session_is_one_line(tmp_path, read_only):
     read_only(d)
     with pytest.raises(SessionError, match="must be writable"):
         SessionWriter(d)
+
+
+def test_the_resume_rule_counts_rig_aborts_not_the_operators(tmp_path):
+    d = new_session_dir(tmp_path, "demo")
+    w = SessionWriter(d)
+    silent = dataclasses.replace(result("abort"), reason="board_silent")
+    w.append_trial(info(1), silent, trial_relpath(1))
+    w.append_trial(info(1, 2), silent, trial_relpath(1, 2))
+    w.append_trial(info(2), result("abort"), trial_relpath(2))  # the operator's stop
+    plan = [SimpleNamespace(trial=k) for k in (1, 2)]
+    # trial 1: two rig aborts; with one retry allowed it is done, with two it runs again
+    assert [(t.planned.trial, t.attempt) for t in remaining(w.rows, plan, 1)] == [(2, 2)]
+    assert [(t.planned.trial, t.attempt, t.rig_aborts) for t in remaining(w.rows, plan, 2)] == [
+        (1, 3, 2),
+        (2, 2, 0),
+    ]
