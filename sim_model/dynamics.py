@@ -113,9 +113,15 @@ def system_dynamics(q, qd, p):
     """Block-diagonal M(q) and h(q, qdot) of both legs (eqs. 1, 3)."""
     M = np.zeros((N_Q, N_Q))
     h = np.zeros(N_Q)
+    _system_dynamics_into(q, qd, p, M, h)
+    return M, h
+
+
+@jit
+def _system_dynamics_into(q, qd, p, M, h):
+    """``system_dynamics`` into given arrays (M's off-diagonal blocks are left untouched)."""
     leg_dynamics(q[0:4], qd[0:4], p, M[0:4, 0:4], h[0:4])
     leg_dynamics(q[4:8], qd[4:8], p, M[4:8, 4:8], h[4:8])
-    return M, h
 
 
 @jit
@@ -154,9 +160,17 @@ def constraint_jacobian(q, qd, p):
     """J(q) (4 x 8) of eqs. 5-7 and the velocity product Jdot(q, qdot) qdot."""
     J = np.zeros((4, N_Q))
     Jdqd = np.zeros(4)
+    _constraint_jacobian_into(q, qd, p, J, Jdqd)
+    return J, Jdqd
+
+
+@jit
+def _constraint_jacobian_into(q, qd, p, J, Jdqd):
+    """``constraint_jacobian`` into given arrays; J's zero entries must already be zero
+    (every call writes the same entries), Jdqd is reset here."""
+    Jdqd[:] = 0.0
     _hip_rows(q, qd, p, J, Jdqd, 0)
     _rolling_rows(0, p, J, 2)
-    return J, Jdqd
 
 
 @jit
@@ -175,9 +189,15 @@ def impact_jacobian(q, p):
 def _cholesky_blocks(M):
     """Cholesky factors of M's two 4 x 4 diagonal blocks (M is block diagonal, eq. 1)."""
     L = np.zeros((N_Q, N_Q))
+    _cholesky_blocks_into(M, L)
+    return L
+
+
+@jit
+def _cholesky_blocks_into(M, L):
+    """``_cholesky_blocks`` into L (its upper triangle and off-diagonal blocks stay as they are)."""
     for o in (0, 4):
         _cholesky(M[o : o + 4, o : o + 4], L[o : o + 4, o : o + 4])
-    return L
 
 
 @jit
@@ -227,6 +247,34 @@ def _dot(a, b):
 
 
 @jit
+def workspace():
+    """The scratch arrays of ``accelerations_into``, allocated once per integration.
+
+    A tuple (M, h, J, Jdqd, L, B, W, X, LX, jms, Y, F, G, r, acc, lam, u); the entries
+    that the algebra leaves at zero are zero here and stay so.
+    """
+    return (
+        np.zeros((N_Q, N_Q)),  # M
+        np.zeros(N_Q),  # h
+        np.zeros((4, N_Q)),  # J
+        np.zeros(4),  # Jdqd
+        np.zeros((N_Q, N_Q)),  # L: Cholesky factors of M's blocks
+        np.zeros((7, N_Q)),  # B: right-hand sides J^T (4), e_l12, e_l22, h
+        np.zeros((7, N_Q)),  # W = M^-1 B
+        np.zeros((4, 4)),  # X = J M^-1 J^T
+        np.zeros((4, 4)),  # LX: its Cholesky factor
+        np.zeros((2, 4)),  # jms = (J M^-1 S)^T
+        np.zeros((2, 4)),  # Y = X^-1 jms
+        np.zeros((2, 2)),  # F (eq. 17)
+        np.zeros(2),  # G (eq. 18)
+        np.zeros(4),  # r
+        np.zeros(N_Q),  # acc: qddot
+        np.zeros(4),  # lam: the multipliers
+        np.zeros(2),  # u: the forces
+    )
+
+
+@jit
 def _decoupling(q, qd, p):
     """The terms of eqs. 15-18 that do not depend on u: W, the Cholesky factor of X, F, G.
 
@@ -242,71 +290,78 @@ def _decoupling(q, qd, p):
     instead of BLAS calls, because BLAS overhead dominates at this size.
     W's rows are M^-1 J^T (4), M^-1 e_l12, M^-1 e_l22 and M^-1 h.
     """
-    M, h = system_dynamics(q, qd, p)
-    J, Jdqd = constraint_jacobian(q, qd, p)
-    L = _cholesky_blocks(M)
+    ws = workspace()
+    _decoupling_into(q, qd, p, ws)
+    _, _, J, Jdqd, _, _, W, _, LX, _, _, F, G, _, _, _, _ = ws
+    return W, LX, J, Jdqd, F, G[0], G[1]
+
+
+@jit
+def _decoupling_into(q, qd, p, ws):
+    """``_decoupling`` into a ``workspace()``: the same operations in the same order."""
+    M, h, J, Jdqd, L, B, W, X, LX, jms, Y, F, G, r, _, _, _ = ws
+    _system_dynamics_into(q, qd, p, M, h)
+    _constraint_jacobian_into(q, qd, p, J, Jdqd)
+    _cholesky_blocks_into(M, L)
     i1, i2 = S_IDX
-    B = np.zeros((7, N_Q))
     for c in range(4):
         B[c, :] = J[c, :]
     B[4, i1] = 1.0
     B[5, i2] = 1.0
     B[6, :] = h
-    W = np.empty((7, N_Q))
     for c in range(7):
         _cho_solve(L, B[c], W[c], 0, 4)
         _cho_solve(L, B[c], W[c], 4, 4)
     # X = J M^-1 J^T and its Cholesky factor
-    X = np.empty((4, 4))
     for a in range(4):
         for b in range(4):
             X[a, b] = _dot(J[a], W[b])
-    LX = np.zeros((4, 4))
     _cholesky(X, LX)
     # Y[:, k] = X^-1 (J M^-1 S)[:, k]; (J M^-1 S)[c, k] = (M^-1 J^T)[S_k, c]
-    jms = np.empty((2, 4))
-    Y = np.empty((2, 4))
     for c in range(4):
         jms[0, c] = W[c, i1]
         jms[1, c] = W[c, i2]
     _cho_solve(LX, jms[0], Y[0], 0, 4)
     _cho_solve(LX, jms[1], Y[1], 0, 4)
-    F = np.empty((2, 2))
     F[0, 0] = W[4, i1] - _dot(jms[0], Y[0])
     F[0, 1] = W[5, i1] - _dot(jms[0], Y[1])
     F[1, 0] = W[4, i2] - _dot(jms[1], Y[0])
     F[1, 1] = W[5, i2] - _dot(jms[1], Y[1])
-    r = np.empty(4)
     for c in range(4):
         r[c] = _dot(J[c], W[6]) - Jdqd[c]
-    G0 = -W[6, i1] + _dot(Y[0], r)
-    G1 = -W[6, i2] + _dot(Y[1], r)
-    return W, LX, J, Jdqd, F, G0, G1
+    G[0] = -W[6, i1] + _dot(Y[0], r)
+    G[1] = -W[6, i2] + _dot(Y[1], r)
 
 
 @jit
 def accelerations(t, q, qd, p):
     """qddot of eq. 3 under the control of eq. 19 (or the fixed forces of P_UEXT), with u
     and the multipliers lambda. See ``_decoupling`` for the algebra."""
-    W, LX, J, Jdqd, F, G0, G1 = _decoupling(q, qd, p)
+    ws = workspace()
+    u = accelerations_into(t, q, qd, p, ws)
+    return ws[14], u, ws[15]
+
+
+@jit
+def accelerations_into(t, q, qd, p, ws):
+    """``accelerations`` into a ``workspace()`` (qddot in ws[14], lambda in ws[15]);
+    returns the forces u (ws[16], overwritten by the next call)."""
+    _decoupling_into(q, qd, p, ws)
+    _, _, J, Jdqd, _, _, W, _, LX, _, _, F, G, r, acc, lam, u = ws
     if p[P_UEXT] > 0.5:
-        u = np.empty(2)
         u[0] = p[P_U1]
         u[1] = p[P_U2]
     else:
-        u = control_input(t, q, qd, p, F, G0, G1)
+        _control_input_into(t, q, qd, p, F, G[0], G[1], u)
     # eq. 15 then eq. 3
-    acc = np.empty(N_Q)
     for k in range(N_Q):
         acc[k] = W[4, k] * u[0] + W[5, k] * u[1] - W[6, k]  # M^-1 (S u - h)
-    r = np.empty(4)
     for c in range(4):
         r[c] = -(_dot(J[c], acc) + Jdqd[c])
-    lam = np.empty(4)
     _cho_solve(LX, r, lam, 0, 4)
     for k in range(N_Q):
         acc[k] += W[0, k] * lam[0] + W[1, k] * lam[1] + W[2, k] * lam[2] + W[3, k] * lam[3]
-    return acc, u, lam
+    return u
 
 
 @jit
@@ -315,19 +370,25 @@ def linearising_force(q, qd, p, F, G0, G1, l1, v1, a1, l2, v2, a2):
 
     u_bar = l_d'' + K_D (l_d' - l') + K_P (l_d - l); index 1 is the stance leg.
     """
+    u = np.empty(2)
+    _linearising_force_into(q, qd, p, F, G0, G1, l1, v1, a1, l2, v2, a2, u)
+    return u
+
+
+@jit
+def _linearising_force_into(q, qd, p, F, G0, G1, l1, v1, a1, l2, v2, a2, u):
+    """``linearising_force`` into u."""
     i1, i2 = S_IDX
     kp = p[P_KP]
     kd = p[P_KD]
     r0 = a1 + kd * (v1 - qd[i1]) + kp * (l1 - q[i1]) - G0
     r1 = a2 + kd * (v2 - qd[i2]) + kp * (l2 - q[i2]) - G1
     det = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
-    u = np.empty(2)
     u[0] = (F[1, 1] * r0 - F[0, 1] * r1) / det
     u[1] = (-F[1, 0] * r0 + F[0, 0] * r1) / det
     umax = p[P_UMAX]
     for k in range(2):
         u[k] = min(umax, max(-umax, u[k]))
-    return u
 
 
 @jit
@@ -338,8 +399,16 @@ def control_input(t, q, qd, p, F, G0, G1):
     leg (leg 1) follows the rule ``stance_rule`` (see WalkerParams). Forces are
     clipped to +-u_max, after which l'' no longer equals u_bar.
     """
+    u = np.empty(2)
+    _control_input_into(t, q, qd, p, F, G0, G1, u)
+    return u
+
+
+@jit
+def _control_input_into(t, q, qd, p, F, G0, G1, u):
+    """``control_input`` into u."""
     (l1, v1, a1), (l2, v2, a2) = desired_lengths(t, p[P_TAU0], p[P_HOLD] > 0.5, p[P_LHOLD], p)
-    return linearising_force(q, qd, p, F, G0, G1, l1, v1, a1, l2, v2, a2)
+    _linearising_force_into(q, qd, p, F, G0, G1, l1, v1, a1, l2, v2, a2, u)
 
 
 @jit
@@ -392,6 +461,21 @@ def rhs(t, y, p, dy):
     qd = y[N_Q : 2 * N_Q]
     qdd, u, _ = accelerations(t, q, qd, p)
     _derivative(qd, qdd, u, dy)
+    return u
+
+
+@jit
+def rhs_mech(t, y, p, dy, ws):
+    """The mechanical part of ``rhs``: y = [q, qdot] (16), y' = [qdot, qddot], with the
+    scratch arrays ``ws`` of ``workspace()``; returns u (overwritten by the next call).
+
+    The same equations; the work integrals, which nothing feeds back from, are left out
+    (the Monte Carlo's outcome path needs only the motion)."""
+    u = accelerations_into(t, y[0:N_Q], y[N_Q : 2 * N_Q], p, ws)
+    acc = ws[14]
+    for k in range(N_Q):
+        dy[k] = y[N_Q + k]
+        dy[N_Q + k] = acc[k]
     return u
 
 
