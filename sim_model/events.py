@@ -30,3 +30,12 @@ def step_events(t, y, p, out):
     out[1] = y[8 + 2]
     out[2] = p[P_THFALL] - y[2]
     out[3] = y[1] + (p[P_L3] + y[3]) * math.cos(y[2]) - p[P_HIPMIN]
+
+
+@jit
+def step_event_rates(y, f, p, out):
+    """The time derivatives of ``step_events`` at y, with y' = f, into ``out``."""
+    out[0] = f[5]
+    out[1] = f[8 + 2]
+    out[2] = -f[2]
+    out[3] = f[1] + f[3] * math.cos(y[2]) - (p[P_L3] + y[3]) * math.sin(y[2]) * f[2]

@@ -5,6 +5,18 @@ swing foot reaches the ground ahead of the stance foot; any other ending is a
 failure with a reason (``FAILURES``). At a heel strike the impact map of eq. 10
 is applied, the legs are relabelled (the swing leg becomes leg 1), and the
 trajectory clock restarts (the paper's walking-cycle resetting).
+
+Two ways to walk:
+
+- ``simulate``: step by step in Python, with a ``StepRecord`` of everything per step,
+  at ``RTOL``/``ATOL`` (1e-9/1e-11). The limit cycle, its eigenvalues, the sweeps and
+  every reported gait use it.
+- ``walk_outcome`` / ``walk_outcomes``: how many steps a launch walks and how it fell,
+  nothing else, for the Monte Carlo. The same equations and the same hybrid logic
+  (events, scuff, impact, no-liftoff, relabelling, the Poincare-section projection),
+  but a whole trial inside one compiled call, the motion alone (no work integrals),
+  no step straddling a trajectory's end (``fast.integrate_motion``'s breakpoints) and
+  the looser ``OUTCOME_RTOL``/``OUTCOME_ATOL``, which are ample for a yes/no answer.
 """
 
 from __future__ import annotations
@@ -15,6 +27,7 @@ from typing import Literal
 
 import numpy as np
 
+from sim_model._jit import jit
 from sim_model.dynamics import (
     I_WABS,
     I_WNET,
@@ -24,10 +37,11 @@ from sim_model.dynamics import (
     kinetic_energy,
     mechanical_energy,
     relabel,
+    workspace,
 )
 from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANCE_REVERSED
 from sim_model.integrators import fast, reference
-from sim_model.params import WalkerParams
+from sim_model.params import P_HOLD, P_L3, P_LHOLD, P_R, P_T, P_TAU0, WalkerParams
 
 Integrator = Literal["fast", "reference"]
 INTEGRATORS = {"fast": fast.integrate_step, "reference": reference.integrate_step}
@@ -45,6 +59,9 @@ FAILURES = {
 
 RTOL = 1e-9
 ATOL = 1e-11
+#: Tolerances of the outcome path (``walk_outcome``): the Monte Carlo's default.
+OUTCOME_RTOL = 1e-6
+OUTCOME_ATOL = 1e-8
 
 
 @dataclass(frozen=True)
@@ -274,3 +291,181 @@ def simulate(
         t0 += t
     result.final = state
     return result
+
+
+# --- the outcome path: a whole trial in one compiled call ---------------------------
+
+#: Failure codes of the compiled walk, indices into this tuple ("" = walked every step).
+OUTCOME_FAILURES = (
+    "",
+    "scuff",
+    "fall_backward",
+    "fall_forward",
+    "hip_too_low",
+    "step_timeout",
+    "no_liftoff",
+    "integrator",
+)
+_SCUFF, _NO_LIFTOFF = 1, 6
+
+
+@jit
+def _failure_code(status):
+    """The integrator status of a step that did not end with the foot down, as a code."""
+    if status == EV_STANCE_REVERSED:
+        return 2
+    if status == EV_FALL_FORWARD:
+        return 3
+    if status == EV_HIP_LOW:
+        return 4
+    if status == fast.STATUS_TIME_UP:
+        return 5
+    return 7
+
+
+@jit
+def _full_state_into(x, p, y):
+    """``GaitState.full_state`` (x0 = 0) of the section vector ``x`` into y = [q, qdot],
+    the same operations in the same order."""
+    l3 = p[P_L3]
+    R = p[P_R]
+    th1 = x[0]
+    l1 = x[1]
+    l2 = x[2]
+    c = (l3 + l1) * math.cos(th1) / (l3 + l2)
+    th2 = math.acos(min(1.0, max(-1.0, c)))
+    r1 = l3 + l1
+    r2 = l3 + l2
+    x1 = 0.0 + R * th1
+    hip_x = x1 + r1 * math.sin(th1)
+    hip_z = R + r1 * math.cos(th1)
+    y[0] = x1
+    y[1] = R
+    y[2] = th1
+    y[3] = l1
+    y[4] = hip_x - r2 * math.sin(th2)
+    y[5] = hip_z - r2 * math.cos(th2)
+    y[6] = th2
+    y[7] = l2
+    w1 = x[3]
+    w2 = x[4]
+    vx1 = R * w1
+    vhx = vx1 + r1 * math.cos(th1) * w1
+    vhz = -r1 * math.sin(th1) * w1
+    y[8] = vx1
+    y[9] = 0.0
+    y[10] = w1
+    y[11] = 0.0
+    y[12] = vhx - r2 * math.cos(th2) * w2
+    y[13] = vhz + r2 * math.sin(th2) * w2
+    y[14] = w2
+    y[15] = 0.0
+
+
+@jit
+def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws):
+    """``simulate``'s hybrid loop for the outcome only. Returns (steps walked, failure
+    code, time of the last heel strike or of the failure, RHS evaluations)."""
+    p = p_base.copy()
+    x = start.copy()
+    y0 = np.empty(2 * N_Q)
+    stops = np.empty(2)
+    T = p[P_T]
+    finish = p[P_HOLD] < 0.5
+    t_total = 0.0
+    nfev = 0
+    for k in range(n_steps):
+        p[P_TAU0] = x[5]
+        p[P_LHOLD] = x[1]
+        _full_state_into(x, p, y0)
+        # where a trajectory of eq. 13 ends: the stance leg's (finish rule), the swing leg's
+        ns = 0
+        if finish and 0.0 < T - x[5] < T:
+            stops[ns] = T - x[5]
+            ns += 1
+        stops[ns] = T
+        ns += 1
+        status, t, y, nf, _, _ = fast.integrate_motion(
+            0.0, y0, p, t_timeout, rtol, atol, stops[:ns], ws
+        )
+        nfev += nf
+        if status != EV_FOOT_DOWN:
+            return k, _failure_code(status), t_total + t, nfev
+        if not y[4] > y[0]:
+            return k, _SCUFF, t_total + t, nfev
+        q = y[0:N_Q].copy()
+        qd_plus = impact(q, y[N_Q : 2 * N_Q].copy(), p)
+        if qd_plus[1] < -1e-9:
+            return k, _NO_LIFTOFF, t_total + t, nfev
+        q_new = relabel(q)
+        qd_new = relabel(qd_plus)
+        x[0] = q_new[2]
+        x[1] = q_new[3]
+        x[2] = q_new[7]
+        x[3] = qd_new[2]
+        x[4] = qd_new[6]
+        x[5] = t if finish else 0.0
+        t_total += t
+    return n_steps, 0, t_total, nfev
+
+
+@jit
+def _walk_many(p_base, starts, n_steps, t_timeout, rtol, atol):
+    m = starts.shape[0]
+    steps = np.empty(m, dtype=np.int64)
+    codes = np.empty(m, dtype=np.int64)
+    t_end = np.empty(m)
+    nfev = np.empty(m, dtype=np.int64)
+    ws = workspace()
+    for i in range(m):
+        steps[i], codes[i], t_end[i], nfev[i] = _walk(
+            p_base, starts[i], n_steps, t_timeout, rtol, atol, ws
+        )
+    return steps, codes, t_end, nfev
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """What ``walk_outcomes`` found, one entry per launch."""
+
+    steps: np.ndarray
+    """Steps walked (at most the number asked for)."""
+    failures: tuple[str, ...]
+    """The failure reason (a key of FAILURES), or "" if every step was walked."""
+    t_end_s: np.ndarray
+    """Time of the last heel strike, or of the failure."""
+    nfev: np.ndarray
+    """Right-hand-side evaluations of each launch."""
+
+
+def walk_outcomes(
+    params: WalkerParams,
+    starts,
+    n_steps: int,
+    rtol: float = OUTCOME_RTOL,
+    atol: float = OUTCOME_ATOL,
+) -> Outcomes:
+    """How many of ``n_steps`` steps each start walks, and how it fell: ``simulate``'s
+    ``n_steps`` and ``failure`` without its records, every trial in one compiled call.
+
+    ``starts``: GaitStates, or an array of their vectors (one per row).
+    """
+    if len(starts) and isinstance(starts[0], GaitState):
+        starts = [s.to_vector() for s in starts]
+    x = np.ascontiguousarray(np.asarray(starts, dtype=float).reshape(-1, 6))
+    steps, codes, t_end, nfev = _walk_many(
+        params.to_array(), x, int(n_steps), params.step_timeout_s, rtol, atol
+    )
+    return Outcomes(steps, tuple(OUTCOME_FAILURES[c] for c in codes), t_end, nfev)
+
+
+def walk_outcome(
+    params: WalkerParams,
+    start: GaitState,
+    n_steps: int,
+    rtol: float = OUTCOME_RTOL,
+    atol: float = OUTCOME_ATOL,
+) -> tuple[int, str | None]:
+    """(steps walked, failure or None) of one start: ``walk_outcomes`` of one launch."""
+    r = walk_outcomes(params, [start], n_steps, rtol, atol)
+    return int(r.steps[0]), r.failures[0] or None
