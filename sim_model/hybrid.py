@@ -59,9 +59,12 @@ FAILURES = {
 
 RTOL = 1e-9
 ATOL = 1e-11
-#: Tolerances of the outcome path (``walk_outcome``): the Monte Carlo's default.
-OUTCOME_RTOL = 1e-6
-OUTCOME_ATOL = 1e-8
+#: Tolerances of the outcome path (``walk_outcomes``), the Monte Carlo's default. Loose, and
+#: enough for "how many steps": on 2000 nominal launches of each preset, and 300 of eight
+#: other conditions (wide spread, heavy counterweights, force limit, hold rule), every
+#: launch reaches the steps of the rtol 1e-9 path, also at 3e-4 / 3e-5 (README).
+OUTCOME_RTOL = 1e-4
+OUTCOME_ATOL = 1e-5
 
 
 @dataclass(frozen=True)

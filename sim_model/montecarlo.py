@@ -5,6 +5,12 @@ scatters around the gait it should join. ``LaunchDistribution`` models that
 scatter as independent Gaussian errors on the post-impact state's angle and
 rates around the limit cycle. Each trial draws from its own generator, seeded
 by (seed, trial index), so results do not depend on the number of workers.
+
+A trial only has to decide how many steps a launch walks, so by default it runs
+on the outcome path (``sim_model.hybrid.walk_outcomes``: the whole trial in one
+compiled call, at ``OUTCOME_RTOL``); ``exact=True`` walks each trial with
+``simulate`` at the model's rtol 1e-9, as the limit cycle and the gait do.
+``tests/sim_model/test_montecarlo.py`` checks that the two give the same steps.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from sim_model.gait import DEFAULT_GUESS, NoGaitError, find_limit_cycle
-from sim_model.hybrid import GaitState, simulate
+from sim_model.hybrid import GaitState, simulate, walk_outcomes
 from sim_model.params import WalkerParams
 
 
@@ -98,13 +104,16 @@ def trial_rng(seed: int, index: int) -> np.random.Generator:
 
 
 def _run_chunk(args) -> list[tuple[int, str]]:
-    params, centre, launch, min_steps, seed, indices = args
-    out = []
-    for i in indices:
-        start = launch.sample(centre, trial_rng(seed, i))
-        r = simulate(params, start, min_steps)
-        out.append((r.n_steps, r.failure or ""))
-    return out
+    params, centre, launch, min_steps, seed, indices, exact = args
+    starts = [launch.sample(centre, trial_rng(seed, i)) for i in indices]
+    if exact:
+        out = []
+        for start in starts:
+            r = simulate(params, start, min_steps)
+            out.append((r.n_steps, r.failure or ""))
+        return out
+    r = walk_outcomes(params, starts, min_steps)
+    return [(int(n), f) for n, f in zip(r.steps, r.failures, strict=True)]
 
 
 def survival(
@@ -116,12 +125,15 @@ def survival(
     workers: int | None = None,
     centre: GaitState | None = None,
     progress: Callable[[int, int], None] | None = None,
+    exact: bool = False,
 ) -> MonteCarloResult:
     """Launch ``n_trials`` times around the limit cycle; count who walks ``min_steps``.
 
     ``centre`` defaults to the condition's limit cycle; if the condition has no
     gait, every trial is launched around the default guess (and will most
-    likely fall, which is the right prediction).
+    likely fall, which is the right prediction). ``exact``: walk every trial with
+    ``simulate`` at rtol 1e-9 instead of the outcome path (same steps for all but
+    a few launches on a basin's edge, several times slower).
     """
     launch = launch or SPREADS["nominal"]
     if centre is None:
@@ -131,7 +143,7 @@ def survival(
             centre = DEFAULT_GUESS
     chunk = 25
     jobs = [
-        (params, centre, launch, min_steps, seed, range(i, min(i + chunk, n_trials)))
+        (params, centre, launch, min_steps, seed, range(i, min(i + chunk, n_trials)), exact)
         for i in range(0, n_trials, chunk)
     ]
     rows: list[tuple[int, str]] = []

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import literally
 from scipy.integrate._ivp import dop853_coefficients as _c
 
 from sim_model._jit import jit
@@ -36,6 +37,12 @@ _INVPHI = (math.sqrt(5.0) - 1.0) / 2.0
 #: derivative at the accepted end, K[12].
 _NODES = np.array(sorted(range(_NS - 1), key=lambda s: _C[s]) + [_NS])
 _NODE_C = np.ascontiguousarray(np.append(_C[_NODES[:-1]], 1.0))
+#: The longest step whose dense output alone may decide an event (``integrate_motion``).
+_H_CONFIRM = 2e-3
+#: How near zero an event function's extremum inside a step must come to be looked at
+#: on a short step: 1 mm of foot clearance, 0.01 rad/s of stance rate, 1 mrad of stance
+#: angle, 1 mm of hip height (``sim_model.events``).
+_MARGIN = np.array([1e-3, 1e-2, 1e-3, 1e-3])
 
 #: Outcomes of ``integrate_step`` besides an event index.
 STATUS_TIME_UP = -1
@@ -45,7 +52,12 @@ STATUS_STEP_TOO_SMALL = -2
 @jit
 def _f(mech, ws, t, y, p, dy):
     """The right-hand side: ``rhs`` (18 states, with the work integrals), or with ``mech``
-    ``rhs_mech`` (the 16 mechanical states, on the scratch arrays ``ws``)."""
+    ``rhs_mech`` (the 16 mechanical states, on the scratch arrays ``ws``).
+
+    ``mech`` is compiled in as a constant (``literally``), here and in ``_integrate``, so
+    each path holds only its own code (and ``integrate_step`` compiles as fast as before).
+    """
+    literally(mech)
     if mech:
         return rhs_mech(t, y, p, dy, ws)
     return rhs(t, y, p, dy)
@@ -150,7 +162,11 @@ def integrate_motion(t0, y0, p, t_bound, rtol, atol, stops, ws):
     (``_first_crossing``). So a foot that lifts off and sinks back, or dips into the
     ground and out again, within one step (a graze) is not missed as the steps grow
     with a looser tolerance; ``integrate_step`` finds such a dip only when one of its
-    steps happens to end inside it.
+    steps happens to end inside it. The dense output of a long step is not accurate
+    enough to decide a graze of some micrometres, so an event found only between a
+    step's ends, or an extremum that comes within ``_MARGIN`` of zero, is believed from
+    a step of at most ``_H_CONFIRM`` (2 ms) alone; a longer step is redone at a quarter
+    of its length.
     """
     return _integrate(t0, y0, p, t_bound, rtol, atol, stops, True, ws)
 
@@ -158,8 +174,8 @@ def integrate_motion(t0, y0, p, t_bound, rtol, atol, stops, ws):
 @jit
 def _golden(F, t_old, h, y_old, a, b, k, p, sign):
     """Golden-section search on [a, b] for the minimum of sign * (event function k) on
-    the step's dense output, stopped at the first probe where it is <= 0: that probe's
-    time, or inf if the minimum is above zero."""
+    the step's dense output, stopped at the first probe where it is <= 0. Returns that
+    probe's time (inf if the minimum is above zero) and the minimum found."""
     g = np.empty(N_EVENTS)
     c = b - _INVPHI * (b - a)
     d = a + _INVPHI * (b - a)
@@ -169,11 +185,11 @@ def _golden(F, t_old, h, y_old, a, b, k, p, sign):
     gd = sign * g[k]
     while True:
         if gc <= 0.0:
-            return c
+            return c, gc
         if gd <= 0.0:
-            return d
+            return d, gd
         if b - a <= 1e-13 * max(1.0, abs(b)):
-            return math.inf
+            return math.inf, min(gc, gd)
         if gc < gd:
             b = d
             d = c
@@ -220,7 +236,9 @@ def _may_cross(g_old, g_new, rates):
 
 @jit
 def _first_crossing(F, t_old, h, y_old, t_new, g_old, g_new, rates, k, p):
-    """The first time in the step where event function k goes from >= 0 to <= 0, or inf.
+    """The first time in the step where event function k goes from >= 0 to <= 0 (or inf);
+    whether that rests on the dense output between the step's ends; and whether an
+    extremum came within ``_MARGIN`` of zero without crossing it (a near miss).
 
     Between the stages where its rate changes sign lie its extrema: a maximum is
     searched for a value >= 0 (the function was above zero), then a minimum for one
@@ -231,23 +249,28 @@ def _first_crossing(F, t_old, h, y_old, t_new, g_old, g_new, rates, k, p):
     last = rates.size - 1
     seen = g_old >= 0.0
     t_pos = t_old
+    near = False
     for j in range(1, rates.size):
         a = max(t_pos, t_old + _NODE_C[max(j - 2, 0)] * h)
         b = t_old + _NODE_C[min(j + 1, last)] * h
         if a >= b:
             continue
         if not seen and rates[j - 1] > 0.0 and rates[j] < 0.0:
-            tp = _golden(F, t_old, h, y_old, a, b, k, p, -1.0)
+            tp, best = _golden(F, t_old, h, y_old, a, b, k, p, -1.0)
             if tp != math.inf:
                 seen = True
                 t_pos = tp
+            elif -best < _MARGIN[k]:
+                near = True
         elif seen and rates[j - 1] < 0.0 and rates[j] > 0.0:
-            tn = _golden(F, t_old, h, y_old, a, b, k, p, 1.0)
+            tn, best = _golden(F, t_old, h, y_old, a, b, k, p, 1.0)
             if tn != math.inf:
-                return _bisect(F, t_old, h, y_old, t_pos, tn, k, p)
+                return _bisect(F, t_old, h, y_old, t_pos, tn, k, p), True, near
+            if best < _MARGIN[k]:
+                near = True
     if seen and g_new <= 0.0:
-        return _bisect(F, t_old, h, y_old, t_pos, t_new, k, p)
-    return math.inf
+        return _bisect(F, t_old, h, y_old, t_pos, t_new, k, p), t_pos != t_old, near
+    return math.inf, False, near
 
 
 @jit
@@ -255,6 +278,7 @@ def _integrate(t0, y0, p, t_bound, rtol, atol, stops, mech, ws):
     """The integrator of ``integrate_step`` and ``integrate_motion`` (``mech``: the
     motion's right-hand side, and events inside steps). Without ``stops`` and ``mech``
     it performs exactly scipy's DOP853 sequence of operations."""
+    literally(mech)
     n = y0.size
     K = np.zeros((_c.N_STAGES_EXTENDED, n))
     fev = np.zeros(1, dtype=np.int64)
@@ -330,6 +354,8 @@ def _integrate(t0, y0, p, t_bound, rtol, atol, stops, mech, ws):
         step_events(t_new, y_new, p, g_new)
         first = -1
         t_first = t_new
+        first_interior = False
+        doubtful = False
         F = np.empty((0, 0))
         if mech:
             for j in range(_NODES.size):
@@ -340,18 +366,30 @@ def _integrate(t0, y0, p, t_bound, rtol, atol, stops, mech, ws):
                     continue
                 if F.shape[0] == 0:
                     F = _dense_coefficients(t, y, y_new, f_new, h, K, p, fev, mech, ws)
-                t_k = _first_crossing(F, t, h, y, t_new, g_old[k], g_new[k], rates[:, k], k, p)
+                t_k, interior, near = _first_crossing(
+                    F, t, h, y, t_new, g_old[k], g_new[k], rates[:, k], k, p
+                )
+                doubtful = doubtful or near
                 if t_k == math.inf:
                     continue
             elif g_old[k] >= 0.0 and g_new[k] <= 0.0:
                 if F.shape[0] == 0:
                     F = _dense_coefficients(t, y, y_new, f_new, h, K, p, fev, mech, ws)
                 t_k = _bisect(F, t, h, y, t, t_new, k, p)
+                interior = False
             else:
                 continue
             if t_k < t_first or first < 0:
                 first = k
                 t_first = t_k
+                first_interior = interior
+        if (doubtful or (first >= 0 and first_interior)) and h > _H_CONFIRM:
+            # found between the step's ends only, or missed narrowly: believed from a
+            # short step alone
+            h = max(0.25 * h, _H_CONFIRM)
+            n_acc -= 1
+            rejected = True
+            continue
         if first >= 0:
             return first, t_first, _dense_eval(F, t, h, y, t_first), fev[0], n_acc, peak
         peak = max(peak, u_abs)
