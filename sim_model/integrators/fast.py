@@ -260,8 +260,8 @@ def _first_crossing(F, t_old, h, y_old, t_new, g_old, g_new, rates, k, p):
             if tp != math.inf:
                 seen = True
                 t_pos = tp
-            elif -best < _MARGIN[k]:
-                near = True
+            elif best < _MARGIN[k]:
+                near = True  # its maximum came within the margin below zero
         elif seen and rates[j - 1] < 0.0 and rates[j] > 0.0:
             tn, best = _golden(F, t_old, h, y_old, a, b, k, p, 1.0)
             if tn != math.inf:
