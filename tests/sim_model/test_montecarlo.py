@@ -71,7 +71,7 @@ def _agreement(name: str, n: int, workers: int | None):
 
 @pytest.mark.parametrize("name", PRESETS)
 def test_outcome_path_reaches_the_same_steps_as_the_exact_path(name):
-    # 2000 launches per preset agree to >= 99.9 % (the slow test); on 200, allow 2
+    # measured: 2000 of 2000 per preset agree (the slow test asks 99.5 %); on 200, allow 2
     agree, listed, exact = _agreement(name, 200, workers=1)
     assert agree >= 0.99, f"{name}: (index, exact steps, fast steps) {listed}"
     # the sample holds falls as well as walks, so the agreement means something
