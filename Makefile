@@ -18,8 +18,8 @@ demo: $(BIN)/rig
 
 ## test: set up if needed, then run the whole test suite
 test: $(BIN)/rig
-	$(BIN)/ruff check .
-	$(BIN)/ruff format --check .
+	$(BIN)/ruff check --no-cache .
+	$(BIN)/ruff format --no-cache --check .
 	$(BIN)/pytest -q
 
 bench: $(BIN)/rig

@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from sim_model.launch import SPREADS, LaunchDistribution
 from yaml.nodes import Node
 
 from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
@@ -38,6 +37,7 @@ from rig.yamlcheck import (
     fmt,
     read_text,
 )
+from sim_model.launch import SPREADS, LaunchDistribution
 from sim_model.params import (
     FIELDS,
     PRESETS,
