@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from sim_model.launch import SPREADS, LaunchDistribution
 from yaml.nodes import Node
 
 from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
@@ -38,6 +37,7 @@ from rig.yamlcheck import (
     fmt,
     read_text,
 )
+from sim_model.launch import SPREADS, LaunchDistribution
 from sim_model.params import (
     FIELDS,
     PRESETS,
@@ -462,15 +462,17 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     preset_name: Any = BAD
     robot_overrides: dict[str, Any] | None = None
     if "robot" in top:
-        rk = r.mapping(
+        robot_keys = r.mapping(
             get("robot"), "robot", _robot_names(), ("preset",), hint="preset, " + _PARAM_HINT
         )
-        if rk is not None:
-            if "preset" in rk:
+        if robot_keys is not None:
+            if "preset" in robot_keys:
                 preset_name = r.value(
-                    rk.pop("preset")[1], "robot.preset", Spec(kind="enum", choices=tuple(PRESETS))
+                    robot_keys.pop("preset")[1],
+                    "robot.preset",
+                    Spec(kind="enum", choices=tuple(PRESETS)),
                 )
-            robot_overrides = _walker_values(r, rk, "robot", "robot")
+            robot_overrides = _walker_values(r, robot_keys, "robot", "robot")
 
     # --- controller ---
     controller: Controller | None = None
@@ -481,10 +483,12 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
         "K_P": walker_spec("K_P_1_s2"),
         "K_D": walker_spec("K_D_1_s"),
     }
-    ck = r.mapping(get("controller"), "controller", tuple(ctl_specs)) if "controller" in top else {}
-    if ck is not None:
+    controller_keys = (
+        r.mapping(get("controller"), "controller", tuple(ctl_specs)) if "controller" in top else {}
+    )
+    if controller_keys is not None:
         n0 = len(r.problems)
-        cv = r.section(ck, ctl_specs, "controller")
+        cv = r.section(controller_keys, ctl_specs, "controller")
         if len(r.problems) == n0:
             gains = PRESETS[preset_name] if preset_name in PRESETS else WalkerParams()
             controller = Controller(
@@ -503,17 +507,19 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
         "step_timeout_s": walker_spec("step_timeout_s"),
         "max_steps": Spec(kind="int", lo=1, hi=MAX_STEPS, nullable=True),
     }
-    sk = r.mapping(get("success"), "success", tuple(suc_specs)) if "success" in top else {}
-    if sk is not None:
+    success_keys = (
+        r.mapping(get("success"), "success", tuple(suc_specs)) if "success" in top else {}
+    )
+    if success_keys is not None:
         n0 = len(r.problems)
-        sv = r.section(sk, suc_specs, "success")
+        sv = r.section(success_keys, suc_specs, "success")
         if sv.get("max_steps", MAX_STEPS) is None:  # null: the default (older session.yaml)
             sv["max_steps"] = MAX_STEPS
         if len(r.problems) == n0:
             success = SuccessCriterion(**{**dataclasses.asdict(SuccessCriterion()), **sv})
             if success.max_steps is not None and success.max_steps < success.min_steps:
                 r.problem(
-                    sk["max_steps"][1],
+                    success_keys["max_steps"][1],
                     "success.max_steps",
                     f"{success.max_steps} is below min_steps {success.min_steps}",
                 )
@@ -529,22 +535,22 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
         "spread": Spec(kind="enum", choices=tuple(SPREADS)),
         **{s: Spec(unit=unit_of(s), lo=0.0) for s in LAUNCH_SIGMAS},
     }
-    lk = r.mapping(get("launch"), "launch", tuple(launch_specs)) if "launch" in top else {}
-    if lk is not None:
+    launch_keys = r.mapping(get("launch"), "launch", tuple(launch_specs)) if "launch" in top else {}
+    if launch_keys is not None:
         n0 = len(r.problems)
-        lv = r.section(lk, launch_specs, "launch")
+        lv = r.section(launch_keys, launch_specs, "launch")
         if len(r.problems) == n0:
             spread = lv.pop("spread", "nominal")
             launch = dataclasses.replace(SPREADS[spread], **lv)
 
     # --- model ---
     model_trials: Any = 2000
-    mk = r.mapping(get("model"), "model", ("trials",)) if "model" in top else {}
-    if mk is None:
+    model_keys = r.mapping(get("model"), "model", ("trials",)) if "model" in top else {}
+    if model_keys is None:
         model_trials = BAD
-    elif "trials" in mk:
+    elif "trials" in model_keys:
         trials_spec = Spec(kind="int", lo=1, hi=MAX_MODEL_TRIALS)
-        model_trials = r.value(mk["trials"][1], "model.trials", trials_spec)
+        model_trials = r.value(model_keys["trials"][1], "model.trials", trials_spec)
 
     # --- virtual robot and faults ---
     realism = _read_dataclass(r, get("virtual"), "virtual", Realism)
@@ -656,33 +662,33 @@ def _read_conditions(
     r: Reader, node: Node
 ) -> list[tuple[Node, str, dict[str, Any], str | None]] | None:
     """Conditions in order, as (node, path, {symbol: value}, label or None); None if bad."""
-    ck = r.mapping(node, "conditions", ("grid", "list"))
-    if ck is None:
+    condition_keys = r.mapping(node, "conditions", ("grid", "list"))
+    if condition_keys is None:
         return None
-    if ("grid" in ck) == ("list" in ck):
+    if ("grid" in condition_keys) == ("list" in condition_keys):
         r.problem(
             node,
             "conditions",
             "give either grid: or list:, not both"
-            if ck
+            if condition_keys
             else "give grid: {param: [values...]} or list: [{param: value, ...}, ...]",
         )
         return None
     names = _condition_names()
     out = []
-    if "grid" in ck:
-        gnode = ck["grid"][1]
-        gk = r.mapping(gnode, "conditions.grid", names, hint=_PARAM_HINT)
-        if gk is None:
+    if "grid" in condition_keys:
+        gnode = condition_keys["grid"][1]
+        grid_keys = r.mapping(gnode, "conditions.grid", names, hint=_PARAM_HINT)
+        if grid_keys is None:
             return None
-        if not gk:
+        if not grid_keys:
             r.problem(gnode, "conditions.grid", "needs at least one parameter")
             return None
         # the axes' shapes first: a grid too large is refused before a value is read
         shapes: list[tuple[str, str, list[Node]]] = []  # (path, field, value nodes)
         seen: dict[str, str] = {}
         ok = True
-        for key, (knode, vnode) in gk.items():
+        for key, (knode, vnode) in grid_keys.items():
             path = f"conditions.grid.{key}"
             fname = _ALIASES[key]
             if fname == "step_timeout_s":
@@ -730,7 +736,7 @@ def _read_conditions(
         if not ok:
             return None
         return [(gnode, "conditions.grid", o, None) for o in _expand_grid(axes)]
-    lnode = ck["list"][1]
+    lnode = condition_keys["list"][1]
     items = r.sequence(lnode, "conditions.list", " of conditions")
     if items is None:
         return None
@@ -743,16 +749,16 @@ def _read_conditions(
     ok = True
     for j, item in enumerate(items):
         path = f"conditions.list[{j}]"
-        ik = r.mapping(item, path, (*names, "label"), hint="label, " + _PARAM_HINT)
-        if ik is None:
+        item_keys = r.mapping(item, path, (*names, "label"), hint="label, " + _PARAM_HINT)
+        if item_keys is None:
             ok = False
             continue
         label = None
-        if "label" in ik:
+        if "label" in item_keys:
             label_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
-            label = r.value(ik.pop("label")[1], f"{path}.label", label_spec)
+            label = r.value(item_keys.pop("label")[1], f"{path}.label", label_spec)
             ok = ok and label is not BAD
-        overrides = _walker_values(r, ik, path, "condition")
+        overrides = _walker_values(r, item_keys, path, "condition")
         if overrides is None or label is BAD:
             ok = False
             continue
