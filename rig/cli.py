@@ -10,8 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+
+from rig.version import software_version
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
@@ -30,13 +31,6 @@ class RigError(Exception):
     def __init__(self, message: str, status: int = EXIT_FAILURE):
         super().__init__(message)
         self.status = status
-
-
-def software_version() -> str:
-    try:
-        return version("walker-rig")
-    except PackageNotFoundError:
-        return "0+unknown"
 
 
 class _Parser(argparse.ArgumentParser):

@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import importlib.metadata
 import json
 import math
 import os
@@ -35,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rig.stats import wilson_interval
+from rig.version import software_version
 from sim_model.gait import NoGaitError, find_limit_cycle
 from sim_model.launch import LaunchDistribution
 from sim_model.montecarlo import launch_centre, survival
@@ -92,14 +92,6 @@ class PredictionRequest:
     min_steps: int
     launch: LaunchDistribution
     label: str = ""
-
-
-def software_version() -> str:
-    """The installed walker-rig version: part of every cache key."""
-    try:
-        return importlib.metadata.version("walker-rig")
-    except importlib.metadata.PackageNotFoundError:
-        return "0+unknown"
 
 
 def default_cache_dir() -> Path:
