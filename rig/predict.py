@@ -27,12 +27,12 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rig.atomic import atomic_write_text
 from rig.stats import wilson_interval
 from rig.version import software_version
 from sim_model.gait import NoGaitError, find_limit_cycle
@@ -161,22 +161,13 @@ def _load(path: Path, key: str) -> Prediction | None:
 
 
 def _store(path: Path, pred: Prediction) -> None:
-    """Write atomically (temporary file in the same directory, then rename)."""
+    """Write atomically (``rig.atomic``); a cache that cannot be written is a warning."""
     data = dataclasses.asdict(pred)
     data.pop("from_cache")
     data["steps_reached"] = list(pred.steps_reached)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(data, f, indent=1, sort_keys=True)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write_text(path, json.dumps(data, indent=1, sort_keys=True))
     except OSError as e:
         warnings.warn(f"could not cache the prediction in {path}: {e}", stacklevel=3)
 
