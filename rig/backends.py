@@ -21,18 +21,14 @@ from drivers.clock import Clock, RealClock
 from drivers.codec import BoardStateCode
 from drivers.plausibility import Plausibility
 from drivers.virtual.lockstep import Lockstep, open_lockstep
+from rig.errors import EXIT_USAGE, RigError
 from rig.protocol import Protocol
 from sim_model.params import WalkerParams
 
 
-class BackendError(Exception):
-    """The CAN interface could not be opened (one line: what and what to do).
-
-    ``usage`` is True when the command line is at fault (exit status 2)."""
-
-    def __init__(self, message: str, usage: bool = False) -> None:
-        super().__init__(message)
-        self.usage = usage
+class BackendError(RigError):
+    """The CAN interface could not be opened (one line: what and what to do); exit status
+    EXIT_USAGE when the command line is at fault."""
 
 
 #: What --backend accepts besides python-can's own interface names.
@@ -44,7 +40,7 @@ def check_backend(backend: str, channel: str | None) -> None:
     if backend == "virtual":
         if channel is not None:
             raise BackendError(
-                "--channel is for a real interface; the virtual robot needs none", usage=True
+                "--channel is for a real interface; the virtual robot needs none", EXIT_USAGE
             )
         return
     if backend not in OWN_BACKENDS and backend not in can.interfaces.VALID_INTERFACES:
@@ -52,12 +48,12 @@ def check_backend(backend: str, channel: str | None) -> None:
         raise BackendError(
             f"unknown CAN interface {backend!r}: use virtual, config or one of python-can's: "
             f"{valid}",
-            usage=True,
+            EXIT_USAGE,
         )
     if backend != "config" and channel is None:
         raise BackendError(
             f"--backend {backend} needs --channel (e.g. can0, /dev/ttyACM0, PCAN_USBBUS1)",
-            usage=True,
+            EXIT_USAGE,
         )
 
 

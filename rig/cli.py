@@ -12,10 +12,9 @@ import json
 import sys
 from pathlib import Path
 
+from rig.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, RigError
 from rig.version import software_version
 
-EXIT_USAGE = 2
-EXIT_FAILURE = 1
 #: ``rig virtual-board``'s command watchdog unless --strict: the board is a program on a
 #: host that stalls for tens of milliseconds, and the host's silence rule on a
 #: pseudo-terminal is as tolerant (``rig.backends.SIMULATED_SILENCE_S``).
@@ -23,14 +22,6 @@ TOLERANT_WATCHDOG_S = 0.25
 #: ... and its state frames at 500 Hz: python-can's slcan driver reads a byte per system
 #: call, and the host then spends most of a core on 2000 frames/s.
 TOLERANT_REALISM = {"watchdog_s": TOLERANT_WATCHDOG_S, "state_period_s": 0.002}
-
-
-class RigError(Exception):
-    """A failure to report in one line; ``status`` is the exit code."""
-
-    def __init__(self, message: str, status: int = EXIT_FAILURE):
-        super().__init__(message)
-        self.status = status
 
 
 class _Parser(argparse.ArgumentParser):
@@ -363,10 +354,7 @@ def cmd_run(args) -> int:
         raise RigError(str(e), EXIT_USAGE) from None
     from rig.backends import check_backend, default_silence_s, is_pseudo_terminal
 
-    try:
-        check_backend(backend_name, channel)
-    except BackendError as e:
-        raise RigError(str(e), EXIT_USAGE) from None
+    check_backend(backend_name, channel)
     if backend_name != "virtual" and not args.yes and not sys.stdin.isatty():
         raise RigError(
             "a real robot needs an operator at the terminal to answer the prompts "
@@ -401,11 +389,11 @@ def cmd_run(args) -> int:
         backend = make_backend(
             protocol, backend_name, channel, args.bitrate, board_session, silence_s
         )
-    except BackendError as e:
+    except BackendError:
         dash.close()
         if writer is not None:
             writer.close()
-        raise RigError(str(e), EXIT_USAGE if e.usage else 1) from None
+        raise
     if session_dir is None:
         try:
             session_dir = new_session_dir(Path(args.out), protocol.name)
@@ -465,7 +453,7 @@ def cmd_run(args) -> int:
     print(session_dir)
     if summary.interrupted:
         err.print(f"stopped: resume with  rig run --resume {session_dir}")
-        return 130
+        return EXIT_INTERRUPTED
     aborted = summary.all_aborted()
     if aborted:
         raise RigError(aborted)
@@ -537,7 +525,7 @@ def cmd_replay(args) -> int:
 
 def cmd_report(args) -> int:
     """The post-trial report of a session: HTML, Markdown, CSV and PNG in SESSION/report/."""
-    from rig.report import ReportError, ReportOptions, make_report
+    from rig.report import ReportOptions, make_report
     from rig.session import SessionError
 
     options = ReportOptions(
@@ -551,8 +539,8 @@ def cmd_report(args) -> int:
     )
     try:
         files = make_report(Path(args.session), options)
-    except (ReportError, SessionError) as e:
-        raise RigError(str(e), getattr(e, "status", EXIT_FAILURE)) from None
+    except SessionError as e:
+        raise RigError(str(e)) from None
     for w in files.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(files.index_html)
@@ -715,10 +703,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except RigError as e:
         print(f"rig {args.command}: error: {e}", file=sys.stderr)
-        return e.status
+        return e.exit_status
     except KeyboardInterrupt:
         print(f"rig {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

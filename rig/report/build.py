@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rig.errors import RigError
 from rig.predict import Prediction
 from rig.protocol import Protocol
 from rig.report.descriptors import TrialDescriptors, read_descriptors
@@ -43,12 +44,12 @@ EXIT_BAD_INPUT = 2
 """``ReportError.status`` for input that is not a session (the CLI's usage-error status)."""
 
 
-class ReportError(Exception):
+class ReportError(RigError):
     """The report cannot be made; the message is one line saying what to do. ``status`` is
     the exit status the CLI should return (1: the report failed, 2: bad input)."""
 
     def __init__(self, message: str, status: int = 1):
-        super().__init__(message)
+        super().__init__(message, status)
         self.status = status
 
 

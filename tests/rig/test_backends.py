@@ -52,6 +52,20 @@ def test_an_interface_that_cannot_open_is_one_clear_line() -> None:
     assert "\n" not in msg and "check the adapter" in msg
 
 
+def test_backend_errors_carry_their_exit_status() -> None:
+    """The command line's fault is a usage error (2); an interface that fails, a failure."""
+    from rig.backends import check_backend
+    from rig.errors import EXIT_FAILURE, EXIT_USAGE, RigError
+
+    for backend, channel in [("virtual", "can0"), ("frobcan", "x"), ("socketcan", None)]:
+        with pytest.raises(BackendError) as e:
+            check_backend(backend, channel)
+        assert isinstance(e.value, RigError) and e.value.exit_status == EXIT_USAGE, e.value
+    with pytest.raises(BackendError) as e:
+        open_bus("slcan", "/dev/no-such-adapter", 1_000_000)
+    assert e.value.exit_status == EXIT_FAILURE
+
+
 def test_the_silence_rule_is_the_designs_except_behind_a_pseudo_terminal() -> None:
     from rig.backends import SILENCE_S, SIMULATED_SILENCE_S, default_silence_s
 

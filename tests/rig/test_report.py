@@ -296,13 +296,15 @@ def test_a_directory_without_session_yaml_is_bad_input(tmp_path, capsys):
 def test_bad_input_errors_carry_status_2(tmp_path):
     with pytest.raises(ReportError) as e:
         make_report(tmp_path / "nope")
-    assert e.value.status == 2 and "no such session directory" in str(e.value)
+    assert e.value.status == e.value.exit_status == 2
+    assert "no such session directory" in str(e.value)
     with pytest.raises(ReportError) as e:
         make_report(tmp_path)
-    assert e.value.status == 2 and "not a session directory" in str(e.value)
+    assert e.value.status == e.value.exit_status == 2
+    assert "not a session directory" in str(e.value)
     with pytest.raises(ReportError) as e:
         make_report(make_session(tmp_path / "x"), ReportOptions(model=False))
-    assert e.value.status == 1  # a session, but nothing to report yet
+    assert e.value.status == e.value.exit_status == 1  # a session, but nothing to report yet
 
 
 class _Tty(io.StringIO):
