@@ -89,17 +89,13 @@ def _float_list(text: str) -> list[float]:
 
 
 def _params(args):
+    from drivers.settings import parse_items
     from sim_model.params import parse_value, preset
 
     try:
         p = preset(args.preset)
-        changes = {}
-        for item in args.set or []:
-            name, sep, value = item.partition("=")
-            if not sep:
-                raise ValueError(f"--set {item!r} needs the form name=value")
-            changes[name.strip()] = parse_value(name.strip(), value.strip())
-        return p.replace(**changes)
+        items = parse_items(args.set or [], "--set")
+        return p.replace(**{name: parse_value(name, value) for name, value in items})
     except (KeyError, ValueError) as e:
         msg = e.args[0] if e.args else str(e)
         raise RigError(f"bad parameter: {msg}", EXIT_USAGE) from None
@@ -232,8 +228,8 @@ def cmd_virtual_board(args) -> int:
 
     from drivers.virtual.board import VirtualBoard
     from drivers.virtual.faults import FaultPlan
-    from drivers.virtual.realism import Realism
-    from drivers.virtual.realtime import realism_from_items, run_realtime, warm_up
+    from drivers.virtual.realism import Realism, realism_from_items
+    from drivers.virtual.realtime import run_realtime, warm_up
     from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
     from sim_model.launch import SPREADS
 

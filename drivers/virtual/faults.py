@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from drivers.settings import parse_settings
 from drivers.virtual.realism import Limit, check_limits
-from drivers.virtual.settings import parse_settings
 
 #: Spurious heel strikes per real one (``bounce``): each is a HEEL_STRIKE frame and a
 #: counted step, so more than this ends every walk at once (1e8 would queue 10^8 frames).

@@ -2,7 +2,8 @@
 
 The defaults are those of a small lab robot of the paper's kind (IMU-grade angle
 sensing, encoder lengths, brushless linear actuators, a microswitch in each heel);
-``Realism.ideal()`` turns every imperfection off, which is what the model itself assumes.
+``Realism.ideal()`` turns every imperfection off, which is what the model itself assumes;
+``realism_from_items`` reads the command line's ``--realism name=value`` items.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+
+from drivers.settings import parse_settings
 
 
 @dataclass(frozen=True)
@@ -162,3 +165,10 @@ class Realism:
 
     def replace(self, **changes) -> Realism:
         return dataclasses.replace(self, **changes)
+
+
+def realism_from_items(items: list[str] | None, base: Realism | None = None) -> Realism:
+    """``["can_latency_s=5e-4", "switch_bounces=0"]`` (``--realism``) -> ``base`` with those
+    settings changed; ValueError names a bad one."""
+    base = base or Realism()
+    return base.replace(**parse_settings(Realism, items or [], "--realism"))

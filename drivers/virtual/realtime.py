@@ -27,7 +27,6 @@ import numpy as np
 
 from drivers.clock import Peer
 from drivers.virtual.realism import Realism
-from drivers.virtual.settings import parse_settings
 from sim_model.params import WalkerParams
 
 log = logging.getLogger(__name__)
@@ -164,10 +163,4 @@ def warm_up(params: WalkerParams, realism: Realism | None = None) -> int:
         return client.heel_strikes.qsize()
 
 
-def realism_from_items(items: list[str] | None, base: Realism | None = None) -> Realism:
-    """``["can_latency_s=5e-4", "switch_bounces=0"]`` -> Realism; ValueError names a bad one."""
-    base = base or Realism()
-    return base.replace(**parse_settings(Realism, items or [], "--realism"))
-
-
-__all__ = ["RESYNC_S", "RealtimeStats", "realism_from_items", "run_realtime", "warm_up"]
+__all__ = ["RESYNC_S", "RealtimeStats", "run_realtime", "warm_up"]

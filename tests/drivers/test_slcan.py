@@ -35,7 +35,7 @@ import pytest
 from drivers.board_client import BoardClient, HeelStrikeEvent
 from drivers.clock import RealClock
 from drivers.codec import BoardStateCode, RejectReason, default_codec
-from drivers.virtual.realtime import RESYNC_S, realism_from_items, run_realtime
+from drivers.virtual.realtime import RESYNC_S, run_realtime
 from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus, read_first_line
 from rig.cli import main
 from rig.controller import GaitController
@@ -207,13 +207,6 @@ def test_bad_arguments_are_one_line_and_exit_2(capsys, argv, message):
     assert main(["virtual-board", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err, err
-
-
-def test_realism_items():
-    r = realism_from_items(["switch_bounces=0,can_latency_s=5e-4", "force_limit_n=inf"])
-    assert (r.switch_bounces, r.can_latency_s, r.force_limit_n) == (0, 5e-4, float("inf"))
-    with pytest.raises(ValueError, match="not a number"):
-        realism_from_items(["switch_bounces=x"])
 
 
 # --- the board side of the link, raw ------------------------------------------------------
