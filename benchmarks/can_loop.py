@@ -50,7 +50,7 @@ from drivers.clock import RealClock
 from drivers.codec import HostCmd, default_codec
 from drivers.virtual.lockstep import open_lockstep
 from drivers.virtual.realism import Realism
-from drivers.virtual.slcan import read_first_line
+from drivers.virtual.serve import read_first_line
 from rig.controller import GaitController
 from sim_model.launch import SPREADS
 from sim_model.params import MODEL2

@@ -15,14 +15,6 @@ from pathlib import Path
 from rig.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, RigError
 from rig.version import software_version
 
-#: ``rig virtual-board``'s command watchdog unless --strict: the board is a program on a
-#: host that stalls for tens of milliseconds, and the host's silence rule on a
-#: pseudo-terminal is as tolerant (``rig.backends.SIMULATED_SILENCE_S``).
-TOLERANT_WATCHDOG_S = 0.25
-#: ... and its state frames at 500 Hz: python-can's slcan driver reads a byte per system
-#: call, and the host then spends most of a core on 2000 frames/s.
-TOLERANT_REALISM = {"watchdog_s": TOLERANT_WATCHDOG_S, "state_period_s": 0.002}
-
 
 class _Parser(argparse.ArgumentParser):
     """argparse, with a usage error as one line (what is wrong, and where to look)."""
@@ -218,89 +210,20 @@ def cmd_validate(args) -> int:
 
 
 def cmd_virtual_board(args) -> int:
-    """The virtual robot out of process, in real time, behind an slcan pseudo-terminal.
+    """The virtual robot out of process (``drivers.virtual.serve``)."""
+    from drivers.virtual.serve import ServeError, VirtualBoardOptions, run_virtual_board
 
-    Prints ``slcan: /dev/pts/N`` as its first stdout line once it is ready (the model
-    compiled and warmed up), runs until SIGINT or SIGTERM, then prints one summary line.
-    """
-    import signal
-    import threading
-
-    from drivers.virtual.board import VirtualBoard
-    from drivers.virtual.faults import FaultPlan
-    from drivers.virtual.realism import Realism, realism_from_items
-    from drivers.virtual.realtime import run_realtime, warm_up
-    from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
-    from sim_model.launch import SPREADS
-
-    params = _params(args)
+    options = VirtualBoardOptions(
+        params=_params(args), preset=args.preset, seed=args.seed, strict=args.strict,
+        inject=tuple(args.inject or ()), realism=tuple(args.realism or ()),
+        launch_spread=args.launch_spread,
+    )  # fmt: skip
     try:
-        faults = FaultPlan.parse(",".join(args.inject or []))
-        # a simulation on a host that is not real-time: a tolerant command watchdog,
-        # unless --strict or the user sets it (the design's 20 ms is for real hardware)
-        base = Realism() if args.strict else Realism(**TOLERANT_REALISM)
-        realism = realism_from_items(args.realism, base)
+        return run_virtual_board(options)
     except ValueError as e:
         raise RigError(str(e), EXIT_USAGE) from None
-    warm_up(params, realism)
-    try:
-        port = PtySlcanPort()
-    except OSError as e:
-        raise RigError(f"cannot open a pseudo-terminal: {e.strerror}") from None
-    stop = threading.Event()
-    caught: list[str] = []
-
-    def on_signal(signum, frame) -> None:
-        caught.append(signal.Signals(signum).name)
-        stop.set()
-
-    bus = SlcanBoardBus(port)
-    saved = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        board = VirtualBoard(
-            bus,
-            params,
-            realism=realism,
-            faults=faults,
-            launch=SPREADS[args.launch_spread],
-            seed=args.seed,
-        )
-        print(f"slcan: {port.path}", flush=True)
-        timing = (
-            f"command watchdog {realism.watchdog_s * 1e3:g} ms, "
-            f"state frames at {1 / realism.state_period_s:g} Hz"
-        )
-        if not args.strict:
-            timing = (
-                f"a simulation on a host that is not real-time: {timing}; "
-                "--strict for the design's 20 ms and 1 kHz"
-            )
-        print(
-            f"virtual board ({args.preset}, seed {args.seed}; {timing}) ready on {port.path}; "
-            f"connect with: rig run PROTOCOL --backend slcan --channel {port.path}  "
-            "(Ctrl-C to stop)",
-            file=sys.stderr,
-            flush=True,
-        )
-        rt = run_realtime(board, stop, board.dt)
-    finally:
-        for s, handler in saved.items():
-            signal.signal(s, handler)
-        bus.shutdown()
-    st = bus.stats
-    rejected = board.decoder.stats
-    reasons = ",".join(f"{r.value}:{n}" for r, n in sorted(rejected.items()) if n) or "none"
-    sent = ",".join(f"{name}:{n}" for name, n in sorted(bus.sent_by_name().items())) or "none"
-    print(
-        f"summary: stopped_by={caught[0] if caught else 'none'} sent={st.tx_frames} "
-        f"received={st.rx_frames} rejected={sum(rejected.values())} reasons={reasons} "
-        f"fault_dropped={board.frames_dropped} unheard={st.tx_dropped + st.tx_overflow} "
-        f"garbage={st.garbage} connects={st.connects} sent_by_frame={sent} ticks={rt.ticks} "
-        f"late_p99_us={rt.late_p99_s * 1e6:.0f} late_max_us={rt.late_max_s * 1e6:.0f} "
-        f"resyncs={rt.resyncs}",
-        flush=True,
-    )
-    return 0
+    except ServeError as e:
+        raise RigError(str(e)) from None
 
 
 def cmd_run(args) -> int:
@@ -656,6 +579,8 @@ def build_parser() -> argparse.ArgumentParser:
     rpl.add_argument("--fast", action="store_true", help="as fast as possible, not real time")
     rerun_arguments(rpl, default="spawn")
     rpl.set_defaults(func=cmd_replay)
+
+    from drivers.virtual.serve import TOLERANT_WATCHDOG_S
 
     vb = sub.add_parser(
         "virtual-board", help="the virtual robot in real time, on an slcan pseudo-terminal"

@@ -30,7 +30,6 @@ from __future__ import annotations
 import errno
 import os
 import select
-import subprocess
 import termios
 import time
 import tty
@@ -394,22 +393,3 @@ def _format(msg: can.Message) -> bytes:
 
 
 __all__ = ["PtySlcanPort", "SlcanBoardBus", "SlcanStats"]
-
-
-def read_first_line(proc: subprocess.Popen, timeout_s: float) -> str:
-    """The first stdout line of a ``rig virtual-board --slcan`` process (``slcan: PATH``),
-    which it prints once the model is compiled and the board ticks: the ready signal.
-    TimeoutError if none comes in time, RuntimeError if the process exits first."""
-    fd = proc.stdout.fileno()
-    buf = b""
-    deadline = time.monotonic() + timeout_s
-    while not buf.endswith(b"\n"):
-        left = deadline - time.monotonic()
-        if left <= 0:
-            raise TimeoutError(f"the virtual board said nothing within {timeout_s:g} s ({buf!r})")
-        if select.select([fd], [], [], left)[0]:
-            chunk = os.read(fd, 1)
-            if not chunk:
-                raise RuntimeError(f"the virtual board exited ({proc.wait()}) before it was ready")
-            buf += chunk
-    return buf.decode().strip()

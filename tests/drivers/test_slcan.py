@@ -36,8 +36,8 @@ from drivers.board_client import BoardClient, HeelStrikeEvent
 from drivers.clock import RealClock
 from drivers.codec import BoardStateCode, RejectReason, default_codec
 from drivers.virtual.realtime import RESYNC_S, run_realtime
-from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus, read_first_line
-from rig.cli import main
+from drivers.virtual.serve import VirtualBoardOptions, read_first_line, run_virtual_board
+from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
 from rig.controller import GaitController
 from sim_model.params import MODEL2
 
@@ -191,22 +191,31 @@ def test_injected_drops_show_as_counter_skips_on_the_host(tmp_path):
     assert host_skips <= int(summary["fault_dropped"]) + int(summary["unheard"])
 
 
-# --- the command line --------------------------------------------------------------------
+# --- bad options: refused before the board starts ----------------------------------------
 
 
 @pytest.mark.parametrize(
-    "argv, message",
+    "options, message",
     [
-        (["--slcan", "--inject", "drop=2"], "drop=2.0 is a probability"),
-        (["--slcan", "--inject", "nonsense=1"], "--inject: unknown setting 'nonsense'"),
-        (["--slcan", "--realism", "watchdog=1"], "unknown setting 'watchdog'"),
-        (["--slcan", "--set", "m_c"], "needs the form name=value"),
+        (dict(inject=("drop=2",)), "drop=2.0 is a probability"),
+        (dict(inject=("drop=0.1,nonsense=1",)), "--inject: unknown setting 'nonsense'"),
+        (dict(realism=("watchdog=1",)), "--realism: unknown setting 'watchdog'"),
+        (dict(realism=("watchdog_s",)), "--realism item 'watchdog_s' needs the form name=value"),
+        (dict(launch_spread="huge"), "launch spread 'huge': choose from none"),
     ],
 )
-def test_bad_arguments_are_one_line_and_exit_2(capsys, argv, message):
-    assert main(["virtual-board", *argv]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and message in err, err
+def test_bad_options_are_one_line_value_errors_before_anything_starts(
+    monkeypatch, options, message
+):
+    import drivers.virtual.realtime as realtime
+
+    def no_warm_up(*args, **kwargs):
+        raise AssertionError("warmed up with bad options")
+
+    monkeypatch.setattr(realtime, "warm_up", no_warm_up)
+    with pytest.raises(ValueError) as e:
+        run_virtual_board(VirtualBoardOptions(MODEL2, **options))
+    assert message in str(e.value) and "\n" not in str(e.value)
 
 
 # --- the board side of the link, raw ------------------------------------------------------

@@ -58,6 +58,36 @@ def test_bad_parameters_are_one_line_usage_errors(capsys, argv, needle):
     assert err.count("\n") == 1
 
 
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--slcan", "--inject", "drop=2"], "drop=2.0 is a probability"),
+        (["--slcan", "--inject", "nonsense=1"], "--inject: unknown setting 'nonsense'"),
+        (["--slcan", "--realism", "watchdog=1"], "unknown setting 'watchdog'"),
+        (["--slcan", "--set", "m_c"], "needs the form name=value"),
+    ],
+)
+def test_bad_virtual_board_arguments_are_one_line_and_exit_2(capsys, argv, message):
+    assert main(["virtual-board", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert err.startswith("rig virtual-board: error: "), err
+
+
+def test_a_virtual_board_without_a_pseudo_terminal_is_one_line_and_exit_1(capsys, monkeypatch):
+    import drivers.virtual.realtime as realtime
+    import drivers.virtual.slcan as slcan
+
+    def no_pty():
+        raise OSError(24, "Too many open files")
+
+    monkeypatch.setattr(realtime, "warm_up", lambda *args, **kwargs: 0)
+    monkeypatch.setattr(slcan, "PtySlcanPort", no_pty)
+    assert main(["virtual-board", "--slcan"]) == 1
+    err = capsys.readouterr().err
+    assert err == "rig virtual-board: error: cannot open a pseudo-terminal: Too many open files\n"
+
+
 def test_unknown_command_exits_2():
     r = subprocess.run([sys.executable, "-m", "rig.cli", "frob"], capture_output=True, text=True)
     assert r.returncode == 2
