@@ -377,11 +377,9 @@ def cmd_run(args) -> int:
     if aborted:
         raise RigError(aborted)
     if args.report:
-        report_args = argparse.Namespace(
-            session=str(session_dir), out=None, model_trials=None, cache_dir=None,
-            test="fisher", jeffreys=False, trial=None, no_model=False,
-        )  # fmt: skip
-        return cmd_report(report_args)
+        from rig.report import ReportOptions
+
+        return _report(session_dir, ReportOptions())  # rig report's defaults
     return 0
 
 
@@ -444,8 +442,7 @@ def cmd_replay(args) -> int:
 
 def cmd_report(args) -> int:
     """The post-trial report of a session: HTML, Markdown, CSV and PNG in SESSION/report/."""
-    from rig.report import ReportOptions, make_report
-    from rig.session import SessionError
+    from rig.report import ReportOptions
 
     options = ReportOptions(
         out=Path(args.out) if args.out else None,
@@ -456,8 +453,16 @@ def cmd_report(args) -> int:
         trial=args.trial,
         model=not args.no_model,
     )
+    return _report(Path(args.session), options)
+
+
+def _report(session_dir: Path, options) -> int:
+    """Write the report of ``session_dir``; print its warnings and the index's path."""
+    from rig.report import make_report
+    from rig.session import SessionError
+
     try:
-        files = make_report(Path(args.session), options)
+        files = make_report(session_dir, options)
     except SessionError as e:
         raise RigError(str(e)) from None
     for w in files.warnings:
