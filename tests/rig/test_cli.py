@@ -1,6 +1,9 @@
+import csv
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -140,15 +143,20 @@ def test_impossible_numbers_are_one_line_usage_errors(argv, needle):
     assert r.stderr.count("\n") == 1 and needle in r.stderr, r.stderr
 
 
-def test_a_session_whose_attempts_all_abort_exits_non_zero_with_the_count(tmp_path):
-    from tests.rig.test_runner import FAULTY
+def _rig(*argv: str, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "rig.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        **kw,
+    )
 
-    (tmp_path / "p.yaml").write_text(FAULTY)
-    r = subprocess.run(
-        [sys.executable, "-m", "rig.cli", "run", str(tmp_path / "p.yaml"), "--out",
-         str(tmp_path / "logs")],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+
+def test_a_session_whose_attempts_all_abort_exits_non_zero_with_the_count(
+    tmp_path, faulty_protocol
+):
+    r = _rig("run", str(faulty_protocol), "--out", str(tmp_path / "logs"))
     assert r.returncode == 1, r.stderr
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("rig run: error: 4 of 4 attempts aborted: board_silent x4; "), last
@@ -157,37 +165,17 @@ def test_a_session_whose_attempts_all_abort_exits_non_zero_with_the_count(tmp_pa
     assert (tmp_path / "logs").exists() and r.stdout.strip()
 
 
-def test_printed_paths_are_never_wrapped_off_a_terminal(tmp_path):
+def test_printed_paths_are_never_wrapped_off_a_terminal(tmp_path, short_protocol):
     """A long session path stays on one line, to copy, when stderr is not a terminal."""
-    from tests.rig.test_runner import PROTOCOL
-
-    (tmp_path / "p.yaml").write_text(PROTOCOL.replace("repetitions: 2", "repetitions: 1"))
     out = tmp_path / ("a-rather-long-folder-name-for-the-sessions-of-this-lab" * 2)
-    r = subprocess.run(
-        [sys.executable, "-m", "rig.cli", "run", str(tmp_path / "p.yaml"), "--out", str(out)],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    r = _rig("run", str(short_protocol), "--out", str(out))
     assert r.returncode == 0, r.stderr
     session = r.stdout.strip()
     assert f"session: {session}\n" in r.stderr
 
 
-def _rig(*argv: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "rig.cli", *argv], capture_output=True, text=True, timeout=timeout
-    )
-
-
-def _protocol(tmp_path) -> str:
-    from tests.rig.test_runner import PROTOCOL
-
-    path = tmp_path / "p.yaml"
-    path.write_text(PROTOCOL.replace("repetitions: 2", "repetitions: 1"))
-    return str(path)
-
-
-def test_an_out_that_cannot_hold_a_session_is_one_line(tmp_path, read_only):
-    p = _protocol(tmp_path)
+def test_an_out_that_cannot_hold_a_session_is_one_line(tmp_path, read_only, short_protocol):
+    p = str(short_protocol)
     (tmp_path / "a-file").write_text("not a folder")
     r = _rig("run", p, "--out", str(tmp_path / "a-file"))
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
@@ -200,10 +188,10 @@ def test_an_out_that_cannot_hold_a_session_is_one_line(tmp_path, read_only):
     assert "Read-only file system" in r.stderr or "Permission denied" in r.stderr
 
 
-def test_resume_of_a_read_only_or_busy_session_is_one_line(tmp_path, read_only):
+def test_resume_of_a_read_only_or_busy_session_is_one_line(tmp_path, read_only, short_protocol):
     from rig.session import SessionWriter
 
-    p = _protocol(tmp_path)
+    p = str(short_protocol)
     r = _rig("run", p, "--out", str(tmp_path / "logs"))
     assert r.returncode == 0, r.stderr
     d = r.stdout.strip()
@@ -215,3 +203,23 @@ def test_resume_of_a_read_only_or_busy_session_is_one_line(tmp_path, read_only):
     r = _rig("run", "--resume", d)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "must be writable" in r.stderr
+
+
+def test_run_report_writes_the_sessions_report_with_rig_reports_defaults(tmp_path, short_protocol):
+    """``rig run --report`` ends as ``rig report SESSION`` would: the same files, the path
+    of index.html printed after the session's."""
+    short_protocol.write_text(short_protocol.read_text() + "model: {trials: 20}\n")
+    env = {**os.environ, "WALKER_RIG_CACHE": str(tmp_path / "cache")}
+    r = _rig("run", str(short_protocol), "--out", str(tmp_path / "logs"), "--report", env=env)
+    assert r.returncode == 0, r.stderr
+    session, index = r.stdout.strip().splitlines()
+    assert Path(index) == Path(session) / "report" / "index.html" and Path(index).is_file()
+    report = Path(session) / "report"
+    for name in ("report.md", "conditions.csv", "trials.csv"):
+        assert (report / name).is_file(), name
+    with open(report / "conditions.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [row["label"] for row in rows] == ["walks", "falls"]
+    assert all(row["model_p"] not in ("", "nan") for row in rows)  # the model is on
+    assert [row["model_trials"] for row in rows] == ["20", "20"]  # the protocol's model.trials
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 2  # 20 launches each, cached
