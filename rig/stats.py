@@ -1,12 +1,15 @@
 """Success statistics for the post-trial report: pure functions, no I/O.
 
-- binomial intervals (Wilson, Jeffreys) of a success rate;
+- binomial intervals (Wilson, statsmodels'; Jeffreys, with the boundary rule statsmodels
+  lacks) of a success rate;
 - an exact two-sample test of the rig's success rate against the model's, and Holm's
-  step-down correction over the conditions;
+  step-down correction over the conditions (statsmodels');
 - the trend of success with the counterweight arm (logistic regression);
 - the survival of steps: per-step failure probability, mean first-passage time and the
   Kaplan-Meier curve, with trials that walked to the track end or to max_steps right-censored;
 - a per-condition summary of the finished trials.
+
+statsmodels is imported by the functions that use it (a second of imports).
 
 Trial outcomes are those of ``rig.records``: ``success``, ``fall``, ``abort``. Aborted
 trials are rig faults or the operator, not walking failures: they are counted apart and
@@ -47,18 +50,18 @@ def _z(confidence: float) -> float:
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of k successes in n trials: good coverage even at 0/n and n/n,
-    where the Wald interval collapses to a point. (nan, nan) for n = 0."""
+    where the Wald interval collapses to a point. (nan, nan) for n = 0.
+
+    statsmodels' ``proportion_confint(method="wilson")``, with its bounds exactly 0 at
+    k = 0 and 1 at k = n (where its arithmetic may leave a rounding error)."""
+    from statsmodels.stats.proportion import proportion_confint
+
     k, n = _check_counts(k, n)
-    z = _z(confidence)
+    _z(confidence)
     if n == 0:
         return math.nan, math.nan
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z / denom * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n))
-    lo = 0.0 if k == 0 else max(0.0, centre - half)
-    hi = 1.0 if k == n else min(1.0, centre + half)
-    return lo, hi
+    lo, hi = proportion_confint(k, n, alpha=1.0 - confidence, method="wilson")
+    return (0.0 if k == 0 else float(lo)), (1.0 if k == n else float(hi))
 
 
 def jeffreys_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -111,26 +114,21 @@ def compare_success(
 
 
 def holm(pvalues: Sequence[float], alpha: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
-    """Holm's step-down adjustment (family-wise error alpha over the conditions).
+    """Holm's step-down adjustment (family-wise error alpha over the conditions):
+    statsmodels' ``multipletests(method="holm")``.
 
     Returns (adjusted p-values, reject). nan p-values (conditions without a test) are passed
     through as nan, never rejected, and do not count towards the number of tests.
     """
+    from statsmodels.stats.multitest import multipletests
+
     p = np.asarray(pvalues, dtype=float).ravel()
     adjusted = np.full(p.shape, np.nan)
     reject = np.zeros(p.shape, dtype=bool)
     ok = np.flatnonzero(~np.isnan(p))
-    m = ok.size
-    if m == 0:
+    if ok.size == 0:
         return adjusted, reject
-    order = ok[np.argsort(p[ok], kind="stable")]
-    scaled = p[order] * (m - np.arange(m))
-    adj = np.minimum(1.0, np.maximum.accumulate(scaled))
-    adjusted[order] = adj
-    # step-down: reject the smallest p-values while p_(i) <= alpha / (m - i)
-    passes = p[order] <= alpha / (m - np.arange(m))
-    n_reject = m if passes.all() else int(np.argmin(passes))
-    reject[order[:n_reject]] = True
+    reject[ok], adjusted[ok], _, _ = multipletests(p[ok], alpha=alpha, method="holm")
     return adjusted, reject
 
 

@@ -9,6 +9,8 @@ import pytest
 
 from rig.cli import main
 
+ROOT = Path(__file__).resolve().parents[2]
+
 
 def test_version(capsys):
     with pytest.raises(SystemExit) as e:
@@ -89,6 +91,22 @@ def test_a_virtual_board_without_a_pseudo_terminal_is_one_line_and_exit_1(capsys
     assert main(["virtual-board", "--slcan"]) == 1
     err = capsys.readouterr().err
     assert err == "rig virtual-board: error: cannot open a pseudo-terminal: Too many open files\n"
+
+
+def test_rig_validate_imports_none_of_the_heavy_packages():
+    """A protocol is checked in a fraction of a second: no numerics, no CAN database, no
+    statistics, no package metadata (the version) are imported for it."""
+    heavy = ["numpy", "scipy", "numba", "cantools", "can", "statsmodels", "importlib.metadata"]
+    code = (
+        "import sys; from rig.cli import main; rc = main(['validate', 'protocols/demo.yaml']); "
+        f"print([m for m in {heavy!r} if m in sys.modules]); sys.exit(rc)"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert r.returncode == 0, r.stderr
+    ok, imported = r.stdout.splitlines()
+    assert ok.startswith("protocols/demo.yaml: ok: ") and imported == "[]", r.stdout
 
 
 def test_unknown_command_exits_2():
