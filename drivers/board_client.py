@@ -362,14 +362,6 @@ class BoardClient:
         hb = self.heartbeat
         return hb is not None and hb.state in states
 
-    def poll_heel_strikes(self) -> list[HeelStrikeEvent]:
-        out = []
-        while True:
-            try:
-                out.append(self.heel_strikes.get_nowait())
-            except queue.Empty:
-                return out
-
     def jitter(self) -> JitterStats:
         p = np.array(self._periods)
         if p.size == 0:

@@ -361,9 +361,6 @@ class WalkerCodec:
                 return f.signal
         raise KeyError(f"{cls.__name__} has no field {field_name}")
 
-    def _spec_for_id(self, arbitration_id: int) -> _Spec | None:
-        return self._by_id.get(arbitration_id)
-
     # --- CRC ---
 
     def _crc(self, spec: _Spec, data: bytes) -> int:

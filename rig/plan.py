@@ -94,8 +94,3 @@ def plan_trials(protocol: Protocol) -> list[PlannedTrial]:
         )
         prev = cond
     return plan
-
-
-def condition_changes(plan: list[PlannedTrial]) -> list[int]:
-    """Trial numbers before which the counterweights must be changed (the first included)."""
-    return [t.trial for t in plan if t.change_counterweights]

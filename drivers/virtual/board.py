@@ -116,7 +116,6 @@ class VirtualBoard:
         self._inbox: list[tuple[float, int, int, bytes, bool]] = []
         self._seq = 0
         self._counters: dict[type, int] = {}
-        self.frames_sent = 0
         self.frames_dropped = 0
         self.foreign_commands = 0
         """HOST_CTRL frames ignored because they came from another session while armed."""
@@ -410,4 +409,3 @@ class VirtualBoard:
                 arbitration_id=fid, data=data, is_extended_id=False, timestamp=arrival
             )
             self.bus.send(msg)
-            self.frames_sent += 1

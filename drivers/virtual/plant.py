@@ -93,10 +93,6 @@ class Plant:
     def walking(self) -> bool:
         return self.mode == "walking"
 
-    def model_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(q, qdot) in the model's labels (leg 1 = stance)."""
-        return self.y[:N_Q], self.y[N_Q : 2 * N_Q]
-
     def legs(self) -> np.ndarray:
         """True sensor values by physical leg: rows (l, l', theta, theta')."""
         return plant_legs(self.y, self.stance)

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import rig.plan
-from rig.plan import PlannedTrial, block_order, condition_changes, plan_trials, trial_seed
+from rig.plan import PlannedTrial, block_order, plan_trials, trial_seed
 from rig.protocol import MAX_TRIALS, load_protocol, parse_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -85,7 +85,7 @@ def test_trial_seeds_are_distinct_and_follow_the_trial_number():
 
 def test_counterweight_changes_sequential():
     plan = plan_trials(sweep("sequential", repetitions=3))
-    assert condition_changes(plan) == [1, 4, 7, 10, 13, 16, 19, 22, 25]
+    assert [t.trial for t in plan if t.change_counterweights] == [1, 4, 7, 10, 13, 16, 19, 22, 25]
     assert all(t.new_condition == t.change_counterweights for t in plan)
 
 
@@ -116,7 +116,6 @@ order: sequential
     plan = plan_trials(p)
     assert [t.new_condition for t in plan] == [True, True, True, True]
     assert [t.change_counterweights for t in plan] == [True, False, True, False]
-    assert condition_changes(plan) == [1, 3]
 
 
 def test_planned_trial_is_plain_frozen_data():
