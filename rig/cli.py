@@ -142,7 +142,7 @@ def cmd_sim(args) -> int:
 def cmd_sweep(args) -> int:
     from rich.progress import Progress
 
-    from rig.plots import plot_sweep
+    from rig.report.sweep_plot import plot_sweep
     from sim_model.sweep import sweep_l6, trend_sign
 
     params = _params(args)

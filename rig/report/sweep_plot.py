@@ -1,4 +1,5 @@
-"""Plots written as PNG files (matplotlib, no display needed)."""
+"""The model's sweep figure of ``rig sweep`` (the paper's Figs. 5-8) as a PNG file
+(matplotlib, Agg backend: no display needed). The report's own figures are in plots.py."""
 
 from __future__ import annotations
 
