@@ -1,3 +1,6 @@
+"""The ``rig`` command line, in process and as a subprocess: what each command prints, its exit
+status, and every error as one line."""
+
 import csv
 import json
 import os
