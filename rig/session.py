@@ -25,7 +25,6 @@ import io
 import os
 import re
 import socket
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any, get_type_hints
 
 import yaml
 
+from rig.atomic import atomic_write_text
 from rig.errors import EXIT_USAGE, RigError
 from rig.records import (
     OUTCOMES,
@@ -117,27 +117,6 @@ def trial_relpath(trial: int, attempt: int = 1) -> str:
     """``trials/0001.mcap`` for a first attempt, ``trials/0001-2.mcap`` for the second."""
     stem = f"{trial:04d}" if attempt == 1 else f"{trial:04d}-{attempt}"
     return f"{TRIALS_DIR}/{stem}.mcap"
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that a crash leaves the old file or the new one."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    with contextlib.suppress(OSError):  # make the rename itself durable
-        dfd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
 
 
 # --- trials.csv rows ----------------------------------------------------------------------
@@ -231,7 +210,7 @@ def _write_rows(path: Path, rows: list[TrialRow]) -> None:
     w.writeheader()
     for row in rows:
         w.writerow(row.to_csv())
-    _atomic_write(path, buf.getvalue())
+    atomic_write_text(path, buf.getvalue())
 
 
 def read_trials_csv(path: Path) -> list[TrialRow]:
@@ -369,7 +348,7 @@ class SessionWriter:
     def write_session(self, meta: dict[str, Any]) -> None:
         """session.yaml (resolved protocol, software, backend, seed...), atomically."""
         text = yaml.safe_dump(meta, sort_keys=False, allow_unicode=True)
-        _atomic_write(self.dir / SESSION_FILE, text)
+        atomic_write_text(self.dir / SESSION_FILE, text)
 
     def trial_path(self, trial: int, attempt: int = 1) -> Path:
         """Where a trial's MCAP goes (see ``trial_relpath``)."""
