@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from rig.contact import ContactTracker
 from rig.protocol import SuccessCriterion
-from rig.records import HeelStrike, StateSample, Step
+from rig.records import HeelStrikeRecord, StateSample, Step
 from sim_model.params import WalkerParams
 
 #: Reasons that end a walk by itself (success or fall, by the step count).
@@ -98,7 +98,7 @@ class TrialMonitor:
 
     def on_strike(
         self, foot: int, t_strike_host_s: float, t_board_s: float, t_rx_s: float, count: int
-    ) -> tuple[HeelStrike, Step]:
+    ) -> tuple[HeelStrikeRecord, Step]:
         """An accepted heel strike of ``foot``: the step it ends, and its record."""
         s = self._state_near(t_strike_host_s)
         sep = separation_m(self.params, s, foot) if s is not None else math.nan
@@ -113,7 +113,7 @@ class TrialMonitor:
         self._last_strike_s = t_strike_host_s
         step = Step(len(self.steps), foot, t_trial, period, stride, t_rx_s)
         self.steps.append(step)
-        hs = HeelStrike(t_rx_s, t_trial, t_board_s, t_strike_host_s, foot, count, step.index)
+        hs = HeelStrikeRecord(t_rx_s, t_trial, t_board_s, t_strike_host_s, foot, count, step.index)
         return hs, step
 
     def _state_near(self, t: float) -> StateSample | None:

@@ -93,7 +93,7 @@ class CommandSample:
 
 
 @dataclass(frozen=True)
-class HeelStrike:
+class HeelStrikeRecord:
     """One accepted heel strike."""
 
     t_host_s: float
@@ -210,7 +210,7 @@ class TrialLog:
     """The trial's ``WalkerParams``, when its file recorded them."""
     states: list[StateSample] = field(default_factory=list)
     commands: list[CommandSample] = field(default_factory=list)
-    heel_strikes: list[HeelStrike] = field(default_factory=list)
+    heel_strikes: list[HeelStrikeRecord] = field(default_factory=list)
     steps: list[Step] = field(default_factory=list)
     events: list[TrialEvent] = field(default_factory=list)
     frames: list[CanFrame] = field(default_factory=list)
@@ -228,7 +228,7 @@ class TrialSink(Protocol):
 
     def command(self, c: CommandSample) -> None: ...
 
-    def heel_strike(self, h: HeelStrike) -> None: ...
+    def heel_strike(self, h: HeelStrikeRecord) -> None: ...
 
     def step(self, s: Step) -> None:
         """Right after the heel strike that ends it."""

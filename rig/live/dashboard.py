@@ -51,7 +51,7 @@ from rig.live.sinks import (
 from rig.records import (
     CanFrame,
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     Tally,
@@ -217,7 +217,7 @@ class LiveDashboard:
         if self.enabled and self._command_bin.keep(c.t_host_s):
             self._queue.append(("command", c))
 
-    def heel_strike(self, h: HeelStrike) -> None:
+    def heel_strike(self, h: HeelStrikeRecord) -> None:
         if self.enabled:
             self._queue.append(("heel_strike", h))
 

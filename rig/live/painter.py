@@ -21,7 +21,7 @@ from rig.live.drawing import LEG_COLOURS, LEG_COLOURS_DESIRED, Pose
 from rig.live.health import Health, frame_label
 from rig.records import (
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     TrialEvent,
@@ -190,7 +190,7 @@ class Painter:
         self.series[paths.length_desired(1)].add(host, c.t_trial_s, k, c.l1_d_m)
         self.series[paths.length_desired(2)].add(host, c.t_trial_s, k, c.l2_d_m)
 
-    def heel_strike(self, h: HeelStrike) -> None:
+    def heel_strike(self, h: HeelStrikeRecord) -> None:
         rr = self.rr
         host = self._host(h.t_board_host_s if math.isfinite(h.t_board_host_s) else h.t_host_s)
         self.step_index = h.step_index

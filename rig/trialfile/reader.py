@@ -28,7 +28,7 @@ from mcap.stream_reader import StreamReader
 from rig.records import (
     CanFrame,
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     TrialEvent,
@@ -166,7 +166,7 @@ def read_trial(path: Path) -> TrialLog:
         params=params,
         states=lists[StateSample],
         commands=lists[CommandSample],
-        heel_strikes=lists[HeelStrike],
+        heel_strikes=lists[HeelStrikeRecord],
         steps=lists[Step],
         events=lists[TrialEvent],
         frames=lists[CanFrame],
@@ -178,7 +178,7 @@ def read_trial(path: Path) -> TrialLog:
 _ARRAY_GROUPS: tuple[tuple[str, str, type], ...] = (
     ("state", "states", StateSample),
     ("command", "commands", CommandSample),
-    ("heel_strike", "heel_strikes", HeelStrike),
+    ("heel_strike", "heel_strikes", HeelStrikeRecord),
     ("step", "steps", Step),
     ("event", "events", TrialEvent),
     ("frame", "frames", CanFrame),

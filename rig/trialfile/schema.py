@@ -24,7 +24,7 @@ from rig.errors import EXIT_USAGE, RigError
 from rig.records import (
     CanFrame,
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     TrialEvent,
@@ -50,10 +50,17 @@ CHANNELS: dict[str, type] = {
     "/can/frames": CanFrame,
     "/walker/state": StateSample,
     "/walker/command": CommandSample,
-    "/walker/heel_strike": HeelStrike,
+    "/walker/heel_strike": HeelStrikeRecord,
     "/trial/step": Step,
     "/trial/event": TrialEvent,
 }
+
+
+def schema_name(record: type) -> str:
+    """The MCAP schema name of a record type: ``walker_rig.<name>``, where the name is the
+    format's, fixed since format 1 (``HeelStrikeRecord`` is written as ``HeelStrike``)."""
+    return "walker_rig." + record.__name__.removesuffix("Record")
+
 
 #: MCAP metadata record names.
 META_TRIAL = "trial"
@@ -139,7 +146,7 @@ def json_schema(cls: type) -> dict[str, Any]:
         props[f.name] = prop
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": f"walker_rig.{cls.__name__}",
+        "title": schema_name(cls),
         "description": " ".join((cls.__doc__ or "").split()),
         "type": "object",
         "properties": props,

@@ -31,7 +31,7 @@ from mcap.writer import CompressionType, Writer
 from rig.records import (
     CanFrame,
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     TrialEvent,
@@ -52,6 +52,7 @@ from rig.trialfile.schema import (
     params_metadata,
     result_metadata,
     schema_bytes,
+    schema_name,
 )
 
 if not hasattr(Writer, "flush"):  # pragma: no cover
@@ -157,7 +158,7 @@ class TrialRecorder:
                 self._file.flush()
                 for topic, record in CHANNELS.items():
                     schema_id = self._writer.register_schema(
-                        name=f"walker_rig.{record.__name__}",
+                        name=schema_name(record),
                         encoding=SCHEMA_ENCODING,
                         data=schema_bytes(record),
                     )
@@ -170,7 +171,7 @@ class TrialRecorder:
         self._ch_frame = self._channels[CanFrame]
         self._ch_state = self._channels[StateSample]
         self._ch_command = self._channels[CommandSample]
-        self._ch_heel = self._channels[HeelStrike]
+        self._ch_heel = self._channels[HeelStrikeRecord]
         self._ch_step = self._channels[Step]
         self._ch_event = self._channels[TrialEvent]
 
@@ -186,7 +187,7 @@ class TrialRecorder:
     def command(self, sample: CommandSample) -> None:
         self._add(self._ch_command, _ns(sample.t_host_s), sample.__dict__)
 
-    def heel_strike(self, strike: HeelStrike) -> None:
+    def heel_strike(self, strike: HeelStrikeRecord) -> None:
         self._add(self._ch_heel, _ns(strike.t_host_s), strike.__dict__)
 
     def step(self, step: Step) -> None:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rig.protocol import Protocol, load_protocol, parse_protocol
-from rig.records import HeelStrike, StateSample, Step, TrialEvent, TrialInfo, TrialResult
+from rig.records import HeelStrikeRecord, StateSample, Step, TrialEvent, TrialInfo, TrialResult
 from rig.session import SessionWriter, trial_relpath
 from rig.trialfile import TrialRecorder
 
@@ -128,7 +128,7 @@ def _write_trial(w: SessionWriter, info: TrialInfo, s: TrialSpec) -> None:
         while strike_i < n and t_strikes[strike_i] <= t:
             ts = t_strikes[strike_i]
             leg = 2 if strike_i % 2 == 0 else 1
-            rec.heel_strike(HeelStrike(ts, ts, ts, ts, leg, strike_i + 1, strike_i))
+            rec.heel_strike(HeelStrikeRecord(ts, ts, ts, ts, leg, strike_i + 1, strike_i))
             rec.step(Step(strike_i, leg, ts, ps[strike_i], ss[strike_i], ts))
             strike_i += 1
         if s.states:

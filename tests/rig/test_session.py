@@ -16,7 +16,7 @@ import pytest
 from rig import session as session_mod
 from rig.records import (
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     TrialEvent,
@@ -345,7 +345,7 @@ def record_trial(w: SessionWriter, i: TrialInfo, r: TrialResult, n: int = 300) -
             log.states.append(s)
             log.commands.append(c)
             if k % 100 == 99:
-                h = HeelStrike(t, k * 1e-3, k * 1e-3, t, 2 - k // 100 % 2, k // 100, k // 100)
+                h = HeelStrikeRecord(t, k * 1e-3, k * 1e-3, t, 2 - k // 100 % 2, k // 100, k // 100)
                 st = Step(k // 100, h.foot, h.t_trial_s, 0.1, 0.17, t)
                 rec.heel_strike(h)
                 rec.step(st)

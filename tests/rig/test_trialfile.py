@@ -17,7 +17,7 @@ from mcap.reader import make_reader
 from rig.records import (
     CanFrame,
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     TrialEvent,
@@ -90,7 +90,7 @@ def sample_records(t0: float = 100.0):
             CommandSample(t0, 0.0, "TRACK", 0.2, 0.21, 0.013, 1),
             CommandSample(t0 + 1e-3, 1e-3, "HOLD", 0.2, 0.2, 0.0, 2, clamped=True),
         ],
-        "heel_strikes": [HeelStrike(t0 + 0.002, 0.0019, 5.123456, t0 + 0.0018, 2, 9, 0)],
+        "heel_strikes": [HeelStrikeRecord(t0 + 0.002, 0.0019, 5.123456, t0 + 0.0018, 2, 9, 0)],
         "steps": [Step(0, 2, 0.0019, 0.61, 0.175, t0 + 0.002)],
         "events": [
             TrialEvent(t0, 0.0, "arm"),
@@ -157,6 +157,15 @@ def test_channels_schemas_and_times(tmp_path):
         summary = reader.get_summary()
         topics = {c.topic: c for c in summary.channels.values()}
         assert list(topics) == list(CHANNELS)
+        # the schema names are the format's (1), whatever the Python classes are called
+        assert {t: summary.schemas[c.schema_id].name for t, c in topics.items()} == {
+            "/can/frames": "walker_rig.CanFrame",
+            "/walker/state": "walker_rig.StateSample",
+            "/walker/command": "walker_rig.CommandSample",
+            "/walker/heel_strike": "walker_rig.HeelStrike",
+            "/trial/step": "walker_rig.Step",
+            "/trial/event": "walker_rig.TrialEvent",
+        }
         for topic, cls in CHANNELS.items():
             ch = topics[topic]
             schema = summary.schemas[ch.schema_id]
@@ -403,7 +412,7 @@ def test_rerun_mcap_check_passes_and_rerun_converts_it(tmp_path):
             rec.state(state(t, i))
             rec.command(CommandSample(t, t - 100, "TRACK", 0.2, 0.21, 0.0, 1))
             if i % 400 == 0:
-                rec.heel_strike(HeelStrike(t, t - 100, t, t, 1, i, i // 400))
+                rec.heel_strike(HeelStrikeRecord(t, t - 100, t, t, 1, i, i // 400))
                 rec.step(Step(i // 400, 1, t - 100, 0.4, 0.17))
                 rec.event(TrialEvent(t, t - 100, "launch"))
         rec.finish(RESULT)

@@ -19,7 +19,7 @@ from rig.live import sinks as sinks_mod
 from rig.records import (
     CanFrame,
     CommandSample,
-    HeelStrike,
+    HeelStrikeRecord,
     StateSample,
     Step,
     TrialEvent,
@@ -112,7 +112,7 @@ def synthetic_trial(
             stride = rolled + 2.0 * L * math.sin(a)  # rolling, then the feet's separation
             x_strike = x_strike + stride
             log.heel_strikes.append(
-                HeelStrike(
+                HeelStrikeRecord(
                     t0_host_s + next_t,
                     t_hs,
                     5.0 + t_hs,
