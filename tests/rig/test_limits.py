@@ -20,6 +20,9 @@ import yaml
 
 import rig.plan
 import rig.protocol as rp
+import rig.protocol.conditions as rc
+import rig.protocol.data
+import rig.protocol.schema
 import rig.yamlcheck
 from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
 from drivers.virtual.realism import REALISM_LIMITS, Limit, Realism
@@ -295,9 +298,9 @@ def no_expansion(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("a grid over the cap was expanded")
 
-    monkeypatch.setattr(rp, "_expand_grid", forbidden)
-    monkeypatch.setattr(rp, "_check_conditions", forbidden)
-    monkeypatch.setattr(rp.itertools, "product", forbidden)
+    monkeypatch.setattr(rc, "expand_grid", forbidden)
+    monkeypatch.setattr(rig.protocol.schema, "check_conditions", forbidden)
+    monkeypatch.setattr(rc.itertools, "product", forbidden)
     monkeypatch.setattr(rig.plan, "plan_trials", forbidden)
     monkeypatch.setattr(rig.plan, "block_order", forbidden)
 
@@ -309,11 +312,11 @@ def test_a_1000_cubed_grid_is_refused_without_expanding_it(validate, no_expansio
 
 
 def test_a_grid_within_the_cap_is_expanded_by_expand_grid(validate, monkeypatch):
-    """The counterpart of the test above: _expand_grid is the expansion, so forbidding it
+    """The counterpart of the test above: expand_grid is the expansion, so forbidding it
     there means something."""
     calls = []
-    real = rp._expand_grid
-    monkeypatch.setattr(rp, "_expand_grid", lambda axes: calls.append(axes) or real(axes))
+    real = rc.expand_grid
+    monkeypatch.setattr(rc, "expand_grid", lambda axes: calls.append(axes) or real(axes))
     accepted(validate, BASE)
     assert len(calls) == 1
 
@@ -607,7 +610,7 @@ def test_readme_states_every_cap_and_range():
     import sim_model.params
 
     for name, value in values.items():
-        owner = next(m for m in (rp, rig.yamlcheck, sim_model.params) if hasattr(m, name))
+        owner = next(m for m in (rp.data, rig.yamlcheck, sim_model.params) if hasattr(m, name))
         assert getattr(owner, name) == value, name
     import drivers.virtual.faults as vf
 

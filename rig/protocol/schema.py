@@ -1,0 +1,338 @@
+"""The protocol schema: YAML text to a validated ``Protocol``, every problem collected.
+
+The checking machinery is domain-free (``rig.yamlcheck``); what is checked here is the
+protocol's keys and the walker's limits, read from the ranges declared with the walker's
+parameters (``sim_model.params``) and the board's DBC.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+from yaml.nodes import Node
+
+from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
+from drivers.virtual.realism import REALISM_LIMITS, Realism
+from rig.protocol.conditions import (
+    PARAM_HINT,
+    check_conditions,
+    read_conditions,
+    robot_names,
+    walker_spec,
+    walker_values,
+)
+from rig.protocol.data import (
+    MAX_MODEL_TRIALS,
+    MAX_NAME_CHARS,
+    MAX_REPETITIONS,
+    MAX_RETRIES,
+    MAX_STEPS,
+    MAX_TRACK_M,
+    MAX_TRIALS,
+    ORDERS,
+    SEED_LIMIT,
+    Condition,
+    Controller,
+    Protocol,
+    ProtocolError,
+    SuccessCriterion,
+    plural,
+    walker_base_params,
+)
+from rig.yamlcheck import (
+    BAD,
+    ProblemsError,
+    Reader,
+    Spec,
+    compose,
+    read_text,
+)
+from sim_model.launch import SPREADS, LaunchDistribution
+from sim_model.params import (
+    PRESETS,
+    WalkerParams,
+)
+from sim_model.units import unit_of
+
+RATE_SPEC = Spec(unit="Hz", lo=100.0, hi=1000.0)
+"""HOST_CMD rate: at most the board's 1 kHz loop; at least 100 Hz, well inside its 20 ms
+watchdog."""
+
+TOP_KEYS = (
+    "name",
+    "description",
+    "robot",
+    "controller",
+    "success",
+    "conditions",
+    "repetitions",
+    "order",
+    "seed",
+    "retry_aborted",
+    "launch",
+    "model",
+    "virtual",
+    "faults",
+)
+REQUIRED_TOP = ("name", "robot", "conditions", "repetitions")
+LAUNCH_SIGMAS = ("sigma_theta_1_rad", "sigma_dtheta_1_rad_s", "sigma_dtheta_2_rad_s")
+#: FaultPlan checks these itself, with its own messages (probabilities, the switch number).
+_FAULTS_SELF_CHECKED = ("drop", "delay", "corrupt", "duplicate", "stuck_switch")
+
+
+# --------------------------------------------------------------------------------------
+# Loading
+
+
+def load_protocol(path: str | Path) -> Protocol:
+    """Read and validate a protocol file; ProtocolError lists every problem."""
+    file = str(path)
+    try:
+        text = read_text(path, file)
+    except ProblemsError as e:
+        raise ProtocolError(e.problems) from None
+    return parse_protocol(text, file, source=file)
+
+
+def parse_protocol(text: str, file: str = "<string>", source: str | None = None) -> Protocol:
+    """Validate protocol text; ``file`` is what the problem lines name."""
+    try:
+        node, loader = compose(text, file)
+    except ProblemsError as e:
+        raise ProtocolError(e.problems) from None
+    return build_protocol(node, loader, file, source)
+
+
+# --------------------------------------------------------------------------------------
+# Validation
+
+
+def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -> Protocol:
+    r = Reader(file, loader)
+    top = r.mapping(node, "", TOP_KEYS, REQUIRED_TOP, what=" of protocol keys")
+    if top is None:
+        raise ProtocolError(r.problems)
+
+    def get(key: str) -> Node | None:
+        return top[key][1] if key in top else None
+
+    # --- scalars ---
+    name_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
+    name = r.value(get("name"), "name", name_spec) if "name" in top else BAD
+    description = ""
+    if "description" in top:
+        description = r.value(get("description"), "description", Spec(kind="text"))
+    repetitions = (
+        r.value(get("repetitions"), "repetitions", Spec(kind="int", lo=1, hi=MAX_REPETITIONS))
+        if "repetitions" in top
+        else BAD
+    )
+    order = "sequential"
+    if "order" in top:
+        order = r.value(get("order"), "order", Spec(kind="enum", choices=ORDERS))
+    seed_spec = Spec(kind="int", lo=0, hi=SEED_LIMIT - 1)
+    seed = r.value(get("seed"), "seed", seed_spec) if "seed" in top else 0
+    retry = 2
+    if "retry_aborted" in top:
+        retry_spec = Spec(kind="int", lo=0, hi=MAX_RETRIES)
+        retry = r.value(get("retry_aborted"), "retry_aborted", retry_spec)
+
+    # --- robot ---
+    preset_name: Any = BAD
+    robot_overrides: dict[str, Any] | None = None
+    if "robot" in top:
+        robot_keys = r.mapping(
+            get("robot"), "robot", robot_names(), ("preset",), hint="preset, " + PARAM_HINT
+        )
+        if robot_keys is not None:
+            if "preset" in robot_keys:
+                preset_name = r.value(
+                    robot_keys.pop("preset")[1],
+                    "robot.preset",
+                    Spec(kind="enum", choices=tuple(PRESETS)),
+                )
+            robot_overrides = walker_values(r, robot_keys, "robot", "robot")
+
+    # --- controller ---
+    controller: Controller | None = None
+    ctl_specs = {
+        "A": walker_spec("A_m"),
+        "T_set": walker_spec("T_set_s"),
+        "rate_hz": RATE_SPEC,
+        "K_P": walker_spec("K_P_1_s2"),
+        "K_D": walker_spec("K_D_1_s"),
+    }
+    controller_keys = (
+        r.mapping(get("controller"), "controller", tuple(ctl_specs)) if "controller" in top else {}
+    )
+    if controller_keys is not None:
+        n0 = len(r.problems)
+        cv = r.section(controller_keys, ctl_specs, "controller")
+        if len(r.problems) == n0:
+            gains = PRESETS[preset_name] if preset_name in PRESETS else WalkerParams()
+            controller = Controller(
+                A_m=cv.get("A", 0.08),
+                T_set_s=cv.get("T_set", 0.55),
+                rate_hz=cv.get("rate_hz", 1000.0),
+                K_P_1_s2=cv.get("K_P", gains.K_P_1_s2),
+                K_D_1_s=cv.get("K_D", gains.K_D_1_s),
+            )
+
+    # --- success ---
+    success: SuccessCriterion | None = None
+    suc_specs = {
+        "min_steps": Spec(kind="int", lo=1, hi=MAX_STEPS),
+        "track_length_m": Spec(unit="m", lo=0.0, lo_open=True, hi=MAX_TRACK_M),
+        "step_timeout_s": walker_spec("step_timeout_s"),
+        "max_steps": Spec(kind="int", lo=1, hi=MAX_STEPS, nullable=True),
+    }
+    success_keys = (
+        r.mapping(get("success"), "success", tuple(suc_specs)) if "success" in top else {}
+    )
+    if success_keys is not None:
+        n0 = len(r.problems)
+        sv = r.section(success_keys, suc_specs, "success")
+        if sv.get("max_steps", MAX_STEPS) is None:  # null: the default (older session.yaml)
+            sv["max_steps"] = MAX_STEPS
+        if len(r.problems) == n0:
+            success = SuccessCriterion(**{**dataclasses.asdict(SuccessCriterion()), **sv})
+            if success.max_steps is not None and success.max_steps < success.min_steps:
+                r.problem(
+                    success_keys["max_steps"][1],
+                    "success.max_steps",
+                    f"{success.max_steps} is below min_steps {success.min_steps}",
+                )
+                success = None
+
+    # --- conditions: (node, path, overrides, label) ---
+    raw_conditions = read_conditions(r, get("conditions")) if "conditions" in top else None
+
+    # --- launch ---
+    launch: LaunchDistribution | None = None
+    spread = "nominal"
+    launch_specs = {
+        "spread": Spec(kind="enum", choices=tuple(SPREADS)),
+        **{s: Spec(unit=unit_of(s), lo=0.0) for s in LAUNCH_SIGMAS},
+    }
+    launch_keys = r.mapping(get("launch"), "launch", tuple(launch_specs)) if "launch" in top else {}
+    if launch_keys is not None:
+        n0 = len(r.problems)
+        lv = r.section(launch_keys, launch_specs, "launch")
+        if len(r.problems) == n0:
+            spread = lv.pop("spread", "nominal")
+            launch = dataclasses.replace(SPREADS[spread], **lv)
+
+    # --- model ---
+    model_trials: Any = 2000
+    model_keys = r.mapping(get("model"), "model", ("trials",)) if "model" in top else {}
+    if model_keys is None:
+        model_trials = BAD
+    elif "trials" in model_keys:
+        trials_spec = Spec(kind="int", lo=1, hi=MAX_MODEL_TRIALS)
+        model_trials = r.value(model_keys["trials"][1], "model.trials", trials_spec)
+
+    # --- virtual robot and faults ---
+    realism = _read_dataclass(r, get("virtual"), "virtual", Realism)
+    faults = _read_dataclass(r, get("faults"), "faults", FaultPlan)
+
+    # --- the session's size: conditions x repetitions ---
+    if raw_conditions is not None and isinstance(repetitions, int):
+        n = len(raw_conditions) * repetitions
+        if n > MAX_TRIALS:
+            r.problem(
+                get("repetitions"),
+                "repetitions",
+                f"{plural(len(raw_conditions), 'condition')} x {repetitions} = {n} trials; "
+                f"at most {MAX_TRIALS} in a session",
+            )
+            raw_conditions = None
+
+    # --- combined: every condition must give a buildable walker within limits ---
+    conditions: list[Condition] = []
+    if (
+        None not in (raw_conditions, robot_overrides, controller, success)
+        and preset_name in PRESETS
+    ):
+        try:
+            base = walker_base_params(preset_name, robot_overrides, controller, success)
+        except ValueError as e:
+            r.problem(get("robot"), "robot", f"cannot build the walker: {e}")
+        else:
+            conditions = check_conditions(r, base, raw_conditions, get("robot"))
+    if r.problems:
+        raise ProtocolError(r.problems)
+    return Protocol(
+        name=name,
+        preset=preset_name,
+        robot_overrides=robot_overrides,
+        controller=controller,
+        success=success,
+        conditions=tuple(conditions),
+        repetitions=repetitions,
+        order=order,
+        seed=seed,
+        retry_aborted=retry,
+        launch=launch,
+        launch_spread=spread,
+        model_trials=model_trials,
+        realism=realism,
+        faults=faults,
+        description=description,
+        source=source,
+    )
+
+
+def _read_dataclass(r: Reader, node: Node | None, path: str, cls: type) -> Any:
+    """A Realism or FaultPlan: its defaults with the mapping's fields replaced.
+
+    Types and ranges (the class's own ``REALISM_LIMITS``, ``FAULT_LIMITS``) are checked
+    here, with the line; what the class checks beyond (``__post_init__``: probabilities,
+    the switch number) becomes a Problem on the key that fails it, in the class's words.
+    """
+    if node is None:
+        return cls()
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    keys = r.mapping(node, path, tuple(fields))
+    if keys is None:
+        return None
+    base = cls()
+    limits = REALISM_LIMITS if cls is Realism else FAULT_LIMITS
+    values: dict[str, Any] = {}
+    for key, (_, vnode) in keys.items():
+        lim = limits[key]
+        kind = "int" if lim.integer else "float"
+        if cls is FaultPlan and key in _FAULTS_SELF_CHECKED:
+            spec = Spec(kind=kind)
+        else:
+            open_ended = math.isinf(lim.hi)
+            spec = Spec(
+                kind=kind,
+                unit=lim.unit,
+                lo=lim.lo,
+                hi=None if open_ended else lim.hi,
+                lo_open=lim.lo_open,
+                allow_inf=lim.inf_is_none or open_ended,
+            )
+        v = r.value(vnode, f"{path}.{key}", spec)
+        if v is not BAD:
+            values[key] = v
+    complete = len(values) == len(keys)
+    try:
+        made = dataclasses.replace(base, **values)
+        return made if complete else None
+    except ValueError as e:
+        for key, v in values.items():  # name the key that fails on its own
+            try:
+                dataclasses.replace(base, **{key: v})
+            except ValueError as one:
+                r.problem(keys[key][1], f"{path}.{key}", str(one))
+                return None
+        r.problem(node, path, str(e))
+        return None
+
+
+__all__ = ["build_protocol", "load_protocol", "parse_protocol"]
