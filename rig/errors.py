@@ -15,6 +15,12 @@ EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 
+def one_line(text: object, limit: int = 300) -> str:
+    """``text`` on one line (whitespace runs made one space), cut to ``limit`` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 class RigError(Exception):
     """A failure to report in one line; ``exit_status`` is the process's exit code."""
 

@@ -80,7 +80,7 @@ class TrialSetup:
     """Told a one-line description of the walk a few times a second (progress bar)."""
 
 
-def one_line(e: BaseException) -> str:
+def exception_line(e: BaseException) -> str:
     """An exception as the one line a row's detail holds."""
     text = " ".join(str(e).split()) or "(no message)"
     return f"{type(e).__name__}: {text}"[:300]
@@ -166,7 +166,7 @@ class TrialRun:
         try:
             result = self._walk()
         except Exception as e:  # a bug or a failed write: end it like any other end
-            result = self._end("abort", "host_error", one_line(e))
+            result = self._end("abort", "host_error", exception_line(e))
         finally:
             c.source = None
             c.on_state = c.on_command = c.on_heel_strike = None
@@ -290,7 +290,7 @@ class TrialRun:
         try:
             step()
         except Exception as e:
-            return one_line(e)
+            return exception_line(e)
         return None
 
     def _link_summary(self) -> str:

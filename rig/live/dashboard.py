@@ -40,7 +40,6 @@ from rig.contact import ContactTracker
 from rig.live.health import CanHealth
 from rig.live.painter import Painter
 from rig.live.sinks import (
-    STOP_TIMEOUT_S,
     DashboardError,
     OpenSinks,
     SinkSpec,
@@ -48,6 +47,7 @@ from rig.live.sinks import (
     check_sinks,
     import_rerun,
 )
+from rig.live.viewer import STOP_TIMEOUT_S
 from rig.records import (
     CanFrame,
     CommandSample,

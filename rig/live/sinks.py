@@ -21,30 +21,21 @@ failure: a value that cannot work (a bad URL, a port in use) is a ``SinkError``,
 from __future__ import annotations
 
 import argparse
-import contextlib
 import errno
 import os
-import shutil
-import signal
 import socket
-import subprocess
 import sys
-import tempfile
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
-from rig.errors import EXIT_FAILURE, EXIT_USAGE, RigError
+from rig.errors import EXIT_FAILURE, EXIT_USAGE, RigError, one_line
+from rig.live import viewer
 
 KINDS = ("off", "spawn", "serve", "connect", "save")
 DEFAULT_PORT = 9876
 DEFAULT_HOST = "127.0.0.1"
 URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
-#: How long a spawned viewer or a web viewer may take to listen (s).
-START_TIMEOUT_S = 15.0
-#: How long a stopped child may take to exit before it is killed (s).
-STOP_TIMEOUT_S = 5.0
 _UNIX_DESKTOPS = ("linux", "freebsd", "openbsd", "netbsd", "dragonfly")
 
 
@@ -63,11 +54,6 @@ class DashboardError(RigError, RuntimeError):
         self.reason = one_line(reason)
         self.instead = instead
         super().__init__(f"{what} ({self.reason}): use {instead}", EXIT_FAILURE)
-
-
-def one_line(text: str, limit: int = 300) -> str:
-    text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 @dataclass(frozen=True)
@@ -93,10 +79,6 @@ def _host_port(arg: str | None, kind: str = "serve") -> tuple[str, int]:
 def _connect_host(host: str) -> str:
     """Where to reach a server bound to ``host`` from this machine."""
     return DEFAULT_HOST if host in ("0.0.0.0", "::", "") else host
-
-
-def _url_host(host: str) -> str:
-    return f"[{host}]" if ":" in host else host
 
 
 def alternatives(spec: SinkSpec, failed: str | None = None) -> str:
@@ -177,7 +159,7 @@ class SinkSpec:
     def serve_url(self) -> str | None:
         """The gRPC URL a viewer connects to when serving."""
         addr = self.serve_address
-        return None if addr is None else f"rerun+http://{_url_host(addr[0])}:{addr[1]}/proxy"
+        return None if addr is None else f"rerun+http://{viewer.url_host(addr[0])}:{addr[1]}/proxy"
 
     @property
     def spawn_address(self) -> tuple[str, int] | None:
@@ -300,15 +282,6 @@ def preflight(spec: SinkSpec) -> None:
             raise DashboardError(SPAWN_FAILED, problem, SPAWN_INSTEAD)
 
 
-def listening(host: str, port: int, timeout_s: float = 0.2) -> bool:
-    """Whether something accepts TCP connections on ``host:port``."""
-    try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            return True
-    except OSError:
-        return False
-
-
 def import_rerun() -> Any:
     """The ``rerun`` module. Imported with Rust's log off unless RUST_LOG is set: a sink in
     trouble would print Rerun's own multi-line log on our stderr, where the dashboard says
@@ -326,132 +299,12 @@ def import_rerun() -> Any:
     return rerun
 
 
-# --- child processes ----------------------------------------------------------------------
+# --- the native viewer ---------------------------------------------------------------------
 
 
-@dataclass
-class Child:
-    """A process the dashboard started, in its own process group, its output in a file."""
-
-    name: str
-    proc: subprocess.Popen
-    log: IO[bytes] | None = None
-    keep: bool = False
-    """Left running when the dashboard closes normally (the user's viewer window)."""
-
-    def last_line(self) -> str:
-        """The last line the process wrote (colour codes stripped), or ""."""
-        if self.log is None or self.log.closed:
-            return ""
-        try:  # pread: the file offset, shared with the process, stays where it is
-            fd = self.log.fileno()
-            size = os.fstat(fd).st_size
-            data = os.pread(fd, 8192, max(0, size - 8192))
-        except (OSError, ValueError):
-            return ""
-        text = _strip_ansi(data.decode("utf-8", "replace"))
-        lines = [ln for ln in text.splitlines() if ln.strip()]
-        return one_line(lines[-1], 200) if lines else ""
-
-    def exit_reason(self) -> str:
-        code = self.proc.returncode
-        if code == 0 and self.keep:
-            return f"the {self.name} was closed"
-        status = f"signal {-code}" if code is not None and code < 0 else f"status {code}"
-        line = self.last_line()
-        return f"the {self.name} exited with {status}" + (f": {line}" if line else "")
-
-    def _signal(self, sig: int) -> None:
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.proc.pid, sig)
-
-    def terminate(self) -> None:
-        """Ask the process group to stop (does not wait)."""
-        if self.proc.poll() is None:
-            self._signal(signal.SIGTERM)
-
-    def stop(self) -> None:
-        """Stop the process group, children included, and reap it."""
-        if self.proc.poll() is None:
-            self.terminate()
-            try:
-                self.proc.wait(timeout=STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self._signal(signal.SIGKILL)
-                self.proc.wait(timeout=STOP_TIMEOUT_S)
-        self._signal(signal.SIGKILL)  # the group's others (the binary under `python -m rerun`)
-        self.release()
-
-    def release(self) -> None:
-        if self.log is not None:
-            self.log.close()
-
-
-def _strip_ansi(text: str) -> str:
-    out, i = [], 0
-    while i < len(text):
-        if text[i] == "\x1b" and text[i + 1 : i + 2] == "[":
-            j = i + 2
-            while j < len(text) and not text[j].isalpha():
-                j += 1
-            i = j + 1
-            continue
-        out.append(text[i])
-        i += 1
-    return "".join(out)
-
-
-def _start_child(
-    name: str, cmd: list[str], keep: bool = False, env: dict[str, str] | None = None
-) -> Child:
-    """Start ``cmd`` in a process group of its own (stopping it stops its children too),
-    with stdin closed and its output to a temporary file, never to our terminal."""
-    log = tempfile.TemporaryFile(prefix="walker-rig-")  # noqa: SIM115 (the Child closes it)
-    env = dict(os.environ, **(env or {}))
-    try:
-        proc = subprocess.Popen(
-            cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log, env=env,
-            start_new_session=True,
-        )  # fmt: skip
-    except OSError:
-        log.close()
-        raise
-    return Child(name, proc, log, keep)
-
-
-def wait_listening(child: Child, host: str, port: int, timeout_s: float = START_TIMEOUT_S) -> None:
-    """Wait until ``child`` listens on ``host:port``; raise RuntimeError (one line) if it
-    exits first or takes longer than ``timeout_s``."""
-    t_end = time.monotonic() + timeout_s
-    while True:
-        if child.proc.poll() is not None:
-            raise RuntimeError(child.exit_reason())
-        if listening(host, port):
-            return
-        if time.monotonic() > t_end:
-            raise RuntimeError(f"the {child.name} did not listen on {host}:{port} in {timeout_s} s")
-        time.sleep(0.02)
-
-
-def viewer_executable() -> Path | None:
-    """This environment's ``rerun`` command (next to the Python running us), else the one
-    on PATH, if any."""
-    bindir = Path(sys.executable).parent
-    for name in ("rerun", "rerun.exe"):
-        if (bindir / name).is_file():
-            return bindir / name
-    found = shutil.which("rerun")
-    return Path(found) if found else None
-
-
-def viewer_command(exe: Path | str, host: str, port: int) -> list[str]:
-    """The native viewer, its gRPC server bound to ``host:port`` (rr.spawn's options, with
-    an explicit bind: the viewer's own default is 0.0.0.0)."""
-    cmd = [str(exe), "--bind", host, "--port", str(port)]
-    return cmd + ["--memory-limit", "75%", "--expect-data-soon"]
-
-
-def spawn_viewer(host: str, port: int, timeout_s: float = START_TIMEOUT_S) -> Child | None:
+def spawn_viewer(
+    host: str, port: int, timeout_s: float = viewer.START_TIMEOUT_S
+) -> viewer.Child | None:
     """Start a native viewer listening on ``host:port`` and wait until it listens; None
     when a viewer listens there already (it is streamed to, as rr.spawn does).
 
@@ -460,51 +313,23 @@ def spawn_viewer(host: str, port: int, timeout_s: float = START_TIMEOUT_S) -> Ch
     what, instead = SPAWN_FAILED, SPAWN_INSTEAD
     preflight(SinkSpec((Sink("spawn"),)))
     target = _connect_host(host)
-    if listening(target, port):
+    if viewer.listening(target, port):
         return None
-    exe = viewer_executable()
+    exe = viewer.viewer_executable()
     if exe is None:
         raise DashboardError(what, "no rerun command next to this Python or on PATH", instead)
     try:
         # as rr.spawn starts it: an app, not a first run (no analytics prompt)
-        cmd = viewer_command(exe, host, port)
-        child = _start_child("Rerun viewer", cmd, keep=True, env={"RERUN_APP_ONLY": "true"})
+        cmd = viewer.viewer_command(exe, host, port)
+        child = viewer.start_child("Rerun viewer", cmd, keep=True, env={"RERUN_APP_ONLY": "true"})
     except OSError as e:
         raise DashboardError(what, f"{exe}: {e.strerror or e}", instead) from None
     try:
-        wait_listening(child, target, port, timeout_s)
+        viewer.wait_listening(child, target, port, timeout_s)
     except RuntimeError as e:
         child.stop()
         raise DashboardError(what, str(e), instead) from None
     return child
-
-
-def web_viewer_command(grpc: tuple[str, int], web_port: int) -> tuple[list[str], str]:
-    """The CLI hosting the web viewer for the gRPC server ``grpc``, bound to its host;
-    and the page to open."""
-    host, port = grpc
-    url = f"rerun+http://{_url_host(host)}:{port}/proxy"
-    exe = viewer_executable()
-    cli = [str(exe)] if exe is not None else [sys.executable, "-m", "rerun_cli"]
-    cmd = [*cli, "--serve-web", "--bind", host, "--web-viewer-port", str(web_port), url]
-    return cmd, f"http://{_url_host(host)}:{web_port}/?url={url}"
-
-
-def start_web_viewer(grpc: tuple[str, int], web_port: int) -> tuple[subprocess.Popen, str]:
-    """Host Rerun's bundled web viewer on the gRPC server's address (so loopback stays
-    loopback: rr.serve_web_viewer always binds 0.0.0.0), in a child process of its own
-    group (the ``rerun`` command runs the viewer binary as a child: stopping stops both)."""
-    cmd, page = web_viewer_command(grpc, web_port)
-    proc = subprocess.Popen(
-        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )  # fmt: skip
-    return proc, page
-
-
-def stop_web_viewer(proc: subprocess.Popen) -> None:
-    """Stop a web viewer started by ``start_web_viewer``, children included."""
-    Child("web viewer", proc).stop()
 
 
 # --- the open sinks -------------------------------------------------------------------------
@@ -515,7 +340,7 @@ class OpenSinks:
     """The Rerun sink objects of a spec, and the processes started for it."""
 
     sinks: list[Any] = field(default_factory=list)
-    children: list[Child] = field(default_factory=list)
+    children: list[viewer.Child] = field(default_factory=list)
     web_url: str | None = None
 
     def exited(self) -> str | None:
@@ -551,7 +376,7 @@ def open_sinks(spec: SinkSpec, rr: Any, into: OpenSinks | None = None) -> OpenSi
             child = spawn_viewer(host, port)
             if child is not None:
                 out.children.append(child)
-            url = f"rerun+http://{_url_host(_connect_host(host))}:{port}/proxy"
+            url = f"rerun+http://{viewer.url_host(_connect_host(host))}:{port}/proxy"
             out.sinks.append(_sink(rr.GrpcSink, (url,), f"cannot stream to the viewer at {url}"))
         elif s.kind == "serve":
             host, port = _host_port(s.arg)
@@ -575,17 +400,17 @@ def open_sinks(spec: SinkSpec, rr: Any, into: OpenSinks | None = None) -> OpenSi
             out.sinks.append(_sink(rr.FileSink, (str(path),), what, instead))
     addr = spec.serve_address
     if spec.web_port is not None and addr is not None:
-        cmd, out.web_url = web_viewer_command(addr, spec.web_port)
+        cmd, out.web_url = viewer.web_viewer_command(addr, spec.web_port)
         what = "cannot start the web viewer"
         instead = f"--rerun serve without --rerun-web-port, then: rerun {spec.serve_url}"
         try:
-            child = _start_child("web viewer", cmd)
+            child = viewer.start_child("web viewer", cmd)
         except OSError as e:
             raise DashboardError(what, e.strerror or str(e), instead) from None
         out.children.append(child)
         if spec.web_port:
             try:
-                wait_listening(child, _connect_host(addr[0]), spec.web_port)
+                viewer.wait_listening(child, _connect_host(addr[0]), spec.web_port)
             except RuntimeError as e:
                 raise DashboardError(what, str(e), instead) from None
     return out

@@ -44,10 +44,10 @@ def fake_viewer(tmp_path: Path) -> tuple[Path, Path]:
 
 def use_fake_viewer(monkeypatch, tmp_path: Path, mode: str = "listen") -> Path:
     """Make the dashboard spawn the stand-in (with a display named); returns the argv file."""
-    from rig.live import sinks
+    from rig.live import viewer
 
     exe, argv = fake_viewer(tmp_path)
-    monkeypatch.setattr(sinks, "viewer_executable", lambda: exe)
+    monkeypatch.setattr(viewer, "viewer_executable", lambda: exe)
     monkeypatch.setenv("DISPLAY", ":fake")
     monkeypatch.setenv("FAKE_VIEWER_ARGV", str(argv))
     monkeypatch.setenv("FAKE_VIEWER", mode)

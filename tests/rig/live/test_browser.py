@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from rig.live.drawing import LEG_COLOURS
-from rig.live.sinks import start_web_viewer, stop_web_viewer
+from rig.live.viewer import start_web_viewer, stop_web_viewer
 
 ROOT = Path(__file__).resolve().parents[3]
 DOCS_SCREENSHOT = ROOT / "docs" / "dashboard.png"

@@ -164,13 +164,13 @@ def test_replay_into_a_viewer_that_exits_fails_in_one_line(
     session_dir, monkeypatch, tmp_path, capfd
 ):
     """The viewer listens, then cannot open its window and exits: the replay stops."""
-    from rig.live import sinks
+    from rig.live import sinks, viewer
     from rig.live.sinks import DashboardError
 
     use_fake_viewer(monkeypatch, tmp_path)
     real = sinks.spawn_viewer
 
-    def spawn_then_exit(host, port, timeout_s=sinks.START_TIMEOUT_S):
+    def spawn_then_exit(host, port, timeout_s=viewer.START_TIMEOUT_S):
         child = real(host, port, timeout_s)
         child.proc.terminate()  # as a viewer without a window does, once it listens
         return child

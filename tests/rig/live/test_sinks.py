@@ -10,8 +10,8 @@ from rig.live.sinks import (
     add_arguments,
     alternatives,
     from_args,
-    viewer_command,
 )
+from rig.live.viewer import viewer_command
 from tests.rig.live.procs import descendants, free_port, use_fake_viewer
 
 
@@ -112,7 +112,7 @@ def test_spawn_defaults_to_loopback_and_takes_an_address():
 def test_the_spawned_viewer_binds_loopback_and_its_output_stays_out(monkeypatch, tmp_path, capfd):
     import rerun as rr
 
-    from rig.live import sinks
+    from rig.live import sinks, viewer
 
     argv = use_fake_viewer(monkeypatch, tmp_path)
     port = free_port()
@@ -120,7 +120,7 @@ def test_the_spawned_viewer_binds_loopback_and_its_output_stays_out(monkeypatch,
     try:
         args = argv.read_text().splitlines()
         assert args[:4] == ["--bind", "127.0.0.1", "--port", str(port)]
-        assert sinks.listening("127.0.0.1", port)
+        assert viewer.listening("127.0.0.1", port)
         [child] = out.children
         assert child.keep and child.proc.poll() is None
     finally:
@@ -152,7 +152,7 @@ def test_the_viewer_command_line_binds_the_given_host():
 
 
 def test_no_display_fails_in_one_line_before_starting_anything(monkeypatch):
-    from rig.live import sinks
+    from rig.live import sinks, viewer
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -161,7 +161,7 @@ def test_no_display_fails_in_one_line_before_starting_anything(monkeypatch):
     def started(*a, **kw):
         raise AssertionError("a viewer was started")
 
-    monkeypatch.setattr(sinks, "_start_child", started)
+    monkeypatch.setattr(viewer, "start_child", started)
     with pytest.raises(DashboardError) as e:
         sinks.spawn_viewer("127.0.0.1", free_port())
     assert str(e.value) == (
@@ -188,10 +188,10 @@ def test_a_viewer_that_exits_at_once_fails_with_its_last_line(monkeypatch, tmp_p
 
 
 def test_no_rerun_command_fails_in_one_line(monkeypatch):
-    from rig.live import sinks
+    from rig.live import sinks, viewer
 
     monkeypatch.setenv("DISPLAY", ":fake")
-    monkeypatch.setattr(sinks, "viewer_executable", lambda: None)
+    monkeypatch.setattr(viewer, "viewer_executable", lambda: None)
     with pytest.raises(DashboardError, match="no rerun command next to this Python or on PATH"):
         sinks.spawn_viewer("127.0.0.1", free_port())
 
