@@ -11,10 +11,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rig.report.build import Report, ReportError, ReportOptions, build_report
+from rig.report.csvfiles import CONDITION_COLUMNS, write_csvs
 from rig.report.html import write_html
 from rig.report.markdown import write_markdown
 from rig.report.plots import write_plots
-from rig.report.tables import CONDITION_COLUMNS, write_csvs
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,9 @@
-"""The report's tables as plain rows: conditions.csv, the enriched trials.csv, and the
-tables the HTML and Markdown pages show (the same rows, so the pages agree with each other
-and with the CSV files).
+"""The tables the report's HTML and Markdown pages show: the conditions.csv rows
+(``rig.report.csvfiles``) as the pages show them, and the gait, survival, trend, trials and
+outcome tables, so the pages agree with each other and with the CSV files.
 
 Conditions without a counterweight (m_c = 0): the pages show "–" for their l_6 and theta_c
-and a label without them (``rig.report.labels``), since no mass hangs on the arm. The CSV
-files keep the numbers and the protocol's label, by choice: they are the parameters the
-model ran with, and trials.csv (written by ``rig run``) holds the same numbers for the same
-trials, so the two files join and group on them without special cases; l_6_m and
-theta_c_rad stay plain floats for analysis (no text among them, and no nan, which would say
-a setting is unknown when it is known and merely irrelevant). ``m_c_kg == 0`` marks the rows
-where they do not matter.
+and a label without them (``rig.report.labels``), since no mass hangs on the arm.
 
 Per-condition rows are in condition order (``Report.conditions``), trials in the order they
 ran; the trend's per-mass fits in the order of each mass's first condition.
@@ -17,219 +11,15 @@ ran; the trend's per-mass fits in the order of each mass's first condition.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-from rig.report.build import ConditionResult, Report
-from rig.report.fmt import DASH, csv_text, display
+from rig.report.build import Report
+from rig.report.csvfiles import CONDITION_COLUMNS, condition_records
+from rig.report.fmt import DASH, display
 from rig.report.labels import NO_COUNTERWEIGHT_NOTE
-from rig.session import COLUMNS as TRIAL_COLUMNS
-from rig.stats import LogisticFit, step_survival
-
-#: conditions.csv: these columns first, in this order (the extras follow).
-CONDITION_COLUMNS: tuple[str, ...] = (
-    "condition",
-    "m_c_kg",
-    "l_6_m",
-    "theta_c_rad",
-    "trials",
-    "successes",
-    "success_rate",
-    "ci_low",
-    "ci_high",
-    "model_p",
-    "model_ci_low",
-    "model_ci_high",
-    "p_value",
-    "agree",
-    "mean_steps",
-    "mean_speed_m_s",
-    "mean_stride_m",
-)
-CONDITION_EXTRAS: tuple[str, ...] = (
-    "label",
-    "aborted",
-    "falls",
-    "ci_method",
-    "median_steps",
-    "steps_std",
-    "max_steps_reached",
-    "speed_std_m_s",
-    "stride_std_m",
-    "mean_period_s",
-    "period_std_s",
-    "n_periods",
-    "energy_per_step_j",
-    "specific_resistance",
-    "hazard",
-    "hazard_ci_low",
-    "hazard_ci_high",
-    "mfpt_steps",
-    "mfpt_ci_low",
-    "mfpt_ci_high",
-    "test",
-    "p_holm",
-    "model_trials",
-    "model_successes",
-    "model_walks",
-    "model_stable",
-    "model_speed_m_s",
-    "model_stride_m",
-    "model_period_s",
-    "model_energy_per_step_j",
-    "model_specific_resistance",
-    "model_max_abs_eig",
-    "model_hazard",
-    "model_mfpt_steps",
-    "model_no_gait_reason",
-    "fall_reasons",
-    "abort_reasons",
-)
-#: trials.csv as the report writes it: the session's columns, then these.
-TRIAL_EXTRAS: tuple[str, ...] = (
-    "n_steps_logged",
-    "n_heel_strikes",
-    "mean_period_s",
-    "period_std_s",
-    "stride_std_m",
-    "energy_per_step_j",
-    "abs_work_per_step_j",
-    "n_energy_steps",
-    "mcap_data",
-)
-
-NAN = math.nan
-
-
-def _reasons(d: dict[str, int]) -> str:
-    return "; ".join(f"{k} {v}" for k, v in d.items())
-
-
-def _model_survival(c: ConditionResult) -> tuple[float, float]:
-    """The model's per-step failure probability and mean first-passage time, from its
-    launches (those that reached min_steps censored there)."""
-    p = c.prediction
-    if p is None or not p.steps_reached:
-        return NAN, NAN
-    s = step_survival(p.steps_reached, [k < p.min_steps for k in p.steps_reached])
-    return s.hazard, s.mfpt_steps
-
-
-def condition_record(c: ConditionResult, report: Report) -> dict[str, Any]:
-    """One conditions.csv row as values (CONDITION_COLUMNS, then CONDITION_EXTRAS)."""
-    s, p, sv = c.summary, c.prediction, c.summary.survival
-    lo, hi = c.ci
-    m_h, m_mfpt = _model_survival(c)
-    sr = c.specific_resistance if s.stride_mean_m else NAN
-    return {
-        "condition": c.index,
-        "m_c_kg": c.m_c_kg,
-        "l_6_m": c.l_6_m,
-        "theta_c_rad": c.theta_c_rad,
-        "trials": s.trials,
-        "successes": s.successes,
-        "success_rate": s.success_rate,
-        "ci_low": lo,
-        "ci_high": hi,
-        "model_p": p.p_success if p else NAN,
-        "model_ci_low": p.ci_low if p else NAN,
-        "model_ci_high": p.ci_high if p else NAN,
-        "p_value": c.p_value,
-        "agree": c.agree,
-        "mean_steps": s.steps_mean,
-        "mean_speed_m_s": s.speed_mean_m_s,
-        "mean_stride_m": s.stride_mean_m,
-        "label": c.label,
-        "aborted": s.aborted,
-        "falls": s.falls,
-        "ci_method": report.ci_method,
-        "median_steps": s.steps_median,
-        "steps_std": s.steps_std,
-        "max_steps_reached": c.max_steps_reached,
-        "speed_std_m_s": s.speed_std_m_s,
-        "stride_std_m": s.stride_std_m,
-        "mean_period_s": s.step_period_mean_s,
-        "period_std_s": s.step_period_std_s,
-        "n_periods": s.n_step_periods,
-        "energy_per_step_j": s.energy_per_step_mean_j,
-        "specific_resistance": sr,
-        "hazard": sv.hazard,
-        "hazard_ci_low": sv.hazard_ci_low,
-        "hazard_ci_high": sv.hazard_ci_high,
-        "mfpt_steps": sv.mfpt_steps,
-        "mfpt_ci_low": sv.mfpt_ci_low,
-        "mfpt_ci_high": sv.mfpt_ci_high,
-        "test": report.options.test if p else "",
-        "p_holm": c.p_holm,
-        "model_trials": p.n_trials if p else 0,
-        "model_successes": p.successes if p else 0,
-        "model_walks": p.walks if p else None,
-        "model_stable": p.stable if p else None,
-        "model_speed_m_s": p.speed_m_s if p else NAN,
-        "model_stride_m": p.stride_m if p else NAN,
-        "model_period_s": p.period_s if p else NAN,
-        "model_energy_per_step_j": p.energy_per_step_j if p else NAN,
-        "model_specific_resistance": p.specific_resistance if p else NAN,
-        "model_max_abs_eig": p.max_abs_eigenvalue if p else NAN,
-        "model_hazard": m_h,
-        "model_mfpt_steps": m_mfpt,
-        "model_no_gait_reason": p.no_gait_reason if p else "",
-        "fall_reasons": _reasons(s.fall_reasons),
-        "abort_reasons": _reasons(s.abort_reasons),
-    }
-
-
-def condition_records(report: Report) -> list[dict[str, Any]]:
-    return [condition_record(c, report) for c in report.conditions]
-
-
-def trial_records(report: Report) -> list[dict[str, str]]:
-    """The enriched trials.csv rows, as CSV text (the session's cells kept as they were)."""
-    out = []
-    for t in report.trials:
-        d = dict(t.row.to_csv())
-        extra = {
-            "n_steps_logged": t.desc.n_steps_logged,
-            "n_heel_strikes": t.desc.n_heel_strikes,
-            "mean_period_s": t.desc.mean_period_s,
-            "period_std_s": t.desc.period_std_s,
-            "stride_std_m": t.desc.stride_std_m,
-            "energy_per_step_j": t.desc.energy_per_step_j,
-            "abs_work_per_step_j": t.desc.abs_work_per_step_j,
-            "n_energy_steps": t.desc.n_energy_steps,
-            "mcap_data": t.desc.data,
-        }
-        d.update({k: csv_text(v) for k, v in extra.items()})
-        out.append(d)
-    return out
-
-
-def csv_string(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: v if isinstance(v, str) else csv_text(v) for k, v in r.items()})
-    return buf.getvalue()
-
-
-def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
-    """conditions.csv and trials.csv in ``out``."""
-    cond = out / "conditions.csv"
-    cond.write_text(
-        csv_string(CONDITION_COLUMNS + CONDITION_EXTRAS, condition_records(report)),
-        encoding="utf-8",
-    )
-    trials = out / "trials.csv"
-    trials.write_text(
-        csv_string(TRIAL_COLUMNS + TRIAL_EXTRAS, trial_records(report)), encoding="utf-8"
-    )
-    return cond, trials
-
+from rig.stats import LogisticFit
 
 # --- page tables --------------------------------------------------------------------------
 
