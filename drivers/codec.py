@@ -32,6 +32,10 @@ counter cannot see a loss of exactly 16k frames; the 20 ms / 50 ms timeouts cove
 
 HOST_ESTOP has no CRC or counter and is accepted at any length 0..8 (its reason byte is
 read if present; missing or unknown reads as UNSPECIFIED): any reception is an E-STOP.
+
+One module (about 600 lines) on purpose, as the mcap library keeps a record's reader
+and writer side by side: the frame types, their encoding and their receive checks read
+the same DBC table, and a change to one frame is a change to all three.
 """
 
 from __future__ import annotations

@@ -14,6 +14,9 @@ statsmodels is imported by the functions that use it (a second of imports).
 Trial outcomes are those of ``rig.records``: ``success``, ``fall``, ``abort``. Aborted
 trials are rig faults or the operator, not walking failures: they are counted apart and
 never enter a rate.
+
+One module (about 560 lines): each function is short and pure, and they share the
+outcome rules above; the report's tests check them against statsmodels and scipy here.
 """
 
 from __future__ import annotations
