@@ -14,8 +14,8 @@ Every function here is plain numpy that numba compiles (``njit``). With the
 environment variable NUMBA_DISABLE_JIT=1 the same source runs as plain Python,
 which is the baseline of ``benchmarks/sim_speed.py``.
 
-One module (about 550 lines) on purpose: eqs. 1-12 are one compiled unit (numba inlines
-calls within a module's jitted functions) and are checked against the paper together.
+One module (about 550 lines) on purpose: eqs. 1-12 are one set of compiled functions that
+call each other, read and checked against the paper together.
 """
 
 from __future__ import annotations
