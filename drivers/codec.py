@@ -52,7 +52,7 @@ from typing import Any, ClassVar
 import cantools
 from cantools.database.can import Database, Message, Signal
 
-from .crc import crc8_after, crc8_continue
+from drivers.crc import crc8_after, crc8_continue
 
 DEFAULT_DBC_PATH = Path(__file__).with_name("walker_board.dbc")
 

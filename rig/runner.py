@@ -48,7 +48,7 @@ from rig.backends import Backend, Link
 from rig.errors import RigError
 from rig.operator import Interrupted, Operator, SigInt
 from rig.plan import PlannedTrial, plan_trials, trial_seed
-from rig.protocol import Protocol
+from rig.protocol import Protocol, protocol_from_resolved
 from rig.records import Tally, TrialEvent, TrialInfo, TrialResult
 from rig.session import SessionError, SessionWriter, load_session, remaining, trial_relpath
 from rig.trial import TrialRun, TrialSetup
@@ -427,7 +427,7 @@ def resume_protocol(session_dir: Path) -> tuple[Protocol, dict[str, Any]]:
     meta = session.meta
     if "protocol" not in meta:
         raise RunnerError(f"{session_dir}/session.yaml has no protocol: it is not a rig session")
-    protocol = Protocol.from_resolved(meta["protocol"])
+    protocol = protocol_from_resolved(meta["protocol"])
     stored = meta.get("plan")
     if stored is not None:
         now = plan_doc(plan_trials(protocol))

@@ -7,7 +7,7 @@ units, the robot's mechanical limits (the paper's Table IV), that every
 condition gives a buildable ``WalkerParams``. It collects *all* problems, each
 one line ``file:line: key.path[i]: message``, so the operator fixes a file in
 one go. ``Protocol.resolved()`` is the same protocol with every default filled
-in, as plain data for ``session.yaml``; ``Protocol.from_resolved`` rebuilds it
+in, as plain data for ``session.yaml``; ``protocol_from_resolved`` rebuilds it
 exactly (``rig run --resume``). The resolved form is itself a valid protocol
 (conditions written as a ``list``), so both paths share one validator.
 
@@ -27,7 +27,7 @@ from rig.protocol.data import (
     ProtocolError,
     SuccessCriterion,
 )
-from rig.protocol.schema import load_protocol, parse_protocol
+from rig.protocol.schema import load_protocol, parse_protocol, protocol_from_resolved
 from rig.yamlcheck import Problem
 from sim_model.params import FIELDS
 
@@ -45,4 +45,5 @@ __all__ = [
     "SuccessCriterion",
     "load_protocol",
     "parse_protocol",
+    "protocol_from_resolved",
 ]

@@ -12,8 +12,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import yaml
-
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
 from rig.yamlcheck import ProblemsError
@@ -118,7 +116,7 @@ class Condition:
 
 @dataclass(frozen=True)
 class Protocol:
-    """A validated protocol; build it with ``load_protocol`` or ``Protocol.from_resolved``."""
+    """A validated protocol; build it with ``load_protocol`` or ``protocol_from_resolved``."""
 
     name: str
     preset: str
@@ -209,17 +207,6 @@ class Protocol:
             "faults": dataclasses.asdict(self.faults),
             "source": self.source,
         }
-
-    @classmethod
-    def from_resolved(cls, d: dict[str, Any]) -> Protocol:
-        """Rebuild a protocol from ``resolved()`` (read back from session.yaml)."""
-        d = dict(d)
-        source = d.pop("source", None)
-        node = yaml.representer.SafeRepresenter(sort_keys=False).represent_data(d)
-        where = f"{source or 'protocol'} (resolved)"
-        from rig.protocol.schema import build_protocol  # the schema builds on this module
-
-        return build_protocol(node, yaml.SafeLoader(""), where, source)
 
 
 #: About the longest step of this walker (launch transients included), for the warning

@@ -107,6 +107,16 @@ def parse_protocol(text: str, file: str = "<string>", source: str | None = None)
     return build_protocol(node, loader, file, source)
 
 
+def protocol_from_resolved(d: dict[str, Any]) -> Protocol:
+    """Rebuild a protocol from its ``resolved()`` form (read back from session.yaml),
+    through the same validator as a file."""
+    d = dict(d)
+    source = d.pop("source", None)
+    node = yaml.representer.SafeRepresenter(sort_keys=False).represent_data(d)
+    where = f"{source or 'protocol'} (resolved)"
+    return build_protocol(node, yaml.SafeLoader(""), where, source)
+
+
 # --------------------------------------------------------------------------------------
 # Validation
 
@@ -335,4 +345,4 @@ def _read_dataclass(r: Reader, node: Node | None, path: str, cls: type) -> Any:
         return None
 
 
-__all__ = ["build_protocol", "load_protocol", "parse_protocol"]
+__all__ = ["build_protocol", "load_protocol", "parse_protocol", "protocol_from_resolved"]

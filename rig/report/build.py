@@ -21,7 +21,7 @@ from typing import Any
 
 from rig.errors import RigError
 from rig.predict import Prediction
-from rig.protocol import Protocol
+from rig.protocol import Protocol, protocol_from_resolved
 from rig.report.descriptors import TrialDescriptors, read_descriptors
 from rig.report.labels import has_counterweight, shown_labels
 from rig.report.model import predictions
@@ -173,7 +173,7 @@ def _protocol(session: Session) -> Protocol:
             f"{session.dir}: session.yaml has no protocol; it was not written by `rig run`"
         )
     try:
-        return Protocol.from_resolved(resolved)
+        return protocol_from_resolved(resolved)
     except Exception as e:  # noqa: BLE001 - ProtocolError and friends: say which
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise ReportError(f"{session.dir}: session.yaml's protocol is invalid ({first})") from None

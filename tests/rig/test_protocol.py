@@ -16,11 +16,11 @@ from rig.cli import main
 from rig.protocol import (
     FIELDS,
     Problem,
-    Protocol,
     ProtocolError,
     SuccessCriterion,
     load_protocol,
     parse_protocol,
+    protocol_from_resolved,
 )
 from sim_model.launch import SPREADS
 from sim_model.params import MODEL1, MODEL2, Range, WalkerParams, range_of
@@ -517,10 +517,10 @@ faults: {drop: 0.01, bounce: 1, reset_at_s: 2.5}
 def test_resolved_round_trip_is_exact(path, write):
     p = load_protocol(write(FULL) if path == "FULL" else path)
     d = p.resolved()
-    assert Protocol.from_resolved(d) == p
+    assert protocol_from_resolved(d) == p
     # through session.yaml: plain YAML types only (safe_dump refuses anything else)
     back = yaml.safe_load(yaml.safe_dump(d, sort_keys=False))
-    q = Protocol.from_resolved(back)
+    q = protocol_from_resolved(back)
     assert q == p and q.resolved() == d and hash(q) == hash(p)
     assert [q.params_for(c) for c in q.conditions] == [p.params_for(c) for c in p.conditions]
 
@@ -565,7 +565,7 @@ def test_from_resolved_validates(write):
     d = load_protocol(write(BASE)).resolved()
     d["repetitions"] = 0
     with pytest.raises(ProtocolError) as e:
-        Protocol.from_resolved(d)
+        protocol_from_resolved(d)
     assert [str(x) for x in e.value.problems] == ["p.yaml (resolved): repetitions: 0 is below 1"]
 
 
