@@ -29,9 +29,11 @@ Progress goes to stderr.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import os
 import platform
+import pstats
 import re
 import signal
 import subprocess
@@ -58,6 +60,8 @@ from sim_model.params import MODEL2
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = MODEL2
 READY_TIMEOUT_S = 180.0
+SPEEDUP_TARGET = 20.0
+"""Lockstep against real time: a 40-trial session in a few minutes, including the model."""
 
 
 def log(msg: str) -> None:
@@ -186,9 +190,33 @@ def lockstep(seconds: float, seed: int) -> dict:
     out = dict(runs[0])
     out["speedup_runs"] = [r["speedup"] for r in runs]
     out["speedup"] = speedups[1]  # the median of three: the VM stalls now and then
-    out["speedup_ok"] = out["speedup"] >= 10.0
+    out["speedup_target"] = SPEEDUP_TARGET
+    out["speedup_ok"] = out["speedup"] >= SPEEDUP_TARGET
+    out["load_average_1min"] = round(os.getloadavg()[0], 2)
     log(f"  {out['simulated_s']:.1f} s each: {out['speedup_runs']}x real time")
+    out["profile_top"] = lockstep_profile(min(seconds, 2.0), seed)
     return out
+
+
+def lockstep_profile(seconds: float, seed: int, top: int = 10) -> list[dict]:
+    """Where a lockstep walk spends its time: the functions with the most time of their
+    own (cProfile, after the timed walks, so it does not slow them)."""
+    log(f"  profiling a walk of {seconds:g} simulated s")
+    prof = cProfile.Profile()
+    prof.runcall(lockstep_walk, seconds, seed)
+    stats = pstats.Stats(prof).stats  # (file, line, name) -> (cc, nc, tottime, cumtime, callers)
+    total = sum(v[2] for v in stats.values()) or 1.0
+    rows = sorted(stats.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
+    root = str(ROOT) + os.sep
+    return [
+        {
+            "function": f"{file.replace(root, '')}:{line}({name})",
+            "calls": v[1],
+            "own_share": round(v[2] / total, 3),
+            "cumulative_share": round(v[3] / total, 3),
+        }
+        for (file, line, name), v in rows
+    ]
 
 
 # --- real time over slcan --------------------------------------------------------------
