@@ -93,6 +93,46 @@ def _params(args):
         raise RigError(f"bad parameter: {msg}", EXIT_USAGE) from None
 
 
+#: The most Monte Carlo launches per condition a command takes (--trials, --model-trials).
+MAX_MODEL_TRIALS = 1_000_000
+
+
+def _scheduler(text: str) -> str:
+    """An argparse type: a Dask scheduler address, tcp://HOST:PORT."""
+    from sim_model.executor import ExecutorError, check_address
+
+    try:
+        return check_address(text)
+    except ExecutorError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+class _Executing:
+    """``with _Executing(scheduler, workers) as ex``: the executor a command asked for
+    (``--scheduler``, else DASK_SCHEDULER_ADDRESS, else the local pool), closed at the end;
+    its failures (a scheduler out of reach, a worker without the project) as one line."""
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None) -> None:
+        self.scheduler, self.workers = scheduler, workers
+        self.executor = None
+
+    def __enter__(self):
+        from sim_model.executor import ExecutorError, make_executor
+
+        try:
+            self.executor = make_executor(self.scheduler, self.workers)
+        except ExecutorError as e:
+            raise RigError(str(e), EXIT_USAGE if e.usage else EXIT_FAILURE) from None
+        return self.executor
+
+    def __exit__(self, kind, value, tb) -> None:
+        from sim_model.executor import ExecutorError
+
+        self.executor.close()
+        if isinstance(value, ExecutorError):
+            raise RigError(str(value), EXIT_USAGE if value.usage else EXIT_FAILURE) from None
+
+
 def cmd_sim(args) -> int:
     from rich.console import Console
 
@@ -155,17 +195,18 @@ def cmd_sweep(args) -> int:
     import dataclasses
 
     all_points = []
-    with Progress(transient=True) as bar:
+    with (
+        _Executing(args.scheduler, args.workers) as ex,
+        Progress(console=console(), transient=True) as bar,
+    ):
         task = bar.add_task("sweeping", total=len(args.theta_c) * len(args.m_c))
         for th in args.theta_c:
-            pts = sweep_l6(
-                args.m_c,
-                args.l6,
-                th,
-                base=params,
-                workers=args.workers,
-                progress=lambda i, n: bar.advance(task),
-            )
+            done = bar.tasks[0].completed
+
+            def tick(i: int, n: int, done: float = done) -> None:
+                bar.update(task, completed=done + i)
+
+            pts = sweep_l6(args.m_c, args.l6, th, base=params, executor=ex, progress=tick)
             all_points.extend(pts)
             png = out / f"sweep_theta_c_{th:+.2f}.png"
             plot_sweep(
@@ -379,7 +420,8 @@ def cmd_run(args) -> int:
     if args.report:
         from rig.report import ReportOptions
 
-        return _report(session_dir, ReportOptions())  # rig report's defaults
+        with _Executing() as ex:  # rig report's defaults (DASK_SCHEDULER_ADDRESS included)
+            return _report(session_dir, ReportOptions(executor=ex))
     return 0
 
 
@@ -444,16 +486,117 @@ def cmd_report(args) -> int:
     """The post-trial report of a session: HTML, Markdown, CSV and PNG in SESSION/report/."""
     from rig.report import ReportOptions
 
-    options = ReportOptions(
-        out=Path(args.out) if args.out else None,
-        model_trials=args.model_trials,
-        cache_dir=Path(args.cache_dir) if args.cache_dir else None,
-        test=args.test,
-        jeffreys=args.jeffreys,
-        trial=args.trial,
-        model=not args.no_model,
+    with _Executing(args.scheduler, args.workers) as ex:
+        options = ReportOptions(
+            out=Path(args.out) if args.out else None,
+            model_trials=args.model_trials,
+            cache_dir=Path(args.cache_dir) if args.cache_dir else None,
+            test=args.test,
+            jeffreys=args.jeffreys,
+            trial=args.trial,
+            model=not args.no_model,
+            executor=ex,
+        )
+        return _report(Path(args.session), options)
+
+
+def _nan_none(v):
+    import math
+
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def cmd_predict(args) -> int:
+    """The model's prediction for every condition of a protocol, without running a trial."""
+    from rig.protocol import ProtocolError, load_protocol
+    from rig.report.model import predictions
+
+    try:
+        protocol = load_protocol(args.protocol)
+    except ProtocolError as e:
+        for problem in e.problems:
+            print(problem, file=sys.stderr)
+        return EXIT_USAGE
+    if args.seed is not None:
+        import dataclasses
+
+        protocol = dataclasses.replace(protocol, seed=args.seed)
+    n = protocol.model_trials if args.trials is None else args.trials
+    with _Executing(args.scheduler, args.workers) as ex:
+        preds = predictions(
+            protocol,
+            n,
+            Path(args.cache_dir) if args.cache_dir else None,
+            show_progress=True,
+            executor=ex,
+            use_cache=not args.no_cache,
+        )
+        executor = ex.describe()
+    rows = []
+    for c in protocol.conditions:
+        p = preds[c.index]
+        params = {"m_c_kg": c.m_c_kg, "l_6_m": c.l_6_m, "theta_c_rad": c.theta_c_rad}
+        params.update({k: v for k, v in c.overrides.items() if k not in ("m_c", "l_6", "theta_c")})
+        rows.append(
+            {
+                "condition": c.index,
+                "label": c.label,
+                "params": params,
+                "p_success": p.p_success,
+                "ci_low": p.ci_low,
+                "ci_high": p.ci_high,
+                "n_trials": p.n_trials,
+                "successes": p.successes,
+                "min_steps": p.min_steps,
+                "walks": p.walks,
+                "no_gait_reason": p.no_gait_reason,
+                "stable": p.stable,
+                "speed_m_s": _nan_none(p.speed_m_s),
+                "period_s": _nan_none(p.period_s),
+                "stride_m": _nan_none(p.stride_m),
+                "energy_per_step_j": _nan_none(p.energy_per_step_j),
+                "max_abs_eigenvalue": _nan_none(p.max_abs_eigenvalue),
+                "eigenvalues_abs": list(p.eigenvalues_abs),
+                "failures": p.failures,
+            }
+        )
+    if args.json:
+        doc = {
+            "protocol": protocol.name,
+            "conditions": rows,
+            "seed": protocol.seed,
+            "n_trials": n,
+            "executor": executor,
+        }
+        print(json.dumps(doc))
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(
+        title=f"{protocol.name}: the model, {n} launches per condition (seed {protocol.seed}, "
+        f"walks >= {protocol.success.min_steps} steps)"
     )
-    return _report(Path(args.session), options)
+    for col in ("#", "condition", "P(success)", "95 % interval", "gait", "speed m/s",
+                "period s", "stride m", "|eigenvalues|"):  # fmt: skip
+        t.add_column(col, justify="left" if col in ("condition", "gait") else "right")
+    for r in rows:
+        gait = ("stable" if r["stable"] else "unstable") if r["walks"] else "no gait"
+        num = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
+        t.add_row(
+            str(r["condition"]),
+            r["label"],
+            f"{r['p_success']:.3f}",
+            f"{r['ci_low']:.3f}-{r['ci_high']:.3f}",
+            gait,
+            num(r["speed_m_s"], ".4f"),
+            num(r["period_s"], ".4f"),
+            num(r["stride_m"], ".4f"),
+            ", ".join(f"{v:.3g}" for v in r["eigenvalues_abs"]) or "-",
+        )
+    Console(soft_wrap=True).print(t)
+    console().print(f"computed on {executor}")
+    return 0
 
 
 def _report(session_dir: Path, options) -> int:
@@ -489,6 +632,17 @@ def build_parser() -> argparse.ArgumentParser:
             help="override by paper symbol (m_c, l_6, theta_c, A, T_set, R) or field name",
         )
 
+    def executor_args(p):
+        p.add_argument(
+            "--scheduler", type=_scheduler, metavar="tcp://HOST:PORT",
+            help="compute on this Dask cluster (default: DASK_SCHEDULER_ADDRESS if set, "
+            "else this machine's cores)",
+        )  # fmt: skip
+        p.add_argument(
+            "--workers", type=_number(int, 1, 1024), default=None,
+            help="processes on this machine (default: all cores; 1 to 1024)",
+        )  # fmt: skip
+
     sim = sub.add_parser("sim", help="steady gait of the model: speed, energy, stability")
     model_args(sim)
     sim.add_argument(
@@ -510,10 +664,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--l6", type=_float_list, default=_float_list("0:0.25:0.025"), help="arm lengths (m)"
     )
     sw.add_argument("--out", default="out/sweep", help="folder for sweep.csv and the PNGs")
-    sw.add_argument(
-        "--workers", type=_number(int, 1, 1024), default=None,
-        help="processes (default: all cores)",
-    )  # fmt: skip
+    executor_args(sw)
     sw.set_defaults(func=cmd_sweep)
 
     va = sub.add_parser("validate", help="check a protocol file; print its size or every problem")
@@ -525,7 +676,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", help="output folder (default SESSION_DIR/report)")
     rp.add_argument(
         "--model-trials",
-        type=_number(int, 1, 1_000_000),
+        type=_number(int, 1, MAX_MODEL_TRIALS),
         metavar="N",
         help="Monte Carlo launches per condition (default: the protocol's model.trials)",
     )
@@ -541,7 +692,30 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--jeffreys", action="store_true", help="Jeffreys instead of Wilson intervals")
     rp.add_argument("--trial", type=_number(int, 1), metavar="N", help="trial for the period plot")
     rp.add_argument("--no-model", action="store_true", help="skip the model predictions")
+    executor_args(rp)
     rp.set_defaults(func=cmd_report)
+
+    pr = sub.add_parser(
+        "predict",
+        help="the model's success probability, gait and eigenvalues per condition of a "
+        "protocol, without running a trial",
+    )
+    pr.add_argument("protocol", metavar="PROTOCOL.yaml")
+    pr.add_argument(
+        "--trials",
+        type=_number(int, 1, MAX_MODEL_TRIALS),
+        metavar="N",
+        help="Monte Carlo launches per condition (default: the protocol's model.trials; "
+        f"1 to {MAX_MODEL_TRIALS})",
+    )
+    pr.add_argument("--seed", type=_number(int, 0, 2**63 - 1), help="override the protocol's seed")
+    pr.add_argument(
+        "--cache-dir", help="prediction cache (default ~/.cache/walker-rig/predictions)"
+    )
+    pr.add_argument("--no-cache", action="store_true", help="compute all, read and write no cache")
+    pr.add_argument("--json", action="store_true", help="print one JSON object")
+    executor_args(pr)
+    pr.set_defaults(func=cmd_predict)
 
     run = sub.add_parser("run", help="run a protocol on the robot or the virtual robot")
     run.add_argument("protocol", nargs="?", help="protocol YAML (not needed with --resume)")

@@ -16,13 +16,17 @@ gait fields are nan.
 The Monte Carlo takes seconds per condition, so predictions are cached: one JSON file per key,
 the sha256 of a canonical JSON of the parameters, criterion, launch, number of trials, seed and
 the installed walker-rig version and a format number (bumped when the prediction changes).
-The worker count is not in the key: it does not change the result.
+The worker count and the executor are not in the key: they do not change the result.
+
+Several conditions are computed as one batch on a ``sim_model.executor.Executor`` (the local
+process pool by default, or a Dask cluster): first every condition's limit cycle (one task
+each), then every condition's Monte Carlo chunks together, so the workers stay busy across
+conditions.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import math
@@ -35,13 +39,13 @@ from pathlib import Path
 from rig.atomic import atomic_write_text
 from rig.stats import wilson_interval
 from rig.version import software_version
-from sim_model.gait import NoGaitError, find_limit_cycle
+from sim_model.executor import Executor, local_executor, model_fingerprint
 from sim_model.launch import LaunchDistribution
-from sim_model.montecarlo import launch_centre, survival
+from sim_model.montecarlo import ConditionGait, SurvivalJob, condition_gait, survival_many
 from sim_model.params import WalkerParams
 
 #: Bumped when the cached JSON's layout changes.
-CACHE_FORMAT = 2  # 2: launches around launch_centre
+CACHE_FORMAT = 3  # 2: launches around launch_centre; 3: eigenvalues_abs
 
 ProgressFn = Callable[[int, int], None]
 
@@ -79,6 +83,8 @@ class Prediction:
     max_abs_eigenvalue: float
     stable: bool
     """All step-map eigenvalues inside the unit circle (False without a gait)."""
+    eigenvalues_abs: tuple[float, ...] = ()
+    """|eigenvalues| of the step map at the limit cycle, largest first (empty without a gait)."""
     cache_key: str = ""
     from_cache: bool = field(default=False, compare=False)
     """True if this came from the cache (not part of the prediction itself)."""
@@ -109,18 +115,11 @@ def _floats(d: dict) -> dict:
     }
 
 
-@functools.cache
 def model_source_hash() -> str:
     """sha256 of the model's source files: an edit to sim_model/ (which an editable
-    install does not turn into a new version) makes new predictions."""
-    import sim_model
-
-    root = Path(sim_model.__file__).parent
-    h = hashlib.sha256()
-    for f in sorted(root.rglob("*.py")):
-        h.update(str(f.relative_to(root)).encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
+    install does not turn into a new version) makes new predictions
+    (``sim_model.executor.model_fingerprint``, which Dask workers are checked against)."""
+    return model_fingerprint()
 
 
 def cache_key(
@@ -155,6 +154,7 @@ def _load(path: Path, key: str) -> Prediction | None:
         data.pop("from_cache", None)
         data["steps_reached"] = tuple(int(v) for v in data["steps_reached"])
         data["failures"] = {str(k): int(v) for k, v in data["failures"].items()}
+        data["eigenvalues_abs"] = tuple(float(v) for v in data["eigenvalues_abs"])
         return Prediction(**data, cache_key=key, from_cache=True)
     except (OSError, ValueError, TypeError, KeyError, AttributeError):
         return None
@@ -165,6 +165,7 @@ def _store(path: Path, pred: Prediction) -> None:
     data = dataclasses.asdict(pred)
     data.pop("from_cache")
     data["steps_reached"] = list(pred.steps_reached)
+    data["eigenvalues_abs"] = list(pred.eigenvalues_abs)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, json.dumps(data, indent=1, sort_keys=True))
@@ -172,36 +173,10 @@ def _store(path: Path, pred: Prediction) -> None:
         warnings.warn(f"could not cache the prediction in {path}: {e}", stacklevel=3)
 
 
-def _compute(
-    params: WalkerParams,
-    min_steps: int,
-    launch: LaunchDistribution,
-    n_trials: int,
-    seed: int,
-    workers: int | None,
-    progress: ProgressFn | None,
-    key: str,
-) -> Prediction:
+def _prediction(min_steps: int, seed: int, g: ConditionGait, mc, key: str) -> Prediction:
     nan = math.nan
-    try:
-        lc = find_limit_cycle(params)
-    except NoGaitError as e:
-        lc, reason = None, e.reason
-    else:
-        reason = ""
-    centre = launch_centre(params)  # the rig's launch: straight stance leg, cycle's rates
-    mc = survival(
-        params,
-        min_steps=min_steps,
-        n_trials=n_trials,
-        launch=launch,
-        seed=seed,
-        workers=workers,
-        centre=centre,
-        progress=progress,
-    )
     lo, hi = wilson_interval(mc.successes, mc.n_trials)
-    gait = lc.gait if lc is not None else None
+    gait = g.gait
     return Prediction(
         p_success=float(mc.p_success),
         ci_low=lo,
@@ -212,17 +187,49 @@ def _compute(
         min_steps=int(min_steps),
         seed=int(seed),
         steps_reached=tuple(int(v) for v in mc.steps_reached),
-        walks=lc is not None,
-        no_gait_reason=reason,
+        walks=g.walks,
+        no_gait_reason=g.reason,
         speed_m_s=float(gait.speed_m_s) if gait else nan,
         stride_m=float(gait.step_length_m) if gait else nan,
         period_s=float(gait.step_period_s) if gait else nan,
         energy_per_step_j=float(gait.restored_energy_j) if gait else nan,
         specific_resistance=float(gait.specific_resistance) if gait else nan,
-        max_abs_eigenvalue=float(lc.eigenvalues_abs[0]) if lc is not None else nan,
-        stable=bool(lc.stable) if lc is not None else False,
+        max_abs_eigenvalue=float(g.eigenvalues_abs[0]) if g.eigenvalues_abs else nan,
+        stable=g.stable,
+        eigenvalues_abs=g.eigenvalues_abs,
         cache_key=key,
     )
+
+
+def compute_many(
+    reqs: Sequence[PredictionRequest],
+    n_trials: int,
+    seed: int,
+    executor: Executor,
+    keys: Sequence[str] | None = None,
+    progress: ProgressFn | None = None,
+    stage: Callable[[str], None] | None = None,
+) -> list[Prediction]:
+    """The predictions of ``reqs``, computed (no cache) as one batch on ``executor``: the
+    limit cycles, one task per condition, then every Monte Carlo chunk. ``progress(done,
+    total)`` counts launches; ``stage(text)`` names each phase."""
+    if not reqs:
+        return []
+    keys = list(keys) if keys is not None else [""] * len(reqs)
+    if stage:
+        stage(f"limit cycles of {len(reqs)} condition{'s' if len(reqs) != 1 else ''}")
+    gaits = executor.map(condition_gait, [r.params for r in reqs])
+    jobs = [
+        SurvivalJob(r.params, r.min_steps, n_trials, r.launch, seed, g.centre)
+        for r, g in zip(reqs, gaits, strict=True)
+    ]
+    if stage:
+        stage(f"{len(reqs)} x {n_trials} launches on {executor.describe()}")
+    mcs = survival_many(jobs, executor, progress=progress)
+    return [
+        _prediction(r.min_steps, seed, g, mc, k)
+        for r, g, mc, k in zip(reqs, gaits, mcs, keys, strict=True)
+    ]
 
 
 def predict(
@@ -235,25 +242,19 @@ def predict(
     cache_dir: Path | None = None,
     progress: ProgressFn | None = None,
     use_cache: bool = True,
+    executor: Executor | None = None,
 ) -> Prediction:
     """The prediction for one condition, from the cache if it holds it.
 
     ``progress(done, total)`` is called as Monte Carlo launches finish (once, with
     (n_trials, n_trials), on a cache hit). A corrupt or unreadable cache file is ignored and
-    rewritten; a cache that cannot be written only warns.
+    rewritten; a cache that cannot be written only warns. ``executor`` runs the tasks
+    (default: a local pool of ``workers`` processes, or in process with ``workers=1``).
     """
-    key = cache_key(params, min_steps, launch, n_trials, seed)
-    path = Path(cache_dir or default_cache_dir()) / f"{key}.json"
-    if use_cache:
-        hit = _load(path, key)
-        if hit is not None:
-            if progress:
-                progress(n_trials, n_trials)
-            return hit
-    pred = _compute(params, min_steps, launch, n_trials, seed, workers, progress, key)
-    if use_cache:
-        _store(path, pred)
-    return pred
+    req = PredictionRequest(params, min_steps, launch)
+    return predict_many(
+        [req], n_trials, seed, workers, cache_dir, False, use_cache, executor, progress
+    )[0]
 
 
 def predict_many(
@@ -264,21 +265,60 @@ def predict_many(
     cache_dir: Path | None = None,
     show_progress: bool = True,
     use_cache: bool = True,
+    executor: Executor | None = None,
+    progress: ProgressFn | None = None,
 ) -> list[Prediction]:
-    """Predictions for several conditions, in order, with a rich progress bar on stderr.
+    """Predictions for several conditions, in order: the cached ones from the cache, the
+    others computed as one batch (``compute_many``) on ``executor`` (default: a local pool
+    of ``workers`` processes, closed afterwards). A rich progress bar on stderr with
+    ``show_progress``; else ``progress(done, total)`` in launches, cache hits included.
 
     Items are PredictionRequests or (params, min_steps, launch) tuples. Every condition uses
     the same seed: common random numbers, so differences between conditions are not launch
     noise.
     """
     reqs = [it if isinstance(it, PredictionRequest) else PredictionRequest(*it) for it in items]
-    if not show_progress:
-        return [
-            predict(
-                r.params, r.min_steps, r.launch, n_trials, seed, workers, cache_dir, None, use_cache
+    keys = [cache_key(r.params, r.min_steps, r.launch, n_trials, seed) for r in reqs]
+    root = Path(cache_dir or default_cache_dir())
+    out: list[Prediction | None] = [None] * len(reqs)
+    if use_cache:
+        for i, k in enumerate(keys):
+            out[i] = _load(root / f"{k}.json", k)
+    todo = [i for i, p in enumerate(out) if p is None]
+    total = max(1, len(reqs) * n_trials)
+    cached = (len(reqs) - len(todo)) * n_trials
+
+    def run(tick: ProgressFn | None, stage: Callable[[str], None] | None) -> None:
+        if tick and cached:
+            tick(cached, total)
+        if not todo:
+            return
+        own = executor is None
+        ex = local_executor(workers=workers) if own else executor
+        try:
+            done = compute_many(
+                [reqs[i] for i in todo],
+                n_trials,
+                seed,
+                ex,
+                [keys[i] for i in todo],
+                progress=(lambda d, t: tick(cached + d, total)) if tick else None,
+                stage=stage,
             )
-            for r in reqs
-        ]
+        finally:
+            if own:
+                ex.close()
+        for i, p in zip(todo, done, strict=True):
+            out[i] = p
+            if use_cache:
+                _store(root / f"{keys[i]}.json", p)
+
+    if not show_progress:
+        if progress is not None:
+            run(lambda d, t: progress(min(d, total), total), None)
+        else:
+            run(None, None)
+        return out  # type: ignore[return-value]
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -289,7 +329,6 @@ def predict_many(
         TimeRemainingColumn,
     )
 
-    out: list[Prediction] = []
     columns = (
         TextColumn("[progress.description]{task.description}"),
         BarColumn(),
@@ -298,27 +337,10 @@ def predict_many(
         TimeRemainingColumn(),
     )
     with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("model predictions", total=max(1, len(reqs) * n_trials))
-        for i, r in enumerate(reqs):
-            offset = i * n_trials
-            name = r.label or f"condition {i + 1}"
-            bar.update(task, description=f"model: {name} ({i + 1}/{len(reqs)})")
-
-            def tick(done: int, total: int, offset: int = offset) -> None:
-                bar.update(task, completed=offset + done)
-
-            out.append(
-                predict(
-                    r.params,
-                    r.min_steps,
-                    r.launch,
-                    n_trials,
-                    seed,
-                    workers,
-                    cache_dir,
-                    tick,
-                    use_cache,
-                )
-            )
-            bar.update(task, completed=offset + n_trials)
-    return out
+        task = bar.add_task("model predictions", total=total)
+        run(
+            lambda d, t: bar.update(task, completed=d),
+            lambda text: bar.update(task, description=f"model: {text}"),
+        )
+        bar.update(task, completed=total)
+    return out  # type: ignore[return-value]

@@ -11,6 +11,13 @@ on the outcome path (``sim_model.hybrid.walk_outcomes``: the whole trial in one
 compiled call, at ``OUTCOME_RTOL``); ``exact=True`` walks each trial with
 ``simulate`` at the model's rtol 1e-9, as the limit cycle and the gait do.
 ``tests/sim_model/test_montecarlo.py`` checks that the two give the same steps.
+
+The trials run in chunks of ``CHUNK_LAUNCHES`` launches, the coarse tasks handed to a
+``sim_model.executor.Executor`` (in process, the local pool, or Dask); the chunks'
+results are put back in launch order, so the result is the same whatever ran them.
+``survival_many`` runs several conditions' chunks as one batch (the workers stay busy
+across conditions); ``condition_gait`` is the other task kind: one condition's limit
+cycle, eigenvalues and launch centre.
 """
 
 from __future__ import annotations
@@ -18,14 +25,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections import Counter
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.stats import binomtest
 
-from sim_model.gait import DEFAULT_GUESS, NoGaitError, find_limit_cycle
+from sim_model.executor import Executor, local_executor
+from sim_model.gait import DEFAULT_GUESS, GaitDescriptors, NoGaitError, find_limit_cycle
 from sim_model.hybrid import GaitState, simulate, walk_outcomes
 from sim_model.launch import SPREADS, LaunchDistribution
 from sim_model.params import WalkerParams
@@ -88,6 +95,67 @@ def _run_chunk(args) -> list[tuple[int, str]]:
     return [(int(n), f) for n, f in zip(r.steps, r.failures, strict=True)]
 
 
+#: Launches per task. Measured by ``benchmarks/scaling.py``: a chunk takes ~0.1-0.3 s on
+#: the outcome path, against a Dask overhead of a few ms per task (under 5 %).
+CHUNK_LAUNCHES = 50
+
+
+@dataclass(frozen=True)
+class SurvivalJob:
+    """One condition's Monte Carlo: what ``survival`` is asked."""
+
+    params: WalkerParams
+    min_steps: int
+    n_trials: int
+    launch: LaunchDistribution
+    seed: int
+    centre: GaitState
+    exact: bool = False
+
+
+def _centre(params: WalkerParams) -> GaitState:
+    try:
+        return find_limit_cycle(params).state
+    except NoGaitError:
+        return DEFAULT_GUESS
+
+
+def survival_many(
+    jobs: Sequence[SurvivalJob],
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    chunk: int = CHUNK_LAUNCHES,
+) -> list[MonteCarloResult]:
+    """The Monte Carlo of every job, their chunks submitted as one batch to ``executor``
+    (default: ``local_executor(workers=workers)``, closed afterwards). ``progress(done,
+    total)`` counts launches over all jobs."""
+    tasks, owners = [], []
+    for j, job in enumerate(jobs):
+        for i in range(0, job.n_trials, chunk):
+            rng = range(i, min(i + chunk, job.n_trials))
+            tasks.append(
+                (job.params, job.centre, job.launch, job.min_steps, job.seed, rng, job.exact)
+            )
+            owners.append(j)
+    own = executor is None
+    ex = local_executor(workers=workers) if own else executor
+    try:
+        parts = ex.map(_run_chunk, tasks, progress=progress, sizes=[len(t[5]) for t in tasks])
+    finally:
+        if own:
+            ex.close()
+    rows: list[list[tuple[int, str]]] = [[] for _ in jobs]
+    for j, part in zip(owners, parts, strict=True):
+        rows[j].extend(part)
+    out = []
+    for job, r in zip(jobs, rows, strict=True):
+        steps = np.array([n for n, _ in r], dtype=int)
+        fails = Counter(f for n, f in r if f)
+        out.append(MonteCarloResult(job.n_trials, job.min_steps, steps, fails))
+    return out
+
+
 def survival(
     params: WalkerParams,
     min_steps: int = 8,
@@ -98,6 +166,7 @@ def survival(
     centre: GaitState | None = None,
     progress: Callable[[int, int], None] | None = None,
     exact: bool = False,
+    executor: Executor | None = None,
 ) -> MonteCarloResult:
     """Launch ``n_trials`` times around the limit cycle; count who walks ``min_steps``.
 
@@ -105,31 +174,42 @@ def survival(
     gait, every trial is launched around the default guess (and will most
     likely fall, which is the right prediction). ``exact``: walk every trial with
     ``simulate`` at rtol 1e-9 instead of the outcome path (same steps for all but
-    a few launches on a basin's edge, several times slower).
+    a few launches on a basin's edge, several times slower). ``executor`` runs the
+    chunks (default: the local pool of ``workers`` processes; ``workers=1``: here).
     """
     launch = launch or SPREADS["nominal"]
     if centre is None:
-        try:
-            centre = find_limit_cycle(params).state
-        except NoGaitError:
-            centre = DEFAULT_GUESS
-    chunk = 25
-    jobs = [
-        (params, centre, launch, min_steps, seed, range(i, min(i + chunk, n_trials)), exact)
-        for i in range(0, n_trials, chunk)
-    ]
-    rows: list[tuple[int, str]] = []
-    if workers == 1:
-        for job in jobs:
-            rows.extend(_run_chunk(job))
-            if progress:
-                progress(len(rows), n_trials)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for part in pool.map(_run_chunk, jobs):
-                rows.extend(part)
-                if progress:
-                    progress(len(rows), n_trials)
-    steps = np.array([n for n, _ in rows], dtype=int)
-    fails = Counter(f for n, f in rows if f)
-    return MonteCarloResult(n_trials, min_steps, steps, fails)
+        centre = _centre(params)
+    job = SurvivalJob(params, min_steps, n_trials, launch, seed, centre, exact)
+    return survival_many([job], executor, workers, progress)[0]
+
+
+@dataclass(frozen=True)
+class ConditionGait:
+    """A condition's steady gait as the predictions report it (a picklable task result)."""
+
+    walks: bool
+    reason: str
+    """Why the limit-cycle search failed ('' if it walks)."""
+    gait: GaitDescriptors | None
+    eigenvalues_abs: tuple[float, ...]
+    """|eigenvalues| of the step map, largest first (empty without a gait)."""
+    stable: bool
+    centre: GaitState
+    """``launch_centre(params)``: where the launches scatter around."""
+
+
+def condition_gait(params: WalkerParams) -> ConditionGait:
+    """One condition's limit cycle (rtol 1e-9), eigenvalues and launch centre: a task."""
+    try:
+        lc = find_limit_cycle(params)
+    except NoGaitError as e:
+        return ConditionGait(False, e.reason, None, (), False, launch_centre(params))
+    return ConditionGait(
+        True,
+        "",
+        lc.gait,
+        tuple(float(v) for v in lc.eigenvalues_abs),
+        bool(lc.stable),
+        launch_centre(params),
+    )

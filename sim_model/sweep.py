@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from sim_model.executor import Executor, local_executor
 from sim_model.gait import LimitCycle, NoGaitError, find_limit_cycle
 from sim_model.params import MODEL1, WalkerParams
 
@@ -113,22 +113,20 @@ def sweep_l6(
     base: WalkerParams = MODEL1,
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    executor: Executor | None = None,
 ) -> list[SweepPoint]:
-    """The gait over an (m_c, l_6) grid at one theta_c, one process per mass."""
+    """The gait over an (m_c, l_6) grid at one theta_c, one task per mass (a branch, each
+    point continued from the last), run by ``executor`` (default: the local pool of
+    ``workers`` processes; ``workers=1`` or a single mass: here)."""
     jobs = [(base, float(m), float(theta_c_rad), list(l_6_values_m)) for m in m_c_values_kg]
-    results: list[SweepPoint] = []
-    if workers == 1 or len(jobs) == 1:
-        for i, job in enumerate(jobs):
-            results.extend(_branch_job(job))
-            if progress:
-                progress(i + 1, len(jobs))
-        return results
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for i, branch in enumerate(pool.map(_branch_job, jobs)):
-            results.extend(branch)
-            if progress:
-                progress(i + 1, len(jobs))
-    return results
+    own = executor is None
+    ex = local_executor(workers=1 if len(jobs) == 1 else workers) if own else executor
+    try:
+        branches = ex.map(_branch_job, jobs, progress=progress)
+    finally:
+        if own:
+            ex.close()
+    return [p for branch in branches for p in branch]
 
 
 def trend_sign(points: Sequence[SweepPoint], field: str) -> str:

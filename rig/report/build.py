@@ -35,6 +35,7 @@ from rig.stats import (
     summarize_condition,
 )
 from rig.stats import TrialRow as StatsRow
+from sim_model.executor import Executor
 
 ALPHA = 0.05
 TESTS = ("fisher", "boschloo")
@@ -80,6 +81,8 @@ class ReportOptions:
     """The trial whose heel-strike periods are plotted (default: the longest success)."""
     model: bool = True
     show_progress: bool = True
+    executor: Executor | None = None
+    """Runs the model's predictions (default: the local pool, all cores)."""
 
 
 @dataclass
@@ -249,7 +252,9 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
     if options.model and n_model < 1:
         raise ReportError(f"--model-trials {n_model}: need at least 1 (or --no-model)")
     preds = (
-        predictions(protocol, n_model, options.cache_dir, options.show_progress)
+        predictions(
+            protocol, n_model, options.cache_dir, options.show_progress, executor=options.executor
+        )
         if options.model
         else {}
     )

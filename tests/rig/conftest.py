@@ -32,13 +32,13 @@ def counted(monkeypatch):
     """Count the model's Monte Carlo runs (the seeds they were given): a cache hit makes
     none, without timing anything."""
     calls = []
-    real = rp.survival
+    real = rp.survival_many
 
-    def spy(*args, **kwargs):
-        calls.append(kwargs.get("seed"))
-        return real(*args, **kwargs)
+    def spy(jobs, *args, **kwargs):
+        calls.extend(job.seed for job in jobs)
+        return real(jobs, *args, **kwargs)
 
-    monkeypatch.setattr(rp, "survival", spy)
+    monkeypatch.setattr(rp, "survival_many", spy)
     return calls
 
 
