@@ -210,7 +210,8 @@ def _dask_call(fn, task):
     try:
         from distributed import get_worker
 
-        get_worker().log_event(EVENT_TOPIC, {"event": "task-start"})
+        w = get_worker()
+        w.log_event(EVENT_TOPIC, {"event": "task-start", "worker": w.address, "fn": fn.__name__})
     except Exception:  # not on a worker, or an older distributed: only the event is lost
         pass
     return fn(task)
@@ -328,7 +329,10 @@ class DaskExecutor(Executor):
         try:
             while pending:
                 try:
-                    done, pending = d.wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+                    with self.client.as_current():  # distributed.wait uses the current client
+                        done, pending = d.wait(
+                            pending, timeout=1.0, return_when="FIRST_COMPLETED"
+                        )
                 except TimeoutError:
                     done = set()
                 if not done:

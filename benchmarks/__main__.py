@@ -1,0 +1,132 @@
+"""Run every benchmark script and write ``benchmarks/results.json``.
+
+    python -m benchmarks                      # all scripts, with the arguments below
+    python -m benchmarks scaling memory       # only these (file names without .py)
+
+Each script in benchmarks/ (not the ``_`` helpers) runs as its own process with the
+arguments in ``ARGS`` (the shorter settings that keep the whole run under 10 minutes on a
+2-core machine; each script's JSON says what it measured) and under a timeout; its
+stdout is one JSON object, kept whole in results.json beside the machine (cpu count and
+model, load average before and after), the package versions, each script's wall time
+and exit status. A script that fails or times out is recorded as such with the tail of
+its stderr; the others still run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+#: Per-script arguments: short settings, said in each script's own JSON.
+ARGS: dict[str, list[str]] = {
+    "mc_speed.py": ["--launches", "50", "--runs", "3", "--agreement-launches", "2000"],
+    "paper_comparison.py": ["--quick", "--markdown", str(ROOT / "out" / "paper_comparison.md")],
+    "can_loop.py": ["--seconds", "5"],
+    "dashboard_jitter.py": ["--seconds", "4"],
+    "recording_cost.py": ["--messages", "10000"],
+}
+#: Seconds a script may take before it is stopped (and recorded as timed out).
+TIMEOUT_S = {"mc_speed.py": 420, "scaling.py": 420, "growth.py": 360}
+DEFAULT_TIMEOUT_S = 240
+
+PACKAGES = ("walker-rig", "numpy", "scipy", "numba", "llvmlite", "dask", "distributed",
+            "rerun-sdk", "mcap", "python-can", "cantools", "statsmodels", "rich")  # fmt: skip
+
+
+def machine() -> dict:
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        model = platform.processor()
+    return {
+        "cpu_count": os.cpu_count(),
+        "cpu_model": model,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "load_average": list(os.getloadavg()),
+    }
+
+
+def versions() -> dict:
+    out = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def scripts(only: list[str]) -> list[Path]:
+    found = sorted(p for p in HERE.glob("*.py") if not p.name.startswith("_"))
+    if only:
+        wanted = {n if n.endswith(".py") else f"{n}.py" for n in only}
+        found = [p for p in found if p.name in wanted]
+    return found
+
+
+def run(script: Path) -> dict:
+    argv = [sys.executable, str(script), *ARGS.get(script.name, [])]
+    timeout = TIMEOUT_S.get(script.name, DEFAULT_TIMEOUT_S)
+    start = time.perf_counter()
+    load = os.getloadavg()[0]
+    try:
+        p = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    except subprocess.TimeoutExpired as e:
+        err = (e.stderr or b"").decode(errors="replace") if isinstance(e.stderr, bytes) else ""
+        return {"status": "timeout", "timeout_s": timeout, "argv": argv[1:],
+                "stderr_tail": err[-1500:]}  # fmt: skip
+    wall = time.perf_counter() - start
+    entry: dict = {"status": "ok" if p.returncode == 0 else f"exit {p.returncode}",
+                   "argv": argv[1:], "wall_s": round(wall, 1),
+                   "load_average_1min_at_start": load}  # fmt: skip
+    try:
+        entry["result"] = json.loads(p.stdout)
+    except ValueError:
+        entry["status"] = "no JSON" if p.returncode == 0 else entry["status"]
+        entry["stdout_tail"] = p.stdout[-1500:]
+    if p.returncode != 0:
+        entry["stderr_tail"] = p.stderr[-1500:]
+    return entry
+
+
+def main(argv: list[str]) -> int:
+    todo = scripts(argv)
+    doc: dict = {"machine": machine(), "versions": versions(), "scripts": {}}
+    start = time.perf_counter()
+    for s in todo:
+        print(f"benchmarks: {s.name} ...", file=sys.stderr, flush=True)
+        entry = run(s)
+        print(f"benchmarks: {s.name}: {entry['status']} ({entry.get('wall_s', '-')} s)",
+              file=sys.stderr, flush=True)  # fmt: skip
+        doc["scripts"][s.stem] = entry
+    doc["total_wall_s"] = round(time.perf_counter() - start, 1)
+    doc["machine"]["load_average_after"] = list(os.getloadavg())
+    out = HERE / "results.json"
+    if argv and out.exists():  # a partial run updates the scripts it ran
+        try:
+            old = json.loads(out.read_text())
+            old["scripts"].update(doc["scripts"])
+            doc["scripts"] = old["scripts"]
+        except (ValueError, KeyError):
+            pass
+    out.write_text(json.dumps(doc, indent=1, default=str) + "\n")
+    print(f"benchmarks: wrote {out} in {doc['total_wall_s']} s", file=sys.stderr)
+    return 0 if all(e["status"] == "ok" for e in doc["scripts"].values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
