@@ -22,10 +22,9 @@ test: $(BIN)/rig
 	$(BIN)/ruff format --no-cache --check .
 	$(BIN)/pytest -q
 
+## bench: every script in benchmarks/, into benchmarks/results.json (under 10 minutes on 2 cores)
 bench: $(BIN)/rig
-	$(BIN)/python benchmarks/sim_speed.py
-	$(BIN)/python benchmarks/can_loop.py
-	$(BIN)/python benchmarks/dashboard_jitter.py
+	$(BIN)/python -m benchmarks
 
 ## lock: re-resolve constraints.txt from pyproject.toml's ranges (then run make test on it)
 lock: $(BIN)/rig

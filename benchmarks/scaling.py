@@ -59,7 +59,7 @@ def log(msg: str) -> None:
 
 
 def key(r) -> tuple:
-    return (r.steps_reached.tobytes(), sorted(r.failures.items()))
+    return (r.steps_reached.tobytes(), tuple(sorted(r.failures.items())))
 
 
 def timed_runs(ex, job, repeats: int, workers: int) -> tuple[float, list[float], tuple]:

@@ -183,7 +183,7 @@ def cmd_sweep(args) -> int:
     from rich.progress import Progress
 
     from rig.report.sweep_plot import plot_sweep
-    from sim_model.sweep import sweep_l6, trend_sign
+    from sim_model.sweep import sweep_grid, trend_sign
 
     params = _params(args)
     out = Path(args.out)
@@ -200,13 +200,15 @@ def cmd_sweep(args) -> int:
         Progress(console=console(), transient=True) as bar,
     ):
         task = bar.add_task("sweeping", total=len(args.theta_c) * len(args.m_c))
-        for th in args.theta_c:
-            done = bar.tasks[0].completed
-
-            def tick(i: int, n: int, done: float = done) -> None:
-                bar.update(task, completed=done + i)
-
-            pts = sweep_l6(args.m_c, args.l6, th, base=params, executor=ex, progress=tick)
+        grid = sweep_grid(
+            args.m_c,
+            args.l6,
+            args.theta_c,
+            base=params,
+            executor=ex,
+            progress=lambda i, n: bar.update(task, completed=i),
+        )
+        for th, pts in zip(args.theta_c, grid, strict=True):
             all_points.extend(pts)
             png = out / f"sweep_theta_c_{th:+.2f}.png"
             plot_sweep(

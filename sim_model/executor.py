@@ -330,9 +330,7 @@ class DaskExecutor(Executor):
             while pending:
                 try:
                     with self.client.as_current():  # distributed.wait uses the current client
-                        done, pending = d.wait(
-                            pending, timeout=1.0, return_when="FIRST_COMPLETED"
-                        )
+                        done, pending = d.wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = set()
                 if not done:

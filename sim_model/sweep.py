@@ -115,10 +115,30 @@ def sweep_l6(
     progress: Callable[[int, int], None] | None = None,
     executor: Executor | None = None,
 ) -> list[SweepPoint]:
-    """The gait over an (m_c, l_6) grid at one theta_c, one task per mass (a branch, each
-    point continued from the last), run by ``executor`` (default: the local pool of
-    ``workers`` processes; ``workers=1`` or a single mass: here)."""
-    jobs = [(base, float(m), float(theta_c_rad), list(l_6_values_m)) for m in m_c_values_kg]
+    """The gait over an (m_c, l_6) grid at one theta_c (``sweep_grid`` of one angle)."""
+    return sweep_grid(
+        m_c_values_kg, l_6_values_m, [theta_c_rad], base, workers, progress, executor
+    )[0]
+
+
+def sweep_grid(
+    m_c_values_kg: Sequence[float],
+    l_6_values_m: Sequence[float],
+    theta_c_values_rad: Sequence[float],
+    base: WalkerParams = MODEL1,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    executor: Executor | None = None,
+) -> list[list[SweepPoint]]:
+    """The gait over an (m_c, l_6) grid at each theta_c (one list per angle, masses in
+    order), one task per (angle, mass): a branch, each point continued from the last. Run
+    by ``executor`` (default: the local pool of ``workers`` processes; ``workers=1`` or a
+    single branch: here), all angles as one batch."""
+    jobs = [
+        (base, float(m), float(th), list(l_6_values_m))
+        for th in theta_c_values_rad
+        for m in m_c_values_kg
+    ]
     own = executor is None
     ex = local_executor(workers=1 if len(jobs) == 1 else workers) if own else executor
     try:
@@ -126,7 +146,11 @@ def sweep_l6(
     finally:
         if own:
             ex.close()
-    return [p for branch in branches for p in branch]
+    k = len(m_c_values_kg)
+    return [
+        [p for branch in branches[a * k : (a + 1) * k] for p in branch]
+        for a in range(len(theta_c_values_rad))
+    ]
 
 
 def trend_sign(points: Sequence[SweepPoint], field: str) -> str:
