@@ -596,7 +596,8 @@ def cmd_predict(args) -> int:
             num(r["stride_m"], ".4f"),
             ", ".join(f"{v:.3g}" for v in r["eigenvalues_abs"]) or "-",
         )
-    Console(soft_wrap=True).print(t)
+    # piped: wide enough that no cell wraps (rich assumes 80 columns off a terminal)
+    Console(width=None if sys.stdout.isatty() else 200).print(t)
     console().print(f"computed on {executor}")
     return 0
 

@@ -156,6 +156,11 @@ def test_sweep_writes_csv_and_plot(tmp_path):
         (["run", "p.yaml", "--seed", "-1"], "argument --seed: -1 is below 0"),
         (["report", "s", "--model-trials", "0"], "argument --model-trials: 0 is below 1"),
         (["sweep", "--workers", "0"], "argument --workers: 0 is below 1"),
+        (["predict", "p.yaml", "--trials", "0"], "argument --trials: 0 is below 1"),
+        (["predict", "p.yaml", "--trials", "1000001"], "argument --trials: 1000001 is above 1e+06"),
+        (["predict", "p.yaml", "--trials", "2.5"], "argument --trials: '2.5' is not an integer"),
+        (["predict", "p.yaml", "--scheduler", "tcp://h"], "is not a Dask scheduler address"),
+        (["report", "s", "--scheduler", "h:0"], "is not a Dask scheduler address"),
     ],
 )
 def test_impossible_numbers_are_one_line_usage_errors(argv, needle):
