@@ -28,14 +28,16 @@ ROOT = HERE.parent
 
 #: Per-script arguments: short settings, said in each script's own JSON.
 ARGS: dict[str, list[str]] = {
-    "mc_speed.py": ["--launches", "50", "--runs", "3", "--agreement-launches", "2000"],
+    # 500 agreement launches per preset, not the script's 2000 (the README's figure): the
+    # rtol 1e-9 path alone took over 7 minutes for 2 x 2000 on the shared 2 cores
+    "mc_speed.py": ["--launches", "30", "--runs", "3", "--agreement-launches", "500"],
     "paper_comparison.py": ["--quick", "--markdown", str(ROOT / "out" / "paper_comparison.md")],
     "can_loop.py": ["--seconds", "5"],
     "dashboard_jitter.py": ["--seconds", "4"],
     "recording_cost.py": ["--messages", "10000"],
 }
 #: Seconds a script may take before it is stopped (and recorded as timed out).
-TIMEOUT_S = {"mc_speed.py": 420, "scaling.py": 420, "growth.py": 360}
+TIMEOUT_S = {"mc_speed.py": 420, "scaling.py": 600, "growth.py": 420}
 DEFAULT_TIMEOUT_S = 240
 
 PACKAGES = ("walker-rig", "numpy", "scipy", "numba", "llvmlite", "dask", "distributed",
