@@ -9,7 +9,9 @@ arguments in ``ARGS`` (the shorter settings that keep the whole run under 10 min
 stdout is one JSON object, kept whole in results.json beside the machine (cpu count and
 model, load average before and after), the package versions, each script's wall time
 and exit status. A script that fails or times out is recorded as such with the tail of
-its stderr; the others still run.
+its stderr; the others still run. ``python -m benchmarks NAME ...`` reruns some scripts
+and merges them into an existing results.json (``runs`` lists every run, its scripts,
+wall time and machine load).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ ARGS: dict[str, list[str]] = {
     "recording_cost.py": ["--messages", "10000"],
 }
 #: Seconds a script may take before it is stopped (and recorded as timed out).
-TIMEOUT_S = {"mc_speed.py": 420, "scaling.py": 600, "growth.py": 420}
+TIMEOUT_S = {"mc_speed.py": 420, "scaling.py": 600, "growth.py": 420, "paper_comparison.py": 420}
 DEFAULT_TIMEOUT_S = 240
 
 PACKAGES = ("walker-rig", "numpy", "scipy", "numba", "llvmlite", "dask", "distributed",
@@ -118,11 +120,18 @@ def main(argv: list[str]) -> int:
     doc["total_wall_s"] = round(time.perf_counter() - start, 1)
     doc["machine"]["load_average_after"] = list(os.getloadavg())
     out = HERE / "results.json"
-    if argv and out.exists():  # a partial run updates the scripts it ran
+    this_run = {"scripts": [s.stem for s in todo], "total_wall_s": doc["total_wall_s"],
+                "machine": doc["machine"]}  # fmt: skip
+    doc["runs"] = [this_run]
+    if argv and out.exists():  # a partial run updates the scripts it ran, and says so
         try:
             old = json.loads(out.read_text())
             old["scripts"].update(doc["scripts"])
             doc["scripts"] = old["scripts"]
+            first = {"scripts": sorted(old["scripts"]), "total_wall_s": old.get("total_wall_s"),
+                     "machine": old.get("machine")}  # fmt: skip
+            doc["runs"] = old.get("runs", [first]) + [this_run]
+            doc["total_wall_s"] = sum(r["total_wall_s"] or 0 for r in doc["runs"])
         except (ValueError, KeyError):
             pass
     out.write_text(json.dumps(doc, indent=1, default=str) + "\n")
