@@ -381,7 +381,6 @@ class FakeAdapter:
         self._frame_moments: list[_FrameMoment] = []
         self._stalled: set[int] = set()
         self._delay_tail: dict[str, float] = {}
-        self._floods = 0
         self.host_session_id: int | None = None
         self.host_ctrl_counter: int | None = None
         self.board_errors = 0
@@ -535,17 +534,17 @@ class FakeAdapter:
             raise ValueError(f"flood kind {kind!r}: use random, board or valid")
         step = 0.002
         with self._lock:
-            end = time.monotonic() + duration_s
-            self._floods += 1
-            acc = [0.0]
+            start = time.monotonic()
+            end = start + duration_s
+            sent = [0]
 
-            def tick() -> None:
-                acc[0] += rate_hz * step
-                n, acc[0] = int(acc[0]), acc[0] - int(acc[0])
-                for _ in range(n):
+            def tick() -> None:  # as many as are due by now: a late tick catches up
+                due = int(rate_hz * (min(time.monotonic(), end) - start))
+                for _ in range(due - sent[0]):
                     fid, data = self._flood_frame(kind)
                     self._inject(fid, data, to, "flood")
-                if time.monotonic() + step < end:
+                sent[0] = max(sent[0], due)
+                if time.monotonic() < end:
                     self._after(step, tick)
 
             self._after(0.0, tick)
@@ -940,12 +939,18 @@ class FakeAdapter:
                 else:  # this one overtakes the one held back
                     deliveries = deliveries + [(now, held[0])]
                 fate = "reordered"
+        tail = self._delay_tail.get(direction, 0.0)
+        if tail > now:  # frames delayed before this one are still on their way: a link
+            deliveries = [(max(w, tail), d) for w, d in deliveries]  # keeps its order
         self._log(direction, source, fid, data, fate, ext)
         for when, d in deliveries:
             if when <= now:
                 self._deliver(direction, fid, d, ext)
-            else:
-                self._after(when - now, lambda d=d: self._deliver(direction, fid, d, ext))
+            else:  # at that very time: frames due together go in their order
+                heapq.heappush(
+                    self._timers,
+                    (when, next(self._seq), lambda d=d: self._deliver(direction, fid, d, ext)),
+                )
 
     def _host_receives(self) -> bool:
         return self._host.fd is not None and self.host_open and self.host_bitrate == BUS_BITRATE
