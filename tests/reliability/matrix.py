@@ -339,7 +339,9 @@ class Cell:
     just_in_time: bool = False
     no_board: bool = False
     reduced: bool = False
-    note: str = ""
+    notice_s: float = 0.05
+    """How long the design's rules take to tell the host (a HEARTBEAT's 50 ms by default):
+    an attempt that walked to its end sooner was not struck by the fault."""
 
     @property
     def name(self) -> str:
@@ -481,6 +483,10 @@ STOPPED_OR_DONE = (0, 1)
 """An outage that outlasts the silence limit: the repeat (at once, with --yes) may meet it
 still, and the session stops (exit 1, one line); or it is over, and the session ends."""
 
+QUIET = {"notice_s": SILENCE_S}
+"""A fault the host can only tell by the silence it makes."""
+WATCHDOG_S = 0.25
+"""``rig virtual-board``'s command watchdog (not --strict)."""
 ABORT = "abort"
 """In an expectation: any abort (the design names no reason for it yet)."""
 
@@ -490,21 +496,24 @@ B, M, H = "before_arm", "mid_swing", "heel_strike"
 #: same at a heel strike as mid-swing).
 ROWS: list[tuple] = [
     ("no fault", ("start",), _nothing, (WALK,), (0,), None, {}),
-    ("drop burst 0.4 s both ways", (B, M, H), _act(_drop_burst), LINK, STOPPED_OR_DONE, M, {}),
+    ("drop burst 0.4 s both ways", (B, M, H), _act(_drop_burst), LINK, STOPPED_OR_DONE, M,
+     QUIET),
     ("corrupt burst 50 frames both ways", (B, M, H), _act(_corrupt_burst), (WALK,), (0,), H,
      {}),
     ("delay 30 ms both ways for 1 s", (B, M), _act(_delay), (WALK,), (0,), M, {}),
     ("latency 0.6 s both ways for 2 s", (M,), _act(_latency), (ABORT,), STOPPED_OR_DONE, None,
      {}),
     ("reorder 20 frames both ways", (M, H), _act(_reorder), (WALK,), (0,), H, {}),
+    # random ids hit HOST_ESTOP's (0x010) now and then: any reception latches E-STOP
     ("flood 5000 frames/s of random ids for 1 s", (B, M), _act(_flood),
-     (WALK, *LINK, "bus_error"), STOPPED_OR_DONE, M, {}),
+     (WALK, *LINK, "bus_error", "board_estop"), STOPPED_OR_DONE, M, {}),
     ("garbage lines (ASCII)", (M, H), _act(_garbage), (WALK, "bus_error"), (0,), M, {}),
     ("a byte that is not ASCII", (M,), _act(_not_ascii), ("bus_error",), STOPPED_OR_DONE,
      None, {}),
     ("silent 1 s (board->host)", (B, H), _act(_silent), ("board_silent",), STOPPED_OR_DONE, H,
-     {}),
-    ("stall the board 3 s", (B, M), _act(_stall), ("board_silent",), STOPPED_OR_DONE, M, {}),
+     QUIET),
+    ("stall the board 3 s", (B, M), _act(_stall), ("board_silent",), STOPPED_OR_DONE, M,
+     QUIET),
     ("disconnect", (B, M), _act(_disconnect), ("bus_error",), (1,), M, {}),
     ("never answers", ("start",), _never, ("board_silent",), (1,), "start",
      {"no_board": True}),
@@ -517,20 +526,20 @@ ROWS: list[tuple] = [
      {"board_args": ("--inject", f"reset_at_s={BOARD_CLOCK_S}"), "just_in_time": True}),
     ("E-STOP from another node", (B, M, H), _act(_estop), ("board_estop",), (0,), H, {}),
     ("FAULT (CMD_TIMEOUT: HOST_CMD withheld 0.5 s)", (B, M), _act(_withhold_commands),
-     ("board_fault",), (0,), M, {}),
+     ("board_fault",), (0,), M, {"notice_s": WATCHDOG_S + 0.05}),
     ("FAULT (fault_at_s: OVERCURRENT, for good)", ("board_clock",), _board_clock,
      ("board_fault",), STOPPED_OR_DONE, None,
      {"board_args": ("--inject", f"fault_at_s={BOARD_CLOCK_S}"), "just_in_time": True}),
     ("DISARM from another host", (B,), _act(_disarm), (WALK,), (0,), None, {}),
     ("DISARM from another host", (M, H), _act(_disarm), ("board_disarmed",), (0,), M, {}),
     ("heartbeat loss 1.5 s", (B, M), _act(_heartbeat_loss), ("heartbeat_lost",),
-     STOPPED_OR_DONE, M, {}),
+     STOPPED_OR_DONE, M, {"notice_s": HEARTBEAT_S}),
     ("heartbeat loss (heartbeat_loss_at_s, for good)", ("board_clock",), _board_clock,
      ("heartbeat_lost",), (1,), None,
      {"board_args": ("--inject", f"heartbeat_loss_at_s={BOARD_CLOCK_S}"),
       "just_in_time": True}),
     ("bus-off (nothing either way, for good)", (M,), _act(_bus_off), ("board_silent",), (1,),
-     M, {}),
+     M, QUIET),
     ("bus-off (bus_off_at_s)", ("board_clock",), _board_clock, ("board_silent",), (1,), None,
      {"board_args": ("--inject", f"bus_off_at_s={BOARD_CLOCK_S}"), "just_in_time": True}),
 ]  # fmt: skip
@@ -854,39 +863,40 @@ def locate(a: Attempt, traffic: Traffic) -> None:
         ends = [e for e in log.events if e.kind == "abort"]
         a.notice_s = ends[-1].t_host_s if ends else None
     sent = _unique(traffic, TO_BOARD, "host")
-    diffs = [
-        f.t_host_s - sent[f.arbitration_id, f.data]
-        for f in log.frames
-        if f.direction == "tx" and (f.arbitration_id, f.data) in sent
-    ]
-    if not diffs:
-        return
-    a.offset = max(diffs)
     relayed = _unique(traffic, TO_HOST, "board")
-    ages = [
-        f.t_host_s - a.offset - relayed[f.arbitration_id, f.data]
-        for f in log.frames
-        if f.direction == "rx" and (f.arbitration_id, f.data) in relayed
-    ]
-    a.lag_s = max(ages) if ages else None
+    out = [f.t_host_s - sent[k] for f in log.frames if f.direction == "tx"
+           and (k := (f.arbitration_id, f.data)) in sent]  # fmt: skip
+    back = [f.t_host_s - relayed[k] for f in log.frames if f.direction == "rx"
+            and (k := (f.arbitration_id, f.data)) in relayed]  # fmt: skip
+    if out:
+        a.offset = max(out)
+    elif back:  # no frame of the host's own to go by: the board's, late by the least lag
+        a.offset = min(back)
+    else:
+        return
+    a.lag_s = max(back) - a.offset if back else None
+
+
+MARGIN_S = 0.3
+"""On top of a rule's own time: the host is a program on a busy machine."""
 
 
 def struck_attempt(res: CellResult) -> Attempt | None:
-    """The attempt the fault struck: the one running at the fault, else the next one."""
-    if not res.attempts:
-        return None
-    if res.fault_t is None:
+    """The attempt the fault struck: the first one running at the fault or after it,
+    but for one that walked to its end before the host could have told."""
+    if not res.attempts or res.fault_t is None:
         return None
     t = res.fault_t
     spans = [(a, a.span()) for a in res.attempts]
-    for a, s in spans:
-        if s is not None and s[0] <= t <= s[1]:
-            return a
-    later = [(s[0], a) for a, s in spans if s is not None and s[0] > t]
-    if later:
-        return min(later, key=lambda x: x[0])[1]
     if all(s is None for _, s in spans):
         return res.attempts[0]  # nothing ever came from a board: the first attempt
+    for a, s in spans:
+        if s is None or s[1] < t:
+            continue
+        walked = a.row["outcome"] != "abort"
+        if walked and s[1] < t + res.cell.notice_s + MARGIN_S and a is not res.attempts[-1]:
+            continue
+        return a
     return None
 
 
