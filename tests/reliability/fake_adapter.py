@@ -95,6 +95,8 @@ BUS_BITRATE = 1_000_000
 BACKLOG_BYTES = 4096
 """Bytes the adapter buffers toward each side (a USB adapter's FIFO); beyond: lost."""
 IDLE_POLL_S = 0.05
+RELAY_NICE = -10
+"""The relay thread's nice value (needs CAP_SYS_NICE; otherwise it keeps the default)."""
 
 HOST_CTRL_ID = 0x020
 HOST_ESTOP_ID = 0x010
@@ -147,7 +149,15 @@ class Rule:
     until: float | None = None
     """Monotonic deadline (None: none)."""
     delay_s: float = 0.0
+    ramp_s: float = 0.0
+    """A delay grows from 0 to ``delay_s`` over this long (0: at once)."""
+    start: float = 0.0
     hits: int = 0
+
+    def delay_now(self, now: float) -> float:
+        if self.ramp_s <= 0:
+            return self.delay_s
+        return self.delay_s * min(1.0, (now - self.start) / self.ramp_s)
 
     def live(self, now: float) -> bool:
         return (self.count is None or self.count > 0) and (self.until is None or now < self.until)
@@ -393,6 +403,9 @@ class FakeAdapter:
         self._thread = threading.Thread(target=self._run, name="fake-adapter", daemon=True)
         self.error: BaseException | None = None
         """An exception that ended the relay thread (a bug in this tool)."""
+        self.worst_gap: tuple[float, float] = (0.0, 0.0)
+        """The relay's longest turn (s) and when it began: how well it kept up itself (a
+        turn waits at most IDLE_POLL_S for something to do)."""
         if self._board.fd is not None:
             self._board.out += b"C\rS8\rO\r"  # as python-can opens an adapter
         # moments every test can use
@@ -488,9 +501,15 @@ class FakeAdapter:
         ids: Iterable[int] | None = None,
         count: int | None = None,
         duration_s: float | None = None,
+        ramp_s: float = 0.0,
     ) -> Rule:
-        """Deliver frames ``seconds`` late, in their order."""
-        return self._rule("delay", direction, ids, count, duration_s, seconds)
+        """Deliver frames ``seconds`` late, in their order; with ``ramp_s``, the delay
+        grows to ``seconds`` over that long, so that the stream never pauses (a link, or
+        a host, falling behind: every frame arrives, ever later)."""
+        rule = self._rule("delay", direction, ids, count, duration_s, seconds)
+        with self._lock:
+            rule.ramp_s, rule.start = ramp_s, time.monotonic()
+        return rule
 
     def reorder(
         self,
@@ -752,9 +771,19 @@ class FakeAdapter:
         )
 
     def _run(self) -> None:
+        # a USB adapter is hardware: it does not stall with the machine's load. This
+        # thread (only this one: Linux nice values are per thread) is raised above the
+        # programs under test where the system allows it
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), RELAY_NICE)
         try:
+            last = time.monotonic()
             while not self._stop.is_set():
                 self._once()
+                now = time.monotonic()
+                if now - last > self.worst_gap[0]:
+                    self.worst_gap = (now - last, last)
+                last = now
         except BaseException as e:  # a bug in the tool: keep it for the test to report
             self.error = e
 
@@ -922,7 +951,7 @@ class FakeAdapter:
                 deliveries = [(w, bytes(b)) for w, _ in deliveries]
                 fate = "corrupted"
             elif rule.action == "delay":
-                when = max(now + rule.delay_s, self._delay_tail.get(direction, 0.0))
+                when = max(now + rule.delay_now(now), self._delay_tail.get(direction, 0.0))
                 self._delay_tail[direction] = when
                 deliveries = [(when, d) for _, d in deliveries]
                 fate = "delayed"

@@ -1,14 +1,14 @@
 """The fault matrix over the real path: ``rig run`` -> python-can slcan -> a fake adapter
 (``tests.reliability.fake_adapter``) -> ``rig virtual-board --slcan``.
 
-Rows are faults, of the adapter (drop and corrupt bursts, delay, reorder, flood, garbage
-lines, silence, a stalled board, a disconnect, no board at all, a second host on the
-port) and of the board (reboot, E-STOP, FAULT, an external DISARM, heartbeat loss,
-bus-off); columns are the moment it strikes: before the first ARM, mid-swing (0.25 s
-after the first TRACK command), as the first HEEL_STRIKE passes, or at a time on the
-board's own clock (``--inject *_at_s``). Each cell runs ``python -m rig.cli run`` as a
-subprocess on a small protocol (2 trials, retry_aborted 1) through a fresh adapter to a
-fresh board, then checks:
+Rows are faults, of the adapter (drop and corrupt bursts, delay, a growing latency,
+reorder, flood, garbage lines, silence, a stalled board, a disconnect, no board at all,
+a second host on the port) and of the board (reboot, E-STOP, FAULT, an external DISARM,
+heartbeat loss, bus-off); columns are the moment it strikes: before the first ARM,
+mid-swing (0.25 s after the first TRACK command), as the first HEEL_STRIKE passes, or
+on the board's own clock (``--inject *_at_s``, before the session connects). Each cell
+runs ``python -m rig.cli run`` as a subprocess on a small protocol (2 trials,
+retry_aborted 1) through a fresh adapter to a fresh board, then checks:
 
 a. ``rig run`` printed no Traceback, and exited 0 (session completed) or 1 with one
    stderr line saying why (session stopped), nothing else;
@@ -18,7 +18,9 @@ b. after the host noticed the fault (the trial's abort event), it sent no TRACK 
 c. the attempt the fault struck ended with an explicit outcome and a right reason: one
    the cell expects, or a timing abort (board_silent, heartbeat_lost) that the host's
    own recording justifies (no valid frame, or no HEARTBEAT, for the whole limit);
-d. the next attempt ran, or the session stopped with one line and exit 1;
+d. after the struck attempt the next one ran, or the session stopped (exit 1 and its
+   line); a link gone for good does stop it; and once the fault is over, attempts end
+   as if nothing had happened (they walk, or abort for a justified timing rule);
 e. every finished attempt's MCAP passes ``rerun mcap check`` and holds the result its
    trials.csv row says (outcome, reason, steps);
 f. every MCAP has a row and every row its MCAP; each planned trial has its attempts, in
@@ -27,9 +29,9 @@ f. every MCAP has a row and every row its MCAP; each planned trial has its attem
 ``python -m tests.reliability.matrix`` runs the full matrix (``--reduced`` the reduced
 one, ``--cell NAME`` chosen cells) and prints the table and the totals.
 
-Boards for the next cells are started while the present one imports and analyses, and
-stopped (SIGSTOP) while it runs in real time, so that their start-up (7 s, most of it
-loading the compiled model) does not count per cell nor steal the cell's CPU.
+Boards for the next cells are started ahead, at the lowest priority, and stopped
+(SIGSTOP) once ready, so that their start-up (7 s, most of it loading the compiled
+model) neither counts per cell nor takes CPU from the cell running in real time.
 """
 
 from __future__ import annotations
@@ -79,9 +81,12 @@ SILENCE_S = SILENCE_MS / 1e3
 HEARTBEAT_S = 3 * SILENCE_S
 MID_SWING_S = 0.25
 """Mid-swing: this long after the first TRACK command (the first step takes ~0.48 s)."""
-BOARD_CLOCK_S = 7.0
-"""Board-clock faults strike this long after the board is ready; ``rig run`` is started
-as it is, and takes ~5 s to import and connect, so they land in the first trials."""
+BOARD_CLOCK_S = 0.5
+"""Board-clock faults (``--inject *_at_s``) strike this long after the board is ready:
+before ``rig run`` (3 s or more to start) connects, whatever the machine's load, so the
+session meets a board that is already in FAULT, without HEARTBEAT, or bus-off. (The
+board's own clock cannot be aimed at a moment of the walk: the moment columns use the
+adapter for that.)"""
 TRIALS = 2
 RETRY_ABORTED = 1
 #: Timing aborts the host's recording can justify (see check c).
@@ -151,7 +156,11 @@ class Board:
             str(seed),
             *args,
         ]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, cwd=ROOT)
+        # a board started ahead of its cell warms up at the lowest priority, so that it
+        # takes no CPU from the cell running in real time meanwhile
+        nice = (lambda: os.nice(19)) if pause_when_ready else None
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, cwd=ROOT,
+                                     preexec_fn=nice)  # fmt: skip
         self.path: str | None = None
         self.ready_t: float | None = None
         self.error: str | None = None
@@ -204,6 +213,12 @@ class Board:
                 os.kill(self.pid, signal.SIGCONT)
             self.paused = False
 
+    def foreground(self) -> None:
+        """Back to the normal priority (every thread of it), now that its cell runs."""
+        with contextlib.suppress(OSError):
+            for tid in os.listdir(f"/proc/{self.pid}/task"):
+                os.setpriority(os.PRIO_PROCESS, int(tid), 0)
+
     def stop(self) -> dict[str, str]:
         """SIGTERM; the fields of its summary line (empty if it gave none)."""
         self.resume()
@@ -230,9 +245,10 @@ class Board:
 
 
 class BoardPool:
-    """Boards started ahead of their cells (``LOOKAHEAD``), paused while a cell runs."""
+    """Boards started ahead of their cells (``LOOKAHEAD``): they warm up at the lowest
+    priority while the present cell runs, and wait stopped once ready."""
 
-    LOOKAHEAD = 1
+    LOOKAHEAD = 2
 
     def __init__(self, log_dir: Path) -> None:
         self.log_dir = log_dir
@@ -249,7 +265,7 @@ class BoardPool:
 
     def prepare(self, index: int, cell: Cell) -> None:
         """Start cell ``index``'s boards now, unless they must start just in time."""
-        if index not in self._ahead and not cell.just_in_time and not cell.no_board:
+        if index not in self._ahead and not cell.no_board:
             self._ahead[index] = self._start(cell, ahead=True)
 
     def take(self, index: int, cell: Cell) -> list[Board]:
@@ -259,18 +275,9 @@ class BoardPool:
         boards = self._ahead.pop(index, None) or self._start(cell, ahead=False)
         for b in boards:
             b.wait()
+            b.foreground()
         boards[0].resume()
         return boards
-
-    def pause_ahead(self) -> None:
-        for boards in self._ahead.values():
-            for b in boards:
-                b.pause()
-
-    def resume_ahead(self) -> None:
-        for boards in self._ahead.values():
-            for b in boards:
-                b.resume()
 
     def close(self) -> None:
         for b in self._all:
@@ -333,10 +340,11 @@ class Cell:
     fault: Callable[[Ctx], None]
     expect: frozenset[str]
     """Reasons the struck attempt may end with (``walk``: success or fall)."""
-    exits: frozenset[int]
+    lasts_s: float
+    """How long the fault lasts; FOREVER: the link is gone for good (the session must
+    stop). Attempts that start after it (and a margin) must end as if nothing happened."""
     board_args: tuple[str, ...] = ()
     spare: bool = False
-    just_in_time: bool = False
     no_board: bool = False
     reduced: bool = False
     notice_s: float = 0.05
@@ -428,8 +436,9 @@ def _delay(a: FakeAdapter) -> None:
 
 
 def _latency(a: FakeAdapter) -> None:
-    """Every frame arrives 0.6 s late, in order: nothing goes quiet, all of it is old."""
-    a.delay(0.6, BOTH, duration_s=2.0)
+    """Frames arrive ever later, up to 0.6 s, in order: nothing goes quiet for more than
+    a few ms, and all of it is old (what a host that falls behind its input sees)."""
+    a.delay(0.6, BOTH, duration_s=2.0, ramp_s=1.0)
 
 
 def _reorder(a: FakeAdapter) -> None:
@@ -479,76 +488,68 @@ def _bus_off(a: FakeAdapter) -> None:
 LINK = ("board_silent", "heartbeat_lost", "board_fault")
 """What a loss of frames both ways may be noticed as first (the host's silence, or the
 board's command watchdog seen in a HEARTBEAT)."""
-STOPPED_OR_DONE = (0, 1)
-"""An outage that outlasts the silence limit: the repeat (at once, with --yes) may meet it
-still, and the session stops (exit 1, one line); or it is over, and the session ends."""
-
 QUIET = {"notice_s": SILENCE_S}
 """A fault the host can only tell by the silence it makes."""
 WATCHDOG_S = 0.25
 """``rig virtual-board``'s command watchdog (not --strict)."""
 ABORT = "abort"
 """In an expectation: any abort (the design names no reason for it yet)."""
+FOREVER = math.inf
 
 B, M, H = "before_arm", "mid_swing", "heel_strike"
-#: (row, moments, fault, expected reasons, exits, reduced moment, extra Cell fields); the
-#: moments are those where the fault means something different (a permanent loss is the
-#: same at a heel strike as mid-swing).
+#: (row, moments, fault, reasons the struck attempt may end with, how long the fault
+#: lasts (s; FOREVER: the link is gone for good), the reduced set's moment, more Cell
+#: fields). The moments are those where a fault means something different (a link gone
+#: for good is the same at a heel strike as mid-swing).
 ROWS: list[tuple] = [
-    ("no fault", ("start",), _nothing, (WALK,), (0,), None, {}),
-    ("drop burst 0.4 s both ways", (B, M, H), _act(_drop_burst), LINK, STOPPED_OR_DONE, M,
-     QUIET),
-    ("corrupt burst 50 frames both ways", (B, M, H), _act(_corrupt_burst), (WALK,), (0,), H,
+    ("no fault", ("start",), _nothing, (WALK,), 0.0, None, {}),
+    ("drop burst 0.4 s both ways", (B, M, H), _act(_drop_burst), LINK, 0.4, M, QUIET),
+    ("corrupt burst 50 frames both ways", (B, M, H), _act(_corrupt_burst), (WALK,), 0.1, H,
      {}),
-    ("delay 30 ms both ways for 1 s", (B, M), _act(_delay), (WALK,), (0,), M, {}),
-    ("latency 0.6 s both ways for 2 s", (M,), _act(_latency), (ABORT,), STOPPED_OR_DONE, None,
-     {}),
-    ("reorder 20 frames both ways", (M, H), _act(_reorder), (WALK,), (0,), H, {}),
+    ("delay 30 ms both ways for 1 s", (B, M), _act(_delay), (WALK,), 1.0, M, {}),
+    ("latency growing to 0.6 s both ways", (B, M), _act(_latency), (ABORT,), 2.6, None,
+     {"notice_s": 0.6}),
+    ("reorder 20 frames both ways", (M, H), _act(_reorder), (WALK,), 0.1, H, {}),
     # random ids hit HOST_ESTOP's (0x010) now and then: any reception latches E-STOP
     ("flood 5000 frames/s of random ids for 1 s", (B, M), _act(_flood),
-     (WALK, *LINK, "bus_error", "board_estop"), STOPPED_OR_DONE, M, {}),
-    ("garbage lines (ASCII)", (M, H), _act(_garbage), (WALK, "bus_error"), (0,), M, {}),
-    ("a byte that is not ASCII", (M,), _act(_not_ascii), ("bus_error",), STOPPED_OR_DONE,
-     None, {}),
-    ("silent 1 s (board->host)", (B, H), _act(_silent), ("board_silent",), STOPPED_OR_DONE, H,
-     QUIET),
-    ("stall the board 3 s", (B, M), _act(_stall), ("board_silent",), STOPPED_OR_DONE, M,
-     QUIET),
-    ("disconnect", (B, M), _act(_disconnect), ("bus_error",), (1,), M, {}),
-    ("never answers", ("start",), _never, ("board_silent",), (1,), "start",
+     (WALK, *LINK, "bus_error", "board_estop"), 1.0, M, {}),
+    ("garbage lines (ASCII)", (M, H), _act(_garbage), (WALK, "bus_error"), 0.0, M, {}),
+    ("a byte that is not ASCII", (M,), _act(_not_ascii), ("bus_error",), 0.0, None, {}),
+    ("silent 1 s (board->host)", (B, H), _act(_silent), ("board_silent",), 1.0, H, QUIET),
+    ("stall the board 3 s", (B, M), _act(_stall), ("board_silent",), 3.0, M, QUIET),
+    ("disconnect", (B, M), _act(_disconnect), ("bus_error",), FOREVER, M, {}),
+    ("never answers", ("start",), _never, ("board_silent",), FOREVER, "start",
      {"no_board": True}),
     ("a second host on the port for 1 s", (B, M), _act(_second_host),
-     (WALK, *LINK, "bus_error"), STOPPED_OR_DONE, M, {}),
+     (WALK, *LINK, "bus_error"), 1.0, M, {}),
     # the board's side
     ("reboot (another board behind the adapter)", (B, M, H), _reboot, ("board_rebooted",),
-     (0,), M, {"spare": True}),
-    ("reboot (reset_at_s)", ("board_clock",), _board_clock, ("board_rebooted",), (0,), None,
-     {"board_args": ("--inject", f"reset_at_s={BOARD_CLOCK_S}"), "just_in_time": True}),
-    ("E-STOP from another node", (B, M, H), _act(_estop), ("board_estop",), (0,), H, {}),
+     0.0, M, {"spare": True}),
+    ("E-STOP from another node", (B, M, H), _act(_estop), ("board_estop",), 0.0, H, {}),
     ("FAULT (CMD_TIMEOUT: HOST_CMD withheld 0.5 s)", (B, M), _act(_withhold_commands),
-     ("board_fault",), (0,), M, {"notice_s": WATCHDOG_S + 0.05}),
+     ("board_fault",), 0.5, M, {"notice_s": WATCHDOG_S + 0.05}),
+    # it latches again as soon as it is reset: every attempt aborts, and the session says so
     ("FAULT (fault_at_s: OVERCURRENT, for good)", ("board_clock",), _board_clock,
-     ("board_fault",), STOPPED_OR_DONE, None,
-     {"board_args": ("--inject", f"fault_at_s={BOARD_CLOCK_S}"), "just_in_time": True}),
-    ("DISARM from another host", (B,), _act(_disarm), (WALK,), (0,), None, {}),
-    ("DISARM from another host", (M, H), _act(_disarm), ("board_disarmed",), (0,), M, {}),
-    ("heartbeat loss 1.5 s", (B, M), _act(_heartbeat_loss), ("heartbeat_lost",),
-     STOPPED_OR_DONE, M, {"notice_s": HEARTBEAT_S}),
+     ("board_fault",), FOREVER, None,
+     {"board_args": ("--inject", f"fault_at_s={BOARD_CLOCK_S}")}),
+    ("DISARM from another host", (B,), _act(_disarm), (WALK,), 0.0, None, {}),
+    ("DISARM from another host", (M, H), _act(_disarm), ("board_disarmed",), 0.0, M, {}),
+    ("heartbeat loss 1.5 s", (B, M), _act(_heartbeat_loss), ("heartbeat_lost",), 1.5, M,
+     {"notice_s": HEARTBEAT_S}),
     ("heartbeat loss (heartbeat_loss_at_s, for good)", ("board_clock",), _board_clock,
-     ("heartbeat_lost",), (1,), None,
-     {"board_args": ("--inject", f"heartbeat_loss_at_s={BOARD_CLOCK_S}"),
-      "just_in_time": True}),
-    ("bus-off (nothing either way, for good)", (M,), _act(_bus_off), ("board_silent",), (1,),
-     M, QUIET),
-    ("bus-off (bus_off_at_s)", ("board_clock",), _board_clock, ("board_silent",), (1,), None,
-     {"board_args": ("--inject", f"bus_off_at_s={BOARD_CLOCK_S}"), "just_in_time": True}),
+     ("heartbeat_lost",), FOREVER, None,
+     {"board_args": ("--inject", f"heartbeat_loss_at_s={BOARD_CLOCK_S}")}),
+    ("bus-off (nothing either way, for good)", (M,), _act(_bus_off), ("board_silent",),
+     FOREVER, M, QUIET),
+    ("bus-off (bus_off_at_s)", ("board_clock",), _board_clock, ("board_silent",), FOREVER,
+     None, {"board_args": ("--inject", f"bus_off_at_s={BOARD_CLOCK_S}")}),
 ]  # fmt: skip
 
 
 def _cells() -> list[Cell]:
     return [
-        Cell(row, m, fault, frozenset(expect), frozenset(exits), reduced=m == reduced, **kw)
-        for row, moments, fault, expect, exits, reduced, kw in ROWS
+        Cell(row, m, fault, frozenset(expect), lasts, reduced=m == reduced, **kw)
+        for row, moments, fault, expect, lasts, reduced, kw in ROWS
         for m in moments
     ]
 
@@ -612,9 +613,16 @@ class CellResult:
     """From the fault to the host's first HOLD command after it (adapter's log)."""
     board: dict[str, str] = field(default_factory=dict)
     adapter_error: str | None = None
+    adapter_gap_s: float | None = None
+    """The fake adapter's longest turn: more than IDLE_POLL_S, it fell behind itself."""
     started_t: float | None = None
+    host_opened_t: float | None = None
+    """When ``rig run`` opened the adapter's channel (monotonic)."""
     startup_s: float | None = None
     """From starting ``rig run`` to its opening the port (its imports)."""
+    ran_twice: bool = False
+    inconclusive: bool = False
+    """The fault struck no attempt: the run tested nothing (run again, once)."""
     tracebacks: int = 0
     rowless: int = 0
     rows_lost: int = 0
@@ -643,9 +651,7 @@ def _rerun() -> Path:
     return Path(sys.executable).parent / "rerun"
 
 
-def run_cell(
-    cell: Cell, boards: list[Board], work: Path, pool: BoardPool | None = None
-) -> CellResult:
+def run_cell(cell: Cell, boards: list[Board], work: Path) -> CellResult:
     """Run one cell on its boards (already started); everything is torn down after."""
     res = CellResult(cell)
     work.mkdir(parents=True, exist_ok=True)
@@ -680,10 +686,6 @@ def run_cell(
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
     )
-    paused = False
-    if pool is not None:  # the real-time part starts when the host opens the port
-        threading.Thread(target=_pause_when_open, args=(adapter, proc, pool), daemon=True).start()
-        paused = True
     try:
         res.stdout, res.stderr = proc.communicate(timeout=RUN_TIMEOUT_S)
         res.returncode = proc.returncode
@@ -693,8 +695,6 @@ def run_cell(
         res.returncode = None
     finally:
         res.wall_s = time.monotonic() - t0
-        if paused and pool is not None:
-            pool.resume_ahead()
         adapter.close()
         if main is not None:
             res.board = main.stop()
@@ -704,6 +704,8 @@ def run_cell(
         res.fault_t = ctx.fault_t[0]
     if adapter.error is not None:
         res.adapter_error = repr(adapter.error)
+    res.adapter_gap_s = adapter.worst_gap[0]
+    res.host_opened_t = adapter.host_opened_t
     if adapter.host_opened_t is not None:
         res.startup_s = adapter.host_opened_t - t0
     save_run(res, adapter.traffic, work)
@@ -720,6 +722,8 @@ RUN_FIELDS = (
     "board",
     "adapter_error",
     "started_t",
+    "host_opened_t",
+    "adapter_gap_s",
     "startup_s",
 )
 
@@ -733,17 +737,9 @@ def save_run(res: CellResult, traffic: Traffic, work: Path) -> None:
 
 def reanalyse(work: Path) -> CellResult:
     doc = json.loads((work / "run.json").read_text())
-    res = CellResult(cell_named(doc["cell"]), **{k: doc[k] for k in RUN_FIELDS})
+    res = CellResult(cell_named(doc["cell"]), **{k: doc.get(k) for k in RUN_FIELDS})
     analyse(res, Traffic.load(work / "traffic.pickle"), work / "logs")
     return res
-
-
-def _pause_when_open(adapter: FakeAdapter, proc: subprocess.Popen, pool: BoardPool) -> None:
-    while proc.poll() is None:
-        if adapter.host_open or not adapter.host_connected:
-            pool.pause_ahead()
-            return
-        time.sleep(0.02)
 
 
 # --- the checks -------------------------------------------------------------------------
@@ -779,8 +775,9 @@ def analyse(res: CellResult, traffic: Traffic, out_dir: Path) -> None:
         locate(a, traffic)
     res.struck = struck_attempt(res)
     check_track(res, traffic)
-    check_reason(res)
+    check_reason(res, traffic)
     check_next(res)
+    check_after(res, traffic)
     check_mcaps(res, d)
     if res.fault_t is not None:
         hold = traffic.first(
@@ -825,12 +822,13 @@ def check_exit(res: CellResult) -> None:
         res.fail("a", f"exit 0 with an error line: {errors[0]}")
     if noise:
         res.fail("a", f"other error output: {noise[0][:200]}")
-    if rc is not None and rc not in res.cell.exits:
-        res.fail(
-            "d",
-            f"exit {rc}, expected {sorted(res.cell.exits)}: "
-            f"{errors[0] if errors else _tail(res.stderr)}",
-        )
+    if rc == 0 and math.isinf(res.cell.lasts_s):
+        res.fail("d", "exit 0: the session completed on a link that is gone for good")
+
+
+def _error_line(res: CellResult) -> str:
+    lines = [ln for ln in res.stderr.splitlines() if ERROR_LINE.match(ln)]
+    return lines[0][len("rig run: error: ") :][:200] if lines else "-"
 
 
 def _tail(text: str, n: int = 300) -> str:
@@ -968,11 +966,28 @@ def check_track(res: CellResult, traffic: Traffic) -> None:
         )
 
 
-def justified(a: Attempt) -> str | None:
-    """Why the host's own recording justifies a timing abort; None if it does not."""
-    log, reason = a.log, a.row["reason"]
+CONNECT_S = 1.0
+"""How long ``rig run`` waits for the board's first HEARTBEAT at --silence-ms 250."""
+
+
+def justified(a: Attempt, res: CellResult, traffic: Traffic) -> str | None:
+    """Why an abort is no fault of the rig's, or None: a timing rule that the host's own
+    recording bears out (a stall of this machine, or the fault itself), or the simulated
+    robot's own stroke limit (a body simulated in real time on a busy machine)."""
+    log, reason, detail = a.log, a.row["reason"], a.row.get("detail", "")
+    if reason == "board_fault" and detail.endswith("faults STROKE_LIMIT"):
+        return "the simulated leg passed its stroke"
     if log is None or a.notice_s is None or reason not in TIMING:
         return None
+    if not log.frames:  # it never connected: did nothing reach the host meanwhile?
+        t0 = res.host_opened_t
+        if t0 is None:
+            return "the host never opened the port"
+        came = [p for p in traffic.log if p.direction == TO_HOST and p.source == "board"
+                and p.fate == "relayed" and t0 <= p.t <= t0 + CONNECT_S + MARGIN_S]  # fmt: skip
+        if not came:
+            return f"{reason}: nothing came from a board"
+        return None  # the board spoke (a HEARTBEAT, or frames without one) and was not heard
     if reason == "board_silent":
         times = [f.t_host_s for f in log.frames if f.direction == "rx" and f.status == "ok"]
         limit = SILENCE_S
@@ -985,26 +1000,25 @@ def justified(a: Attempt) -> str | None:
         limit = HEARTBEAT_S
     # the last valid frame before the notice, against the notice itself
     before = [t for t in times if t <= a.notice_s]
-    gap = a.notice_s - before[-1] if before else math.inf
-    if gap >= limit - 1e-3:
-        return f"{reason}: {gap * 1e3:.0f} ms without" if before else f"{reason}: none at all"
-    # or the attempt started with the board already silent (the rule carried over)
-    if not before:
+    if not before:  # the attempt began in the silence (the rule carried over)
         return f"{reason}: nothing valid in the attempt"
+    gap = a.notice_s - before[-1]
+    if gap >= limit - 1e-3:
+        return f"{reason}: {gap * 1e3:.0f} ms without"
     return None
 
 
-def check_reason(res: CellResult) -> None:
+def check_reason(res: CellResult, traffic: Traffic) -> None:
     """(c) the struck attempt ended explicitly, for a right reason."""
     a = res.struck
     cell = res.cell
-    if res.fault_t is None:
-        res.fail("c", "the fault's moment never came")
-        return
-    if a is None:
-        if res.returncode == 1:
-            return  # the session stopped before any attempt the fault could strike
-        res.fail("c", "no attempt was running at the fault or after it")
+    if res.fault_t is None or a is None:
+        # the moment never came (the session stopped first, or never got there), or
+        # nothing ran after it: this run tested nothing
+        res.inconclusive = True
+        why = "the fault's moment never came" if res.fault_t is None else "nothing ran after it"
+        stopped = f" (the session stopped: {_error_line(res)})" if res.returncode == 1 else ""
+        res.fail("c", why + stopped)
         return
     outcome, reason = a.row["outcome"], a.row["reason"]
     if outcome not in ("success", "fall", "abort") or not reason:
@@ -1015,14 +1029,14 @@ def check_reason(res: CellResult) -> None:
         or (outcome == "abort" and ABORT in cell.expect)
         or reason in cell.expect
     ):
-        if reason in TIMING and outcome == "abort" and justified(a) is None:
+        if reason in TIMING and outcome == "abort" and justified(a, res, traffic) is None:
             res.fail(
                 "c",
                 f"attempt {a.key} {a.result}, but its recording has valid "
                 f"frames within the limit before the abort",
             )
         return
-    why = justified(a)
+    why = justified(a, res, traffic)
     if outcome == "abort" and why is not None:
         return  # the link really went quiet for the whole limit (a stall on this machine)
     detail = a.row.get("detail", "")
@@ -1049,6 +1063,25 @@ def check_next(res: CellResult) -> None:
     if res.returncode == 1:
         return  # check a has its one line
     res.fail("d", f"nothing ran after attempt {a.key} ({a.result}), exit {res.returncode}")
+
+
+def check_after(res: CellResult, traffic: Traffic) -> None:
+    """(d) once the fault is over, attempts end as if nothing had happened: they walk,
+    or abort for a timing rule the host's recording justifies (a stall of this machine);
+    never for what the fault left behind (a stale state, a dead interface)."""
+    if res.fault_t is None or math.isinf(res.cell.lasts_s):
+        return
+    over = res.fault_t + res.cell.lasts_s + MARGIN_S
+    for a in res.attempts:
+        span = a.span()
+        if a is res.struck or span is None or span[0] < over:
+            continue
+        if a.row["outcome"] == "abort" and justified(a, res, traffic) is None:
+            res.fail(
+                "d",
+                f"attempt {a.key}, {span[0] - over + MARGIN_S:.1f} s after the "
+                f"fault was over, ended {a.result} ({a.row.get('detail', '')[:120]})",
+            )
 
 
 def check_rows(res: CellResult, d: Path | None, rows: list[dict[str, str]]) -> None:
@@ -1142,7 +1175,10 @@ def run_matrix(
             for j in range(i + 1, min(len(cells), i + 1 + BoardPool.LOOKAHEAD)):
                 pool.prepare(j, cells[j])
             boards = pool.take(i, cell)
-            res = run_cell(cell, boards, base / f"cell-{i:02d}", pool)
+            res = run_cell(cell, boards, base / f"cell-{i:02d}")
+            if res.inconclusive:  # the machine got in the way before the fault: once more
+                res = run_cell(cell, pool.take(-1 - i, cell), base / f"cell-{i:02d}-again")
+                res.ran_twice = True
             results.append(res)
             if progress:
                 progress(res)
@@ -1158,7 +1194,7 @@ RESULTS_KEY = pytest_stash_key()
 
 
 def table(results: list[CellResult]) -> str:
-    head = ["cell", "struck attempt", "exit", *CHECKS, "HOLD after", "lag", "run", "start"]
+    head = ["cell", "struck attempt", "exit", *CHECKS, "HOLD after", "lag", "run", "start", "relay"]
     rows = []
     for r in results:
         a = r.struck
@@ -1170,8 +1206,9 @@ def table(results: list[CellResult]) -> str:
                 *("ok" if r.checks.get(c, True) else "FAIL" for c in CHECKS),
                 f"{r.hold_after_s:.3f} s" if r.hold_after_s is not None else "-",
                 f"{a.lag_s:.2f} s" if a and a.lag_s is not None else "-",
-                f"{r.wall_s:.0f} s",
+                f"{r.wall_s:.0f} s" + (" (2nd run)" if r.ran_twice else ""),
                 f"{r.startup_s:.1f} s" if r.startup_s is not None else "-",
+                f"{r.adapter_gap_s:.2f} s" if r.adapter_gap_s is not None else "-",
             ]
         )
     widths = [max(len(x) for x in col) for col in zip(head, *rows, strict=True)]

@@ -197,6 +197,21 @@ def test_delay_keeps_the_order() -> None:
         assert time.monotonic() - t0 >= 0.2
 
 
+def test_a_growing_delay_starts_at_nothing_and_keeps_the_order() -> None:
+    with rig() as (adapter, host, board):
+        rule = adapter.delay(0.3, TO_HOST, ramp_s=0.3)
+        for i in range(3):
+            board.send(0x160, bytes([i]))
+        assert host.receives(3)  # at the start of the ramp: hardly delayed
+        assert until(lambda: time.monotonic() > rule.start + 0.3)
+        t_sent = time.monotonic()
+        for i in range(3, 6):
+            board.send(0x160, bytes([i]))
+        assert host.receives(6)
+        assert time.monotonic() - t_sent >= 0.3 - 0.01  # the whole delay by now
+        assert [m.data[0] for m in host.got] == list(range(6))
+
+
 def test_reorder_swaps_consecutive_frames_of_one_id() -> None:
     with rig() as (adapter, host, board):
         adapter.reorder(TO_HOST, ids=[0x160], count=2)
