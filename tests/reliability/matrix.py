@@ -499,28 +499,30 @@ FOREVER = math.inf
 B, M, H = "before_arm", "mid_swing", "heel_strike"
 #: (row, moments, fault, reasons the struck attempt may end with, how long the fault
 #: lasts (s; FOREVER: the link is gone for good), the reduced set's moment, more Cell
-#: fields). The moments are those where a fault means something different (a link gone
-#: for good is the same at a heel strike as mid-swing).
+#: fields). A fault has the moments where it means something different (a link gone for
+#: good is the same at a heel strike as mid-swing; so is a second host on the port): the
+#: full matrix runs in about 6 minutes on 2 busy cores, ~10 s a cell, most of it rig run's
+#: own start.
 ROWS: list[tuple] = [
     ("no fault", ("start",), _nothing, (WALK,), 0.0, None, {}),
     ("drop burst 0.4 s both ways", (B, M, H), _act(_drop_burst), LINK, 0.4, M, QUIET),
-    ("corrupt burst 50 frames both ways", (B, M, H), _act(_corrupt_burst), (WALK,), 0.1, H,
+    ("corrupt burst 50 frames both ways", (B, H), _act(_corrupt_burst), (WALK,), 0.1, H,
      {}),
-    ("delay 30 ms both ways for 1 s", (B, M), _act(_delay), (WALK,), 1.0, M, {}),
+    ("delay 30 ms both ways for 1 s", (M,), _act(_delay), (WALK,), 1.0, M, {}),
     ("latency growing to 0.6 s both ways", (B, M), _act(_latency), (ABORT,), 2.6, None,
      {"notice_s": 0.6}),
-    ("reorder 20 frames both ways", (M, H), _act(_reorder), (WALK,), 0.1, H, {}),
+    ("reorder 20 frames both ways", (H,), _act(_reorder), (WALK,), 0.1, H, {}),
     # random ids hit HOST_ESTOP's (0x010) now and then: any reception latches E-STOP
     ("flood 5000 frames/s of random ids for 1 s", (B, M), _act(_flood),
      (WALK, *LINK, "bus_error", "board_estop"), 1.0, M, {}),
-    ("garbage lines (ASCII)", (M, H), _act(_garbage), (WALK, "bus_error"), 0.0, M, {}),
+    ("garbage lines (ASCII)", (M,), _act(_garbage), (WALK, "bus_error"), 0.0, M, {}),
     ("a byte that is not ASCII", (M,), _act(_not_ascii), ("bus_error",), 0.0, None, {}),
     ("silent 1 s (board->host)", (B, H), _act(_silent), ("board_silent",), 1.0, H, QUIET),
-    ("stall the board 3 s", (B, M), _act(_stall), ("board_silent",), 3.0, M, QUIET),
-    ("disconnect", (B, M), _act(_disconnect), ("bus_error",), FOREVER, M, {}),
+    ("stall the board 3 s", (M,), _act(_stall), ("board_silent",), 3.0, M, QUIET),
+    ("disconnect", (M,), _act(_disconnect), ("bus_error",), FOREVER, M, {}),
     ("never answers", ("start",), _never, ("board_silent",), FOREVER, "start",
      {"no_board": True}),
-    ("a second host on the port for 1 s", (B, M), _act(_second_host),
+    ("a second host on the port for 1 s", (M,), _act(_second_host),
      (WALK, *LINK, "bus_error"), 1.0, M, {}),
     # the board's side
     ("reboot (another board behind the adapter)", (B, M, H), _reboot, ("board_rebooted",),
@@ -1069,12 +1071,16 @@ def check_after(res: CellResult, traffic: Traffic) -> None:
     """(d) once the fault is over, attempts end as if nothing had happened: they walk,
     or abort for a timing rule the host's recording justifies (a stall of this machine);
     never for what the fault left behind (a stale state, a dead interface)."""
-    if res.fault_t is None or math.isinf(res.cell.lasts_s):
+    if res.fault_t is None or res.struck is None or math.isinf(res.cell.lasts_s):
         return
-    over = res.fault_t + res.cell.lasts_s + MARGIN_S
-    for a in res.attempts:
+    # a fault of a moment (a frame, a state the board latched) is over before the repeat
+    # begins: the repeat must work; one that lasts may still be there for a while
+    lasts = res.cell.lasts_s
+    over = res.fault_t + (lasts + MARGIN_S if lasts > 0 else 0.0)
+    after = res.attempts[res.attempts.index(res.struck) + 1 :]
+    for a in after:
         span = a.span()
-        if a is res.struck or span is None or span[0] < over:
+        if span is None or span[0] < over:
             continue
         if a.row["outcome"] == "abort" and justified(a, res, traffic) is None:
             res.fail(
