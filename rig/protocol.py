@@ -15,158 +15,118 @@ exactly (``rig run --resume``). The resolved form is itself a valid protocol
 from __future__ import annotations
 
 import dataclasses
-import difflib
+import functools
 import itertools
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
-from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+from sim_model.launch import SPREADS, LaunchDistribution
+from yaml.nodes import Node
 
-from drivers.codec import HostCmd, default_codec
-from drivers.virtual.faults import FaultPlan
-from drivers.virtual.realism import Realism
-from sim_model.montecarlo import SPREADS, LaunchDistribution
-from sim_model.params import FIELDS, PRESETS, STANCE_RULES, SYMBOLS, WalkerParams, preset
+from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
+from drivers.virtual.realism import REALISM_LIMITS, Realism
+from rig.yamlcheck import (
+    BAD,
+    Problem,
+    ProblemsError,
+    Reader,
+    Spec,
+    compose,
+    fmt,
+    read_text,
+)
+from sim_model.params import (
+    FIELDS,
+    PRESETS,
+    STEP_TIMEOUT_MAX_S,
+    SYMBOLS,
+    WalkerParams,
+    preset,
+    range_of,
+)
+from sim_model.units import unit_of
+
+__all__ = [
+    "Condition",
+    "Controller",
+    "Problem",
+    "Protocol",
+    "ProtocolError",
+    "SuccessCriterion",
+    "load_protocol",
+    "parse_protocol",
+]
 
 ORDERS = ("sequential", "randomized-blocks")
 
-# --------------------------------------------------------------------------------------
-# Problems
 
-
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong with a protocol, printed as one line an editor can jump to."""
-
-    file: str
-    line: int | None
-    """1-based line of the offending YAML node; None when there is no line (missing file)."""
-    path: str
-    """Key path, ``conditions.grid.l_6[2]`` (list items 0-based); empty for the whole file."""
-    message: str
-
-    def __str__(self) -> str:
-        where = self.file if self.line is None else f"{self.file}:{self.line}"
-        return f"{where}: {self.path}: {self.message}" if self.path else f"{where}: {self.message}"
-
-
-class ProtocolError(Exception):
+class ProtocolError(ProblemsError):
     """A protocol that cannot be run; ``problems`` lists every reason, one line each."""
 
-    def __init__(self, problems: list[Problem]):
-        self.problems = sorted(problems, key=lambda p: p.line or 0)  # stable: file order
-        super().__init__("\n".join(str(p) for p in self.problems))
+
+# Caps: every protocol that validates finishes, in bounded time, memory and disk. Each
+# is in protocols/README.md (Limits, "Caps"), with its reason.
+
+#: Trials in a session (conditions x repetitions): at ~10 s each, 10,000 are a day of walks.
+MAX_TRIALS = 10_000
+#: Conditions of a grid (the product of its axes' lengths, checked before it is
+#: expanded) or of a list: a session compares conditions, it does not search a space.
+MAX_CONDITIONS = 1000
+#: Repetitions of each condition (20 give a success rate within about +-0.2).
+MAX_REPETITIONS = 1000
+#: ``success.max_steps``, and its default: a walk ends after at most this many steps.
+MAX_STEPS = 1000
+#: ``success.step_timeout_s``: STEP_TIMEOUT_MIN_S..STEP_TIMEOUT_MAX_S (sim_model.params,
+#: with the parameter): this walker steps every 0.4-0.7 s (T_set 0.55 s), so a shorter
+#: timeout fails every walk; a longer one waits on a stalled walker for nothing.
+#: The longest a walk can last: each heel strike within step_timeout_s of the last (or
+#: of the launch), at most max_steps of them; derived, not set (``max_walk_s``).
+MAX_WALK_S = MAX_STEPS * STEP_TIMEOUT_MAX_S
+#: ``success.track_length_m``: a laboratory's floor (the paper's track is a few metres).
+MAX_TRACK_M = 100.0
+#: ``model.trials``: Monte Carlo launches per condition (2000 give +-0.01 on a rate).
+MAX_MODEL_TRIALS = 1_000_000
+#: ``retry_aborted``: a trial that aborts ten times in a row needs the operator, not more.
+MAX_RETRIES = 10
+#: ``seed`` is below this: session.yaml, trials.csv and ``--seed`` hold a signed 64-bit int.
+SEED_LIMIT = 2**63
+#: ``name`` and condition labels: the session directory is named after the name.
+MAX_NAME_CHARS = 100
+#: The file's size, its YAML's nesting and node count, and the problems shown: the
+#: checker's own caps (rig.yamlcheck: MAX_FILE_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES,
+#: MAX_PROBLEMS).
 
 
-# --------------------------------------------------------------------------------------
-# Limits
+@functools.cache
+def setpoint_max_m() -> float:
+    """The HOST_CMD length setpoints' range, read from walker_board.dbc (L1_D: 0..0.5 m):
+    the longest leg the board can be told to hold. Loaded only when a protocol sets
+    l_2max (the DBC's loader is most of what validation would otherwise import)."""
+    from drivers.codec import HostCmd, default_codec
 
-
-@dataclass(frozen=True)
-class Spec:
-    """What one value may be: its kind, unit and range."""
-
-    kind: str = "float"
-    """``float`` (int accepted), ``int``, ``str`` (non-empty), ``text`` (any string), ``enum``."""
-    unit: str = ""
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    """The lower bound itself is not allowed (a period, a gain)."""
-    allow_inf: bool = False
-    choices: tuple[str, ...] = ()
-    nullable: bool = False
-
-
-_UNITS = (
-    ("_kg_m2", "kg m^2"),
-    ("_m_s2", "m/s^2"),
-    ("_1_s2", "1/s^2"),
-    ("_1_s", "1/s"),
-    ("_rad_s", "rad/s"),
-    ("_kg", "kg"),
-    ("_rad", "rad"),
-    ("_hz", "Hz"),
-    ("_ppm", "ppm"),
-    ("_m", "m"),
-    ("_s", "s"),
-    ("_N", "N"),
-    ("_n", "N"),
-)
-
-
-def unit_of(name: str) -> str:
-    """The unit a field name ends in (``l_6_m`` -> ``m``); empty if none."""
-    for suffix, unit in _UNITS:
-        if name.endswith(suffix):
-            return unit
-    return ""
-
-
-def _positive(name: str, **kw: Any) -> Spec:
-    return Spec(unit=unit_of(name), lo=0.0, lo_open=True, **kw)
-
-
-def _nonneg(name: str, **kw: Any) -> Spec:
-    return Spec(unit=unit_of(name), lo=0.0, **kw)
-
-
-def _between(name: str, lo: float, hi: float) -> Spec:
-    return Spec(unit=unit_of(name), lo=lo, hi=hi)
-
-
-#: Stroke of the telescopic joint (Table IV: l_l2 0.3 m, +0 -0.12).
-STROKE_MAX_M = 0.12
-#: Counterweight limits. Table IV says "voluntarily mass"; these are the attachment's.
-M_C_MAX_KG = 2.0
-L_6_MAX_M = 0.30
-#: The HOST_CMD length setpoints' range, read from walker_board.dbc (L1_D: 0..0.5 m).
-L_SETPOINT_MAX_M = float(default_codec().signal_for(HostCmd, "l1_d_m").maximum)
-
-#: Ranges of the walker's parameters. Table IV (the experimental machine) gives the
-#: masses and the stroke; the rest are physical sense (lengths >= 0, gains > 0), so
-#: that the virtual robot can still explore (R, m_1, l_4 ...) beyond the real machine.
-WALKER_SPECS: dict[str, Spec] = {
-    "m_1_kg": _positive("m_1_kg"),
-    "m_2_kg": _between("m_2_kg", 1.1, 1.6),  # Table IV: 1.6 (+0 -0.5) kg
-    "m_H_kg": _between("m_H_kg", 0.0, 2.2),  # Table IV: 0 (+0 -2.2) kg
-    "m_l_kg": _between("m_l_kg", 0.0, 3.5),  # Table IV: 0 (+0 -3.5) kg
-    "m_c_kg": _between("m_c_kg", 0.0, M_C_MAX_KG),
-    "l_1_m": _positive("l_1_m"),
-    "l_2max_m": Spec(unit="m", lo=0.0, lo_open=True, hi=L_SETPOINT_MAX_M),
-    "l_3_m": _nonneg("l_3_m"),
-    "l_4_m": _nonneg("l_4_m"),
-    "l_5_m": _nonneg("l_5_m"),
-    "l_6_m": _between("l_6_m", 0.0, L_6_MAX_M),
-    "theta_c_rad": _between("theta_c_rad", -math.pi, math.pi),
-    "R_m": _positive("R_m"),
-    "g_m_s2": _positive("g_m_s2"),
-    "I_1_kg_m2": _nonneg("I_1_kg_m2"),
-    "I_2_kg_m2": _nonneg("I_2_kg_m2"),
-    "A_m": _between("A_m", 0.0, STROKE_MAX_M),  # eq. 13 shortens the leg by up to A
-    "T_set_s": _positive("T_set_s"),
-    "K_P_1_s2": _positive("K_P_1_s2"),
-    "K_D_1_s": _positive("K_D_1_s"),
-    "u_max_N": _positive("u_max_N", allow_inf=True),
-    "stance_rule": Spec(kind="enum", choices=STANCE_RULES),
-    "stroke_m": Spec(unit="m", lo=0.0, lo_open=True, hi=STROKE_MAX_M),
-    "theta_fall_rad": Spec(unit="rad", lo=0.0, lo_open=True, hi=math.pi / 2),
-    "hip_min_m": _nonneg("hip_min_m"),
-    "step_timeout_s": _positive("step_timeout_s"),
-}
+    return float(default_codec().signal_for(HostCmd, "l1_d_m").maximum)
 
 
 def walker_spec(field_name: str) -> Spec:
-    """The Spec of a WalkerParams field; a field added later is at least checked for sign."""
-    if field_name in WALKER_SPECS:
-        return WALKER_SPECS[field_name]
+    """The Spec of a WalkerParams field, from the range declared with it."""
+    rng = range_of(field_name)
+    if rng.choices:
+        return Spec(kind="enum", choices=rng.choices)
     if FIELDS[field_name].type == "str":
         return Spec(kind="str")
-    return _nonneg(field_name, allow_inf=True)
+    hi = rng.hi
+    if field_name == "l_2max_m":
+        hi = setpoint_max_m()
+    return Spec(
+        unit=unit_of(field_name),
+        lo=rng.lo,
+        hi=hi,
+        lo_open=rng.lo_open,
+        allow_inf=rng.allow_inf,
+    )
 
 
 def _canonical(field_name: str) -> str:
@@ -207,8 +167,8 @@ TOP_KEYS = (
 )
 REQUIRED_TOP = ("name", "robot", "conditions", "repetitions")
 LAUNCH_SIGMAS = ("sigma_theta_1_rad", "sigma_dtheta_1_rad_s", "sigma_dtheta_2_rad_s")
-#: FaultPlan checks these itself (probabilities, the switch number, the bounce count).
-_FAULTS_SELF_CHECKED = ("drop", "delay", "corrupt", "duplicate", "stuck_switch", "bounce")
+#: FaultPlan checks these itself, with its own messages (probabilities, the switch number).
+_FAULTS_SELF_CHECKED = ("drop", "delay", "corrupt", "duplicate", "stuck_switch")
 
 
 # --------------------------------------------------------------------------------------
@@ -236,8 +196,15 @@ class SuccessCriterion:
     """The walk ends (success if min_steps reached) at the end of the track."""
     step_timeout_s: float = 1.5
     """No heel strike for this long: the walker stalled or fell."""
-    max_steps: int | None = None
-    """End the walk after this many steps (bounds a session's time); None: no limit."""
+    max_steps: int | None = MAX_STEPS
+    """End the walk after this many steps (bounds a session's time). A protocol always has
+    one (null there means the default); None, from Python only, is no limit."""
+
+    @property
+    def max_walk_s(self) -> float:
+        """The longest a walk can last: max_steps heel strikes, each within step_timeout_s
+        of the last (else the walk ends at step_timeout). At most MAX_WALK_S."""
+        return math.inf if self.max_steps is None else self.max_steps * self.step_timeout_s
 
 
 @dataclass(frozen=True)
@@ -381,253 +348,56 @@ def load_protocol(path: str | Path) -> Protocol:
     """Read and validate a protocol file; ProtocolError lists every problem."""
     file = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProtocolError([Problem(file, None, "", "no such file")]) from None
-    except UnicodeDecodeError:
-        raise ProtocolError([Problem(file, None, "", "not a UTF-8 text file")]) from None
-    except OSError as e:
-        raise ProtocolError([Problem(file, None, "", f"cannot read: {e.strerror}")]) from None
+        text = read_text(path, file)
+    except ProblemsError as e:
+        raise ProtocolError(e.problems) from None
     return parse_protocol(text, file, source=file)
 
 
 def parse_protocol(text: str, file: str = "<string>", source: str | None = None) -> Protocol:
     """Validate protocol text; ``file`` is what the problem lines name."""
-    loader = yaml.SafeLoader(text)
     try:
-        node = loader.get_single_node()
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        line = mark.line + 1 if mark else None
-        what = e.problem or e.context or "unreadable"
-        raise ProtocolError([Problem(file, line, "", f"YAML syntax error: {what}")]) from None
-    except yaml.YAMLError as e:
-        raise ProtocolError([Problem(file, None, "", f"YAML error: {e}")]) from None
-    finally:
-        loader.dispose()
-    if node is None:
-        raise ProtocolError([Problem(file, None, "", "the file is empty")])
+        node, loader = compose(text, file)
+    except ProblemsError as e:
+        raise ProtocolError(e.problems) from None
     return _build(node, loader, file, source)
 
 
 # --------------------------------------------------------------------------------------
 # Validation
 
-_BAD = object()
-"""A value that failed its check (the problem is already recorded)."""
-_NUMBER_TEXT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)$")
-"""``1e-3``: YAML 1.1 (PyYAML) reads exponents without a dot as strings; we take them."""
 
+def _walker_values(
+    r: Reader, keys: dict[str, tuple[Node, Node]], path: str, where: str
+) -> dict[str, Any] | None:
+    """Walker parameters by symbol or field name -> {canonical symbol: value}.
 
-def _fmt(v: Any) -> str:
-    """A value as the user would type it."""
-    if isinstance(v, float) and math.isfinite(v) and abs(abs(v) - math.pi) < 1e-15:
-        return "-pi" if v < 0 else "pi"
-    return repr(v) if isinstance(v, str) else str(v)
-
-
-def _describe(v: Any) -> str:
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f"the string {v!r}"
-    if isinstance(v, list):
-        return "a list"
-    if isinstance(v, dict):
-        return "a mapping"
-    return _fmt(v)
-
-
-class _Reader:
-    """Walks the YAML node tree, converting values and recording problems."""
-
-    def __init__(self, file: str, loader: yaml.SafeLoader):
-        self.file = file
-        self.loader = loader
-        self.problems: list[Problem] = []
-
-    def problem(self, node: Node | None, path: str, message: str) -> None:
-        mark = getattr(node, "start_mark", None)
-        self.problems.append(Problem(self.file, mark.line + 1 if mark else None, path, message))
-
-    # --- structure ---
-
-    def plain(self, node: Node) -> Any:
-        """A scalar's value; a list or mapping as an empty list or dict (for messages)."""
-        if isinstance(node, SequenceNode):
-            return []
-        if isinstance(node, MappingNode):
-            return {}
-        try:
-            return self.loader.construct_object(node, deep=True)
-        except yaml.YAMLError as e:
-            return _Unreadable(getattr(e, "problem", None) or str(e))
-
-    def mapping(
-        self,
-        node: Node,
-        path: str,
-        allowed: tuple[str, ...] | None,
-        required: tuple[str, ...] = (),
-        what: str = "",
-        hint: str = "",
-    ) -> dict[str, tuple[Node, Node]] | None:
-        """Keys -> (key node, value node); unknown, duplicate and missing keys are problems.
-
-        ``allowed`` None: any string key (the caller checks them).
-        """
-        if not isinstance(node, MappingNode):
-            got = _describe(self.plain(node))
-            self.problem(node, path, f"expected a mapping{what}, got {got}")
-            return None
-        try:
-            self.loader.flatten_mapping(node)
-        except yaml.YAMLError as e:
-            self.problem(node, path, f"bad merge key: {getattr(e, 'problem', e)}")
-            return None
-        out: dict[str, tuple[Node, Node]] = {}
-        for k, v in node.value:
-            key = self.plain(k)
-            kpath = f"{path}.{key}" if path else str(key)
-            if not isinstance(key, str):
-                self.problem(k, path or "(top)", f"keys must be names, got {_describe(key)}")
-                continue
-            if key in out:
-                line = out[key][0].start_mark.line + 1 if out[key][0].start_mark else "?"
-                self.problem(k, kpath, f"duplicate key (first on line {line})")
-                continue
-            if allowed is not None and key not in allowed:
-                self.problem(k, kpath, _unknown(key, allowed, hint))
-                continue
-            out[key] = (k, v)
-        for key in required:
-            if key not in out:
-                self.problem(node, path, f"missing required key {key!r}")
-        return out
-
-    def sequence(self, node: Node, path: str, what: str = "") -> list[Node] | None:
-        if not isinstance(node, SequenceNode):
-            self.problem(node, path, f"expected a list{what}, got {_describe(self.plain(node))}")
-            return None
-        return list(node.value)
-
-    # --- values ---
-
-    def value(self, node: Node, path: str, spec: Spec) -> Any:
-        """The checked value of a scalar, or _BAD."""
-        v = self.plain(node)
-        if isinstance(v, _Unreadable):
-            self.problem(node, path, f"cannot read this value: {v.why}")
-            return _BAD
-        if v is None and spec.nullable:
-            return None
-        if spec.kind == "text":
-            if not isinstance(v, str):
-                self.problem(node, path, f"expected a string, got {_describe(v)}")
-                return _BAD
-            return v
-        if spec.kind == "str":
-            if not isinstance(v, str) or not v.strip():
-                self.problem(node, path, f"expected a non-empty string, got {_describe(v)}")
-                return _BAD
-            return v
-        if spec.kind == "enum":
-            if not isinstance(v, str) or v not in spec.choices:
-                got = repr(v) if isinstance(v, str) else _describe(v)
-                self.problem(node, path, f"{got} is not one of {', '.join(spec.choices)}")
-                return _BAD
-            return v
-        if isinstance(v, str) and _NUMBER_TEXT.match(v.strip()):
-            v = float(v)
-        unit = f" {spec.unit}" if spec.unit else ""
-        if spec.kind == "int":
-            if isinstance(v, bool) or not isinstance(v, int):
-                self.problem(node, path, f"expected an integer, got {_describe(v)}")
-                return _BAD
+    None if any is bad (so combined checks are not run on half a condition).
+    """
+    out: dict[str, Any] = {}
+    seen: dict[str, str] = {}
+    ok = True
+    for key, (knode, vnode) in keys.items():
+        kpath = f"{path}.{key}"
+        fname = _ALIASES.get(key)
+        if fname is None:
+            ok = False
+            continue  # reported by mapping()
+        if fname in _MISPLACED and (where == "robot" or fname == "step_timeout_s"):
+            r.problem(knode, kpath, f"not a {where} parameter: {_MISPLACED[fname]}")
+            ok = False
+            continue
+        if fname in seen:
+            r.problem(knode, kpath, f"same parameter as {seen[fname]} ({fname})")
+            ok = False
+            continue
+        seen[fname] = key
+        v = r.value(vnode, kpath, walker_spec(fname))
+        if v is BAD:
+            ok = False
         else:
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                self.problem(node, path, f"expected a number{' in' + unit}, got {_describe(v)}")
-                return _BAD
-            v = float(v)
-            if math.isnan(v):
-                self.problem(node, path, "nan is not a number")
-                return _BAD
-            if math.isinf(v) and not spec.allow_inf:
-                self.problem(node, path, f"{_fmt(v)} is not a finite number")
-                return _BAD
-        shown = node.value if isinstance(node, ScalarNode) else _fmt(v)  # as written
-        if spec.lo is not None:
-            if spec.lo_open and v <= spec.lo:
-                self.problem(node, path, f"{shown} must be above {_fmt(spec.lo)}{unit}")
-                return _BAD
-            if v < spec.lo:
-                self.problem(node, path, f"{shown} is below {_fmt(spec.lo)}{unit}")
-                return _BAD
-        if spec.hi is not None and v > spec.hi:
-            self.problem(node, path, f"{shown} is above {_fmt(spec.hi)}{unit}")
-            return _BAD
-        return v
-
-    def section(
-        self, keys: dict[str, tuple[Node, Node]], specs: dict[str, Spec], path: str
-    ) -> dict[str, Any]:
-        """Check every present key of a flat section; returns the good values."""
-        out = {}
-        for key, (_, vnode) in keys.items():
-            v = self.value(vnode, f"{path}.{key}", specs[key])
-            if v is not _BAD:
-                out[key] = v
-        return out
-
-    def walker_values(
-        self,
-        keys: dict[str, tuple[Node, Node]],
-        path: str,
-        where: str,
-    ) -> dict[str, Any] | None:
-        """Walker parameters by symbol or field name -> {canonical symbol: value}.
-
-        None if any is bad (so combined checks are not run on half a condition).
-        """
-        out: dict[str, Any] = {}
-        seen: dict[str, str] = {}
-        ok = True
-        for key, (knode, vnode) in keys.items():
-            kpath = f"{path}.{key}"
-            fname = _ALIASES.get(key)
-            if fname is None:
-                ok = False
-                continue  # reported by mapping()
-            if fname in _MISPLACED and (where == "robot" or fname == "step_timeout_s"):
-                self.problem(knode, kpath, f"not a {where} parameter: {_MISPLACED[fname]}")
-                ok = False
-                continue
-            if fname in seen:
-                self.problem(knode, kpath, f"same parameter as {seen[fname]} ({fname})")
-                ok = False
-                continue
-            seen[fname] = key
-            v = self.value(vnode, kpath, walker_spec(fname))
-            if v is _BAD:
-                ok = False
-            else:
-                out[CANONICAL[fname]] = v
-        return out if ok else None
-
-
-@dataclass(frozen=True)
-class _Unreadable:
-    why: str
-
-
-def _unknown(key: str, allowed: tuple[str, ...], hint: str = "") -> str:
-    """Name the nearest valid key, else say what is valid."""
-    near = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
-    if near:
-        return f"unknown key; did you mean {near[0]!r}?"
-    return f"unknown key; valid keys: {hint or ', '.join(allowed)}"
+            out[CANONICAL[fname]] = v
+    return out if ok else None
 
 
 _PARAM_HINT = "a paper symbol (m_c, l_6, theta_c, m_l, R, A, T_set, ...) or a WalkerParams field"
@@ -643,8 +413,8 @@ def _condition_names() -> tuple[str, ...]:
 
 def _default_label(m_c: float, l_6: float, theta_c: float, overrides: dict[str, Any]) -> str:
     """``m_c=0.05 l_6=0.17 theta_c=1.18``, then any other parameter the condition sets."""
-    parts = [f"m_c={_fmt(m_c)}", f"l_6={_fmt(l_6)}", f"theta_c={_fmt(theta_c)}"]
-    parts += [f"{k}={_fmt(v)}" for k, v in overrides.items() if k not in ("m_c", "l_6", "theta_c")]
+    parts = [f"m_c={fmt(m_c)}", f"l_6={fmt(l_6)}", f"theta_c={fmt(theta_c)}"]
+    parts += [f"{k}={fmt(v)}" for k, v in overrides.items() if k not in ("m_c", "l_6", "theta_c")]
     return " ".join(parts)
 
 
@@ -652,14 +422,14 @@ def _combined_checks(p: WalkerParams) -> list[str]:
     """Limits that involve two parameters."""
     out = []
     if p.A_m > p.stroke_m:
-        out.append(f"A {_fmt(p.A_m)} m is more than the stroke {_fmt(p.stroke_m)} m")
+        out.append(f"A {fmt(p.A_m)} m is more than the stroke {fmt(p.stroke_m)} m")
     if p.l_2min_m <= 0:
-        out.append(f"stroke {_fmt(p.stroke_m)} m is not less than l_2max {_fmt(p.l_2max_m)} m")
+        out.append(f"stroke {fmt(p.stroke_m)} m is not less than l_2max {fmt(p.l_2max_m)} m")
     return out
 
 
 def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -> Protocol:
-    r = _Reader(file, loader)
+    r = Reader(file, loader)
     top = r.mapping(node, "", TOP_KEYS, REQUIRED_TOP, what=" of protocol keys")
     if top is None:
         raise ProtocolError(r.problems)
@@ -668,25 +438,28 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
         return top[key][1] if key in top else None
 
     # --- scalars ---
-    name = r.value(get("name"), "name", Spec(kind="str")) if "name" in top else _BAD
+    name_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
+    name = r.value(get("name"), "name", name_spec) if "name" in top else BAD
     description = ""
     if "description" in top:
         description = r.value(get("description"), "description", Spec(kind="text"))
     repetitions = (
-        r.value(get("repetitions"), "repetitions", Spec(kind="int", lo=1))
+        r.value(get("repetitions"), "repetitions", Spec(kind="int", lo=1, hi=MAX_REPETITIONS))
         if "repetitions" in top
-        else _BAD
+        else BAD
     )
     order = "sequential"
     if "order" in top:
         order = r.value(get("order"), "order", Spec(kind="enum", choices=ORDERS))
-    seed = r.value(get("seed"), "seed", Spec(kind="int", lo=0)) if "seed" in top else 0
+    seed_spec = Spec(kind="int", lo=0, hi=SEED_LIMIT - 1)
+    seed = r.value(get("seed"), "seed", seed_spec) if "seed" in top else 0
     retry = 2
     if "retry_aborted" in top:
-        retry = r.value(get("retry_aborted"), "retry_aborted", Spec(kind="int", lo=0))
+        retry_spec = Spec(kind="int", lo=0, hi=MAX_RETRIES)
+        retry = r.value(get("retry_aborted"), "retry_aborted", retry_spec)
 
     # --- robot ---
-    preset_name: Any = _BAD
+    preset_name: Any = BAD
     robot_overrides: dict[str, Any] | None = None
     if "robot" in top:
         rk = r.mapping(
@@ -697,16 +470,16 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
                 preset_name = r.value(
                     rk.pop("preset")[1], "robot.preset", Spec(kind="enum", choices=tuple(PRESETS))
                 )
-            robot_overrides = r.walker_values(rk, "robot", "robot")
+            robot_overrides = _walker_values(r, rk, "robot", "robot")
 
     # --- controller ---
     controller: Controller | None = None
     ctl_specs = {
-        "A": WALKER_SPECS["A_m"],
-        "T_set": WALKER_SPECS["T_set_s"],
+        "A": walker_spec("A_m"),
+        "T_set": walker_spec("T_set_s"),
         "rate_hz": RATE_SPEC,
-        "K_P": WALKER_SPECS["K_P_1_s2"],
-        "K_D": WALKER_SPECS["K_D_1_s"],
+        "K_P": walker_spec("K_P_1_s2"),
+        "K_D": walker_spec("K_D_1_s"),
     }
     ck = r.mapping(get("controller"), "controller", tuple(ctl_specs)) if "controller" in top else {}
     if ck is not None:
@@ -725,15 +498,17 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     # --- success ---
     success: SuccessCriterion | None = None
     suc_specs = {
-        "min_steps": Spec(kind="int", lo=1),
-        "track_length_m": _positive("track_length_m"),
-        "step_timeout_s": WALKER_SPECS["step_timeout_s"],
-        "max_steps": Spec(kind="int", lo=1, nullable=True),
+        "min_steps": Spec(kind="int", lo=1, hi=MAX_STEPS),
+        "track_length_m": Spec(unit="m", lo=0.0, lo_open=True, hi=MAX_TRACK_M),
+        "step_timeout_s": walker_spec("step_timeout_s"),
+        "max_steps": Spec(kind="int", lo=1, hi=MAX_STEPS, nullable=True),
     }
     sk = r.mapping(get("success"), "success", tuple(suc_specs)) if "success" in top else {}
     if sk is not None:
         n0 = len(r.problems)
         sv = r.section(sk, suc_specs, "success")
+        if sv.get("max_steps", MAX_STEPS) is None:  # null: the default (older session.yaml)
+            sv["max_steps"] = MAX_STEPS
         if len(r.problems) == n0:
             success = SuccessCriterion(**{**dataclasses.asdict(SuccessCriterion()), **sv})
             if success.max_steps is not None and success.max_steps < success.min_steps:
@@ -752,7 +527,7 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     spread = "nominal"
     launch_specs = {
         "spread": Spec(kind="enum", choices=tuple(SPREADS)),
-        **{s: _nonneg(s) for s in LAUNCH_SIGMAS},
+        **{s: Spec(unit=unit_of(s), lo=0.0) for s in LAUNCH_SIGMAS},
     }
     lk = r.mapping(get("launch"), "launch", tuple(launch_specs)) if "launch" in top else {}
     if lk is not None:
@@ -766,13 +541,26 @@ def _build(node: Node, loader: yaml.SafeLoader, file: str, source: str | None) -
     model_trials: Any = 2000
     mk = r.mapping(get("model"), "model", ("trials",)) if "model" in top else {}
     if mk is None:
-        model_trials = _BAD
+        model_trials = BAD
     elif "trials" in mk:
-        model_trials = r.value(mk["trials"][1], "model.trials", Spec(kind="int", lo=1))
+        trials_spec = Spec(kind="int", lo=1, hi=MAX_MODEL_TRIALS)
+        model_trials = r.value(mk["trials"][1], "model.trials", trials_spec)
 
     # --- virtual robot and faults ---
     realism = _read_dataclass(r, get("virtual"), "virtual", Realism)
     faults = _read_dataclass(r, get("faults"), "faults", FaultPlan)
+
+    # --- the session's size: conditions x repetitions ---
+    if raw_conditions is not None and isinstance(repetitions, int):
+        n = len(raw_conditions) * repetitions
+        if n > MAX_TRIALS:
+            r.problem(
+                get("repetitions"),
+                "repetitions",
+                f"{_plural(len(raw_conditions), 'condition')} x {repetitions} = {n} trials; "
+                f"at most {MAX_TRIALS} in a session",
+            )
+            raw_conditions = None
 
     # --- combined: every condition must give a buildable walker within limits ---
     conditions: list[Condition] = []
@@ -828,7 +616,7 @@ def _base_params(
 
 
 def _check_conditions(
-    r: _Reader,
+    r: Reader,
     base: WalkerParams,
     raw: list[tuple[Node, str, dict[str, Any], str | None]],
     robot_node: Node | None,
@@ -865,7 +653,7 @@ def _check_conditions(
 
 
 def _read_conditions(
-    r: _Reader, node: Node
+    r: Reader, node: Node
 ) -> list[tuple[Node, str, dict[str, Any], str | None]] | None:
     """Conditions in order, as (node, path, {symbol: value}, label or None); None if bad."""
     ck = r.mapping(node, "conditions", ("grid", "list"))
@@ -890,7 +678,8 @@ def _read_conditions(
         if not gk:
             r.problem(gnode, "conditions.grid", "needs at least one parameter")
             return None
-        axes: list[list[dict[str, Any]]] = []
+        # the axes' shapes first: a grid too large is refused before a value is read
+        shapes: list[tuple[str, str, list[Node]]] = []  # (path, field, value nodes)
         seen: dict[str, str] = {}
         ok = True
         for key, (knode, vnode) in gk.items():
@@ -913,31 +702,43 @@ def _read_conditions(
                 r.problem(vnode, path, "needs at least one value")
                 ok = False
                 continue
+            shapes.append((path, fname, items))
+        if not ok:
+            return None
+        lengths = [len(items) for _, _, items in shapes]
+        size = math.prod(lengths)
+        if size > MAX_CONDITIONS:
+            r.problem(
+                gnode,
+                "conditions.grid",
+                f"{' x '.join(map(str, lengths))} = {size} conditions; at most {MAX_CONDITIONS}",
+            )
+            return None
+        axes: list[list[dict[str, Any]]] = []
+        for path, fname, items in shapes:
             axis: list[dict[str, Any]] = []
             for j, item in enumerate(items):
                 v = r.value(item, f"{path}[{j}]", walker_spec(fname))
-                if v is _BAD:
+                if v is BAD:
                     ok = False
                 elif {CANONICAL[fname]: v} in axis:
-                    r.problem(item, f"{path}[{j}]", f"duplicate value {_fmt(v)}")
+                    r.problem(item, f"{path}[{j}]", f"duplicate value {fmt(v)}")
                     ok = False
                 else:
                     axis.append({CANONICAL[fname]: v})
             axes.append(axis)
         if not ok:
             return None
-        for combo in itertools.product(*axes):
-            overrides: dict[str, Any] = {}
-            for part in combo:
-                overrides.update(part)
-            out.append((gnode, "conditions.grid", overrides, None))
-        return out
+        return [(gnode, "conditions.grid", o, None) for o in _expand_grid(axes)]
     lnode = ck["list"][1]
     items = r.sequence(lnode, "conditions.list", " of conditions")
     if items is None:
         return None
     if not items:
         r.problem(lnode, "conditions.list", "needs at least one condition")
+        return None
+    if len(items) > MAX_CONDITIONS:
+        r.problem(lnode, "conditions.list", f"{len(items)} conditions; at most {MAX_CONDITIONS}")
         return None
     ok = True
     for j, item in enumerate(items):
@@ -948,21 +749,35 @@ def _read_conditions(
             continue
         label = None
         if "label" in ik:
-            label = r.value(ik.pop("label")[1], f"{path}.label", Spec(kind="str"))
-            ok = ok and label is not _BAD
-        overrides = r.walker_values(ik, path, "condition")
-        if overrides is None or label is _BAD:
+            label_spec = Spec(kind="str", max_len=MAX_NAME_CHARS)
+            label = r.value(ik.pop("label")[1], f"{path}.label", label_spec)
+            ok = ok and label is not BAD
+        overrides = _walker_values(r, ik, path, "condition")
+        if overrides is None or label is BAD:
             ok = False
             continue
         out.append((item, path, overrides, label))
     return out if ok else None
 
 
-def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
+def _expand_grid(axes: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """The full factorial, first axis slowest: each condition's {symbol: value}. Called
+    only once the product of the axes' lengths is known to be at most MAX_CONDITIONS."""
+    out = []
+    for combo in itertools.product(*axes):
+        overrides: dict[str, Any] = {}
+        for part in combo:
+            overrides.update(part)
+        out.append(overrides)
+    return out
+
+
+def _read_dataclass(r: Reader, node: Node | None, path: str, cls: type) -> Any:
     """A Realism or FaultPlan: its defaults with the mapping's fields replaced.
 
-    Types and signs are checked here, with the line; the class's own range checks
-    (``__post_init__``) become a Problem on the key that fails them.
+    Types and ranges (the class's own ``REALISM_LIMITS``, ``FAULT_LIMITS``) are checked
+    here, with the line; what the class checks beyond (``__post_init__``: probabilities,
+    the switch number) becomes a Problem on the key that fails it, in the class's words.
     """
     if node is None:
         return cls()
@@ -971,17 +786,25 @@ def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
     if keys is None:
         return None
     base = cls()
-    ideal = cls.ideal() if hasattr(cls, "ideal") else base
+    limits = REALISM_LIMITS if cls is Realism else FAULT_LIMITS
     values: dict[str, Any] = {}
     for key, (_, vnode) in keys.items():
-        kind = "int" if fields[key].type == "int" else "float"
-        inf_ok = any(_is_inf(getattr(d, key)) for d in (base, ideal))
-        self_checked = cls is FaultPlan and key in _FAULTS_SELF_CHECKED
-        spec = Spec(
-            kind=kind, unit=unit_of(key), lo=None if self_checked else 0.0, allow_inf=inf_ok
-        )
+        lim = limits[key]
+        kind = "int" if lim.integer else "float"
+        if cls is FaultPlan and key in _FAULTS_SELF_CHECKED:
+            spec = Spec(kind=kind)
+        else:
+            open_ended = math.isinf(lim.hi)
+            spec = Spec(
+                kind=kind,
+                unit=lim.unit,
+                lo=lim.lo,
+                hi=None if open_ended else lim.hi,
+                lo_open=lim.lo_open,
+                allow_inf=lim.inf_is_none or open_ended,
+            )
         v = r.value(vnode, f"{path}.{key}", spec)
-        if v is not _BAD:
+        if v is not BAD:
             values[key] = v
     complete = len(values) == len(keys)
     try:
@@ -996,7 +819,3 @@ def _read_dataclass(r: _Reader, node: Node | None, path: str, cls: type) -> Any:
                 return None
         r.problem(node, path, str(e))
         return None
-
-
-def _is_inf(v: Any) -> bool:
-    return isinstance(v, float) and math.isinf(v)

@@ -7,8 +7,11 @@ import csv
 import io
 import math
 import re
+from html.parser import HTMLParser
 from pathlib import Path
 
+import matplotlib.figure
+import matplotlib.text
 import numpy as np
 import pytest
 from scipy import stats as sps
@@ -20,11 +23,18 @@ from rig.protocol import load_protocol
 from rig.records import StateSample, Step, TrialInfo, TrialLog
 from rig.report import CONDITION_COLUMNS, ReportError, ReportOptions, make_report
 from rig.report.descriptors import describe, step_work
-from rig.report.fmt import DASH, display_csv
+from rig.report.fmt import DASH, display, display_csv
 from rig.report.model import predictions, requests
 from rig.report.plots import varies_l6
 from rig.session import COLUMNS, load_session
-from tests.rig.report_fixtures import ROOT, TrialSpec, linear, make_session, periods
+from tests.rig.report_fixtures import (
+    ROOT,
+    TrialSpec,
+    linear,
+    make_session,
+    mixed_protocol,
+    periods,
+)
 
 N_MODEL = 20
 EXACT_COLUMNS = [
@@ -465,3 +475,383 @@ def test_energy_per_step_is_robust_to_length_noise():
     covered = (t[1:] > 0.1) & (t[1:] <= 0.1 + 10 * 0.5)
     raw_abs = np.abs(du[covered]).sum() / 10
     assert raw_abs > 2 * exact
+
+
+# --- what the pages show ------------------------------------------------------------------
+
+
+class _Text(HTMLParser):
+    """The text a reader sees on a page: text content outside <style> and <script>, and the
+    alt and title attributes (shown when an image fails, on hover)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.parts: list[str] = []
+        self._hidden = 0
+
+    def handle_starttag(self, tag, attrs):
+        if tag in ("style", "script"):
+            self._hidden += 1
+        self.parts += [v for k, v in attrs if k in ("alt", "title") and v]
+
+    def handle_endtag(self, tag):
+        if tag in ("style", "script"):
+            self._hidden -= 1
+
+    def handle_data(self, data):
+        if not self._hidden:
+            self.parts.append(data)
+
+
+def shown_text(html: str) -> str:
+    parser = _Text()
+    parser.feed(html)
+    return "\n".join(parser.parts)
+
+
+#: Python's spellings of a missing or infinite number, as whole words ("nominal", "info" and
+#: "none of" do not match; "None" only capitalised, as Python prints it).
+PYTHON_VALUE = re.compile(r"\bNone\b|\b(?:nan|inf|infinity)\b", re.IGNORECASE)
+
+
+def python_values(text: str) -> list[str]:
+    """Every None/nan/inf token in ``text``, with some context."""
+    found = []
+    for m in PYTHON_VALUE.finditer(text):
+        if m.group().lower() == "none" and m.group() != "None":
+            continue  # the English word
+        found.append(text[max(0, m.start() - 40) : m.end() + 20].replace("\n", " "))
+    return found
+
+
+def test_python_values_are_found_as_words_only():
+    assert python_values("rate nan, max_steps None, MFPT inf, -inf, NaN") != []
+    assert len(python_values("nan None inf -inf NaN Infinity")) == 6
+    assert python_values("nominal launch; info; none of them; financial; Nonesuch; ∞; –") == []
+
+
+@pytest.mark.parametrize("column", ["label", "trials", "agree", "p_value", "mean_speed_m_s"])
+def test_display_writes_no_python_value(column):
+    for missing in (None, "", math.nan, np.float64("nan")):
+        assert display(column, missing) == DASH, (column, missing)
+    if column not in ("label", "agree"):
+        assert display(column, math.inf) == "∞" and display(column, -math.inf) == "-∞"
+
+
+@pytest.fixture
+def figure_texts(monkeypatch):
+    """PNG file name -> every visible text drawn in it (titles, labels, ticks, legend)."""
+    texts: dict[str, list[str]] = {}
+    real = matplotlib.figure.Figure.savefig
+
+    def spy(self, fname, *args, **kwargs):
+        real(self, fname, *args, **kwargs)  # draws: tick labels are final
+        texts[Path(fname).name] = [
+            t.get_text()
+            for t in self.findobj(matplotlib.text.Text)
+            if t.get_visible() and t.get_text()
+        ]
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    return texts
+
+
+#: Every case that leaves a number missing: condition 1 has a fall before any step (no
+#: speed, stride or period) and a trial whose MCAP is gone; condition 2 only aborts (no
+#: finished trial: no rate, no test); condition 3 has no trial at all; condition 4 has no
+#: counterweight, one finished trial (no sd) and no state data (no energy).
+MISSING = {
+    1: [TrialSpec("fall", steps=0), TrialSpec(mcap="missing"), "s"],
+    2: ["a", "a"],
+    4: [TrialSpec(states=False)],
+}
+
+
+@pytest.mark.parametrize("model", [False, True], ids=["no-model", "model"])
+def test_pages_show_no_python_none_nan_or_inf(tmp_path, model, figure_texts):
+    session = make_session(
+        tmp_path / "s",
+        MISSING,
+        protocol=mixed_protocol(max_steps=None),
+        meta={"backend": None, "software_version": None, "created": None},
+    )
+    files = make_report(
+        session,
+        ReportOptions(
+            model=model, model_trials=N_MODEL, cache_dir=tmp_path / "cache", show_progress=False
+        ),
+    )
+    rows = read_csv(files.conditions_csv)
+    # the cases are there: the CSV holds the missing numbers the pages must not spell out
+    assert rows[1]["trials"] == "0" and rows[1]["success_rate"] == "nan"
+    assert rows[2]["trials"] == "0" and rows[2]["aborted"] == "0"
+    assert rows[1]["max_steps_reached"] == ""  # nothing walked, not 0 steps
+    assert all(r["p_value"] == "nan" for r in rows[1:3])
+    assert rows[3]["energy_per_step_j"] == "nan" and rows[3]["steps_std"] == "nan"
+    assert read_csv(files.trials_csv)[0]["mean_speed_m_s"] == "nan"
+    if model:
+        assert rows[0]["p_value"] != "nan" and rows[1]["model_p"] != "nan"
+    html = shown_text(files.index_html.read_text(encoding="utf-8"))
+    md = files.report_md.read_text(encoding="utf-8")
+    for name, text in (("index.html", html), ("report.md", md)):
+        assert python_values(text) == [], name
+        # a protocol without max_steps walks to the cap (protocols/README.md), shown as such
+        assert "max_steps 1000)" in text, name
+        assert DASH in text
+    assert "backend\nnot recorded" in html and "- **backend**: not recorded" in md
+    assert sorted(figure_texts) == sorted(f.name for f in files.figures)
+    for name, texts in figure_texts.items():
+        assert python_values("\n".join(texts)) == [], name
+
+
+class _Tables(HTMLParser):
+    """Table id -> its header and body rows, as the cells' text."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, list[list[str]]] = {}
+        self._rows: list[list[str]] | None = None
+        self._cell: list[str] | None = None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "table":
+            self._rows = self.tables.setdefault(dict(attrs).get("id", ""), [])
+        elif tag == "tr" and self._rows is not None:
+            self._rows.append([])
+        elif tag in ("td", "th") and self._rows is not None:
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag == "table":
+            self._rows = None
+        elif tag in ("td", "th") and self._rows is not None and self._cell is not None:
+            self._rows[-1].append("".join(self._cell))
+            self._cell = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def html_tables(html: str) -> dict[str, list[dict[str, str]]]:
+    """Table id -> its rows as {header: shown text}."""
+    parser = _Tables()
+    parser.feed(html)
+    out = {}
+    for id_, (head, *body) in parser.tables.items():
+        out[id_] = [dict(zip(head, row, strict=True)) for row in body]
+    return out
+
+
+def md_tables(md: str) -> dict[str, list[dict[str, str]]]:
+    """Section title -> the rows of the table under it as {header: text}."""
+    out: dict[str, list[dict[str, str]]] = {}
+    title, lines = "", md.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("## "):
+            title = line[3:]
+        elif line.startswith("| ") and not lines[i - 1].startswith("|"):
+            head = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+            rows = []
+            for row in lines[i + 2 :]:
+                if not row.startswith("|"):
+                    break
+                cells = [c.strip() for c in re.split(r"(?<!\\)\|", row)[1:-1]]
+                rows.append(dict(zip(head, cells, strict=True)))
+            out[title] = rows
+    return out
+
+
+#: Randomized blocks: each block runs every condition once, in a shuffled order.
+BLOCKS = [3, 1, 4, 2, 2, 4, 1, 3]
+
+
+@pytest.fixture(scope="module")
+def shuffled(tmp_path_factory):
+    """The mixed protocol's four conditions, run in randomized blocks, and its report."""
+    base = tmp_path_factory.mktemp("shuffled")
+    session = make_session(
+        base / "s",
+        {1: ["s", "f"], 2: ["f", "s"], 3: ["s", "s"], 4: ["f", "f"]},
+        protocol=mixed_protocol(),
+        order=BLOCKS,
+    )
+    options = ReportOptions(model_trials=N_MODEL, cache_dir=base / "cache", show_progress=False)
+    return make_report(session, options)
+
+
+def test_conditions_are_listed_in_condition_order(shuffled, monkeypatch):
+    files = shuffled
+    trials = read_csv(files.trials_csv)
+    assert [int(t["condition"]) for t in trials] == BLOCKS  # they ran shuffled
+    assert [int(t["trial"]) for t in trials] == list(range(1, 9))  # trials.csv: as they ran
+    labels = [c.label for c in files.report.conditions]
+    assert sorted(labels) != labels  # neither label order ...
+    masses = [c.m_c_kg for c in files.report.conditions]
+    assert sorted(masses) != masses  # ... nor mass order is condition order
+    assert [int(r["condition"]) for r in read_csv(files.conditions_csv)] == [1, 2, 3, 4]
+    html = html_tables(files.index_html.read_text(encoding="utf-8"))
+    md = md_tables(files.report_md.read_text(encoding="utf-8"))
+    for id_, title in (
+        ("conditions", "Success per condition"),
+        ("outcomes", "Outcomes"),
+        ("gait", "Gait: rig and model"),
+        ("survival", "Step survival"),
+    ):
+        for page, rows in (("html", html[id_]), ("md", md[title])):
+            assert [r["#"] for r in rows] == ["1", "2", "3", "4"], (page, id_)
+    assert [r["#"] for r in html["trials"]] == [str(i) for i in BLOCKS]
+    # the trend's masses in the order of their first condition (0.1 kg is condition 1)
+    for rows in (html["trend"], md["Success against counterweight length"]):
+        assert [r["fit"] for r in rows][:2] == ["m_c = 0.1 kg", "m_c = 0.05 kg"]
+        assert rows[-1]["fit"] == "pooled"
+
+
+def test_plot_legends_and_axes_in_condition_order(shuffled, tmp_path, figure_texts):
+    from rig.report.plots import write_plots
+
+    report = shuffled.report
+    write_plots(report, tmp_path)
+    # one text per line, a wrapped tick label's lines rejoined with spaces
+    texts = {
+        name: "\n" + "\n".join(x.replace("\n", " ") for x in t) + "\n"
+        for name, t in figure_texts.items()
+    }
+
+    def positions(name: str, needles: list[str]) -> list[int]:
+        where = [texts[name].find(n) for n in needles]
+        assert -1 not in where, (name, needles, texts[name])
+        return where
+
+    conds = report.conditions
+    # survival: one curve per condition, the rig's then the model's, by condition
+    survival = [c.shown_label for c in conds]
+    assert positions("survival.png", survival) == sorted(positions("survival.png", survival))
+    model_curves = [f"{c.shown_label} (model" for c in conds if c.prediction.steps_reached]
+    assert model_curves
+    where = positions("survival.png", model_curves)
+    assert where == sorted(where)
+    # success against l_6: the masses' lines in condition order
+    mass_lines = [
+        "m_c 0.1 kg (rig",
+        "m_c 0.1 kg (model)",
+        "m_c 0.05 kg (rig",
+        "m_c 0.05 kg (model)",
+        "m_c=0 (no counterweight) (rig",
+        "m_c=0 (no counterweight) (model)",
+    ]
+    where = positions("success_rate.png", mass_lines)
+    assert where == sorted(where)
+    # stride: the x axis, condition by condition
+    where = positions("stride.png", [f"\n{c.shown_label}\n" for c in conds])
+    assert where == sorted(where)
+
+
+# --- conditions without a counterweight ---------------------------------------------------
+
+
+def test_shown_labels_drop_the_arm_without_a_counterweight():
+    from rig.report.labels import shown_labels
+
+    shown = shown_labels(
+        [
+            (1, "m_c=0.05 l_6=0.17 theta_c=1.18", 0.05),
+            (2, "m_c=0.0 l_6=0.17 theta_c=1.18", 0.0),
+            (3, "m_c=0 l_6=0.1 theta_c=pi A=0.09", 0.0),
+            (4, "Model 1 (no counterweight)", 0.0),  # the experimenter's own: kept
+            (5, "", 0.05),
+        ]
+    )
+    assert shown == {
+        1: "m_c=0.05 l_6=0.17 theta_c=1.18",
+        2: "m_c=0 (no counterweight)",
+        3: "m_c=0 (no counterweight) A=0.09",
+        4: "Model 1 (no counterweight)",
+        5: "condition 5",
+    }
+    # an m_c = 0 row of a grid over l_6: the same setup twice, told apart by number
+    twice = shown_labels(
+        [(1, "m_c=0 l_6=0.1 theta_c=1.18", 0.0), (2, "m_c=0 l_6=0.17 theta_c=1.18", 0.0)]
+    )
+    assert twice == {1: "m_c=0 (no counterweight) (#1)", 2: "m_c=0 (no counterweight) (#2)"}
+    assert requests(mixed_protocol())[-1].label == "m_c=0 (no counterweight)"
+
+
+def test_no_counterweight_shows_no_arm(shuffled, tmp_path, figure_texts):
+    from rig.report.plots import write_plots
+
+    files = shuffled
+    report = files.report
+    no_cw = report.conditions[3]
+    assert no_cw.m_c_kg == 0 and no_cw.label.startswith("m_c=0.0 l_6=")
+    # the CSV keeps the protocol's numbers and label (see rig.report.tables)
+    rows = read_csv(files.conditions_csv)
+    assert float(rows[3]["l_6_m"]) == no_cw.l_6_m > 0
+    assert float(rows[3]["theta_c_rad"]) == no_cw.theta_c_rad
+    assert rows[3]["label"] == no_cw.label
+    html_text = files.index_html.read_text(encoding="utf-8")
+    html = html_tables(html_text)
+    md = md_tables(files.report_md.read_text(encoding="utf-8"))
+    for rows_shown in (html["conditions"], md["Success per condition"]):
+        assert [(r["l_6 [m]"], r["θ_c [rad]"]) for r in rows_shown] == [
+            ("0.170", "1.18"),
+            ("0.100", "1.18"),
+            ("0.170", "1.18"),
+            (DASH, DASH),
+        ]
+    # the HTML cell still carries the CSV's number, and says why it shows none
+    cell = re.search(r'<td[^>]*data-col="l_6_m" data-value="([^"]*)">–</td>', html_text)
+    assert cell and float(cell[1]) == no_cw.l_6_m
+    assert 'title="no counterweight (m_c = 0), so the arm&#x27;s length' in cell[0]
+    for table in ("conditions", "outcomes", "gait", "survival"):
+        assert html[table][3].get("condition label") == "m_c=0 (no counterweight)", table
+    assert "l_6 and θ_c read – where there is no counterweight" in html_text
+    # neither page nor figure shows the protocol's label with its meaningless arm
+    assert no_cw.label not in shown_text(html_text)
+    assert no_cw.label not in files.report_md.read_text(encoding="utf-8")
+    write_plots(report, tmp_path)
+    for name, texts in figure_texts.items():
+        assert no_cw.label not in "\n".join(t.replace("\n", " ") for t in texts), name
+    # the trend leaves the no-counterweight trials out: 6 finished trials with a mass
+    trend = {r["fit"]: r for r in html["trend"]}
+    assert "m_c = 0 kg" not in trend
+    assert trend["pooled"]["trials"] == "6"
+    assert report.trend.pooled.n_trials == 6
+
+
+# --- paths and commands -------------------------------------------------------------------
+
+
+def test_paths_and_commands_are_printed_on_one_line(tmp_path, capsys):
+    """A path longer than any terminal or editor width, in the warnings of both pages and
+    of the terminal, and the commands the pages name: each on one line, whole."""
+    deep = tmp_path / ("a-long-folder-name-" * 4) / "20261213-142501-counterweight-sweep-session"
+    session = make_session(deep, {1: [TrialSpec(mcap="missing"), "s", "f"], 2: ["s"]})
+    bad = session / "trials" / "0003.mcap"
+    bad.write_bytes(b"not an mcap file")
+    assert len(str(bad)) > 120
+    assert main(["report", str(session), "--no-model"]) == 0
+    out, err = capsys.readouterr()
+    assert out.splitlines() == [str(session / "report" / "index.html")]
+    warnings = err.splitlines()
+    assert "warning: trial 1: trials/0001.mcap is missing; its per-step data are left out" in (
+        warnings
+    )
+    assert any(w.startswith(f"warning: trial 3: {bad}: ") for w in warnings), warnings
+    md = (session / "report" / "report.md").read_text(encoding="utf-8").splitlines()
+    html = (session / "report" / "index.html").read_text(encoding="utf-8").splitlines()
+    for lines in (md, html):
+        for whole in (
+            str(bad),
+            "trials/0001.mcap is missing",
+            "not run (--no-model)",
+            f"walker-rig report: {session.name}",
+        ):
+            assert any(whole in line for line in lines), whole
+    # nothing else in report.md is broken across lines: only table rows and list items
+    # follow each other without a blank line, each kind its own
+    for line, after in zip(md, md[1:], strict=False):
+        if line and after:
+            rows = line.startswith("|") and after.startswith("|")
+            items = line.startswith("- ") and after.startswith("- ")
+            assert rows or items, (line, after)
