@@ -39,8 +39,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import functools
+import itertools
 import json
 import math
+import multiprocessing
 import os
 import re
 import signal
@@ -51,6 +54,7 @@ import threading
 import time
 import zlib
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -622,6 +626,8 @@ class CellResult:
     """When ``rig run`` opened the adapter's channel (monotonic)."""
     startup_s: float | None = None
     """From starting ``rig run`` to its opening the port (its imports)."""
+    quick_inconclusive: bool = False
+    """Seen without the analysis: the moment never came, or the host sent nothing after."""
     ran_twice: bool = False
     inconclusive: bool = False
     """The fault struck no attempt: the run tested nothing (run again, once)."""
@@ -710,8 +716,10 @@ def run_cell(cell: Cell, boards: list[Board], work: Path) -> CellResult:
     res.host_opened_t = adapter.host_opened_t
     if adapter.host_opened_t is not None:
         res.startup_s = adapter.host_opened_t - t0
+    res.quick_inconclusive = res.fault_t is None or not any(
+        p.source == "host" and p.t > res.fault_t for p in adapter.traffic.log
+    )
     save_run(res, adapter.traffic, work)
-    analyse(res, adapter.traffic, out_dir)
     return res
 
 
@@ -727,6 +735,7 @@ RUN_FIELDS = (
     "host_opened_t",
     "adapter_gap_s",
     "startup_s",
+    "quick_inconclusive",
 )
 
 
@@ -938,12 +947,13 @@ def check_track(res: CellResult, traffic: Traffic) -> None:
     wire = [(p, v) for p, v in traffic.host_commands() if v.mode == Mode.TRACK]
     # the wire: what the host wrote after an attempt's abort event (on the monotonic clock),
     # until the next attempt, must hold no TRACK but one its MCAP shows sent before it
-    starts = [s[0] for s in (a.span() for a in res.attempts) if s is not None]
-    for a, tracked in zip(res.attempts, tracks, strict=True):
+    spans = [a.span() for a in res.attempts]
+    for i, (a, tracked) in enumerate(zip(res.attempts, tracks, strict=True)):
         if a.notice_s is None or a.offset is None:
             continue
         notice = a.notice_s - a.offset
-        end = min((t for t in starts if t > notice), default=math.inf)
+        later = [sp[0] for sp in spans[i + 1 :] if sp is not None]
+        end = min(later, default=math.inf)  # the next attempt's own frames are its own
         late = [
             p
             for p, _ in wire
@@ -990,23 +1000,26 @@ def justified(a: Attempt, res: CellResult, traffic: Traffic) -> str | None:
         if not came:
             return f"{reason}: nothing came from a board"
         return None  # the board spoke (a HEARTBEAT, or frames without one) and was not heard
-    if reason == "board_silent":
-        times = [f.t_host_s for f in log.frames if f.direction == "rx" and f.status == "ok"]
-        limit = SILENCE_S
-    else:
-        times = [
-            f.t_host_s
-            for f in log.frames
-            if f.direction == "rx" and f.status == "ok" and f.arbitration_id == HEARTBEAT_ID
-        ]
-        limit = HEARTBEAT_S
-    # the last valid frame before the notice, against the notice itself
-    before = [t for t in times if t <= a.notice_s]
-    if not before:  # the attempt began in the silence (the rule carried over)
-        return f"{reason}: nothing valid in the attempt"
-    gap = a.notice_s - before[-1]
-    if gap >= limit - 1e-3:
-        return f"{reason}: {gap * 1e3:.0f} ms without"
+    # the host's own view, across attempts (one client for the session): a gap in what it
+    # received valid, of the rule's length, that ended by the time it gave up; the last
+    # valid frame before the attempt counts (a silence carries over into the repeat)
+    fid = None if reason == "board_silent" else HEARTBEAT_ID
+    limit = SILENCE_S if reason == "board_silent" else HEARTBEAT_S
+    times = sorted(
+        f.t_host_s
+        for other in res.attempts
+        if other.log is not None
+        for f in other.log.frames
+        if f.direction == "rx" and f.status == "ok" and fid in (None, f.arbitration_id)
+    )
+    start = float(a.row["t_start_s"])
+    points = [t for t in times if t <= a.notice_s]
+    points.append(a.notice_s)
+    for t0, t1 in itertools.pairwise(points):
+        if t1 >= start and t1 - t0 >= limit - 1e-3:
+            return f"{reason}: {(t1 - t0) * 1e3:.0f} ms without"
+    if len(points) == 1:
+        return f"{reason}: nothing valid before it"
     return None
 
 
@@ -1164,35 +1177,68 @@ def pytest_stash_key():
 # --- the matrix -----------------------------------------------------------------------------
 
 
+def _low_priority() -> None:
+    os.nice(19)
+
+
+def _analyse_kept(work: str) -> CellResult:
+    """In the analysing process: a cell's checks from its saved run, light to send back."""
+    res = reanalyse(Path(work))
+    res.cell = None  # type: ignore[assignment]  # (its fault is a closure) the caller's
+    for a in res.attempts:
+        a.log = None
+    return res
+
+
 def run_matrix(
     cells: list[Cell],
     work: Path | None = None,
     progress: Callable[[CellResult], None] | None = None,
 ) -> list[CellResult]:
-    """Run ``cells`` one by one (each on fresh boards and a fresh adapter)."""
+    """Run ``cells`` one by one, each on fresh boards and a fresh adapter; each cell's
+    checks run in another process, at the lowest priority, while the next cell runs."""
     own = work is None
     tmp = tempfile.TemporaryDirectory(prefix="matrix-") if own else None
     base = Path(tmp.name) if tmp else Path(work)
     base.mkdir(parents=True, exist_ok=True)
     pool = BoardPool(base)
-    results = []
+    spawn = multiprocessing.get_context("spawn")  # not fork: this process has threads
+    checks = ProcessPoolExecutor(1, mp_context=spawn, initializer=_low_priority)
+    pending = []
     try:
         for i, cell in enumerate(cells):
             for j in range(i + 1, min(len(cells), i + 1 + BoardPool.LOOKAHEAD)):
                 pool.prepare(j, cells[j])
-            boards = pool.take(i, cell)
-            res = run_cell(cell, boards, base / f"cell-{i:02d}")
-            if res.inconclusive:  # the machine got in the way before the fault: once more
-                res = run_cell(cell, pool.take(-1 - i, cell), base / f"cell-{i:02d}-again")
-                res.ran_twice = True
-            results.append(res)
-            if progress:
-                progress(res)
+            work_i = base / f"cell-{i:02d}"
+            run_cell(cell, pool.take(i, cell), work_i)
+            again = False
+            if run_cell_inconclusive(work_i):  # the machine got in the way first: once more
+                work_i = base / f"cell-{i:02d}-again"
+                run_cell(cell, pool.take(-1 - i, cell), work_i)
+                again = True
+            future = checks.submit(_analyse_kept, str(work_i))
+            future.add_done_callback(functools.partial(_checked, cell, again, progress))
+            pending.append(future)
+        results = [f.result() for f in pending]
     finally:
+        checks.shutdown(cancel_futures=True)
         pool.close()
         if tmp:
             tmp.cleanup()
     return results
+
+
+def _checked(cell: Cell, again: bool, progress, future) -> None:
+    if future.exception() is None:
+        res = future.result()
+        res.cell, res.ran_twice = cell, again
+        if progress:
+            progress(res)
+
+
+def run_cell_inconclusive(work: Path) -> bool:
+    doc = json.loads((work / "run.json").read_text())
+    return bool(doc.get("quick_inconclusive"))
 
 
 CHECKS = "abcdef"
@@ -1210,7 +1256,9 @@ def table(results: list[CellResult]) -> str:
                 f"{a.key} {a.result}" if a else "-",
                 str(r.returncode),
                 *("ok" if r.checks.get(c, True) else "FAIL" for c in CHECKS),
-                f"{r.hold_after_s:.3f} s" if r.hold_after_s is not None else "-",
+                f"{r.hold_after_s:.3f} s"
+                if r.hold_after_s is not None and a and a.row["outcome"] == "abort"
+                else "-",
                 f"{a.lag_s:.2f} s" if a and a.lag_s is not None else "-",
                 f"{r.wall_s:.0f} s" + (" (2nd run)" if r.ran_twice else ""),
                 f"{r.startup_s:.1f} s" if r.startup_s is not None else "-",
