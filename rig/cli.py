@@ -10,33 +10,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-EXIT_USAGE = 2
-EXIT_FAILURE = 1
-#: ``rig virtual-board``'s command watchdog unless --strict: the board is a program on a
-#: host that stalls for tens of milliseconds, and the host's silence rule on a
-#: pseudo-terminal is as tolerant (``rig.backends.SIMULATED_SILENCE_S``).
-TOLERANT_WATCHDOG_S = 0.25
-#: ... and its state frames at 500 Hz: python-can's slcan driver reads a byte per system
-#: call, and the host then spends most of a core on 2000 frames/s.
-TOLERANT_REALISM = {"watchdog_s": TOLERANT_WATCHDOG_S, "state_period_s": 0.002}
-
-
-class RigError(Exception):
-    """A failure to report in one line; ``status`` is the exit code."""
-
-    def __init__(self, message: str, status: int = EXIT_FAILURE):
-        super().__init__(message)
-        self.status = status
-
-
-def software_version() -> str:
-    try:
-        return version("walker-rig")
-    except PackageNotFoundError:
-        return "0+unknown"
+from rig.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, RigError
+from rig.version import software_version
 
 
 class _Parser(argparse.ArgumentParser):
@@ -104,17 +81,13 @@ def _float_list(text: str) -> list[float]:
 
 
 def _params(args):
+    from drivers.settings import parse_items
     from sim_model.params import parse_value, preset
 
     try:
         p = preset(args.preset)
-        changes = {}
-        for item in args.set or []:
-            name, sep, value = item.partition("=")
-            if not sep:
-                raise ValueError(f"--set {item!r} needs the form name=value")
-            changes[name.strip()] = parse_value(name.strip(), value.strip())
-        return p.replace(**changes)
+        items = parse_items(args.set or [], "--set")
+        return p.replace(**{name: parse_value(name, value) for name, value in items})
     except (KeyError, ValueError) as e:
         msg = e.args[0] if e.args else str(e)
         raise RigError(f"bad parameter: {msg}", EXIT_USAGE) from None
@@ -169,7 +142,7 @@ def cmd_sim(args) -> int:
 def cmd_sweep(args) -> int:
     from rich.progress import Progress
 
-    from rig.plots import plot_sweep
+    from rig.report.sweep_plot import plot_sweep
     from sim_model.sweep import sweep_l6, trend_sign
 
     params = _params(args)
@@ -237,89 +210,20 @@ def cmd_validate(args) -> int:
 
 
 def cmd_virtual_board(args) -> int:
-    """The virtual robot out of process, in real time, behind an slcan pseudo-terminal.
+    """The virtual robot out of process (``drivers.virtual.serve``)."""
+    from drivers.virtual.serve import ServeError, VirtualBoardOptions, run_virtual_board
 
-    Prints ``slcan: /dev/pts/N`` as its first stdout line once it is ready (the model
-    compiled and warmed up), runs until SIGINT or SIGTERM, then prints one summary line.
-    """
-    import signal
-    import threading
-
-    from drivers.virtual.board import VirtualBoard
-    from drivers.virtual.faults import FaultPlan
-    from drivers.virtual.realism import Realism
-    from drivers.virtual.realtime import realism_from_items, run_realtime, warm_up
-    from drivers.virtual.slcan import PtySlcanPort, SlcanBoardBus
-    from sim_model.launch import SPREADS
-
-    params = _params(args)
+    options = VirtualBoardOptions(
+        params=_params(args), preset=args.preset, seed=args.seed, strict=args.strict,
+        inject=tuple(args.inject or ()), realism=tuple(args.realism or ()),
+        launch_spread=args.launch_spread,
+    )  # fmt: skip
     try:
-        faults = FaultPlan.parse(",".join(args.inject or []))
-        # a simulation on a host that is not real-time: a tolerant command watchdog,
-        # unless --strict or the user sets it (the design's 20 ms is for real hardware)
-        base = Realism() if args.strict else Realism(**TOLERANT_REALISM)
-        realism = realism_from_items(args.realism, base)
+        return run_virtual_board(options)
     except ValueError as e:
         raise RigError(str(e), EXIT_USAGE) from None
-    warm_up(params, realism)
-    try:
-        port = PtySlcanPort()
-    except OSError as e:
-        raise RigError(f"cannot open a pseudo-terminal: {e.strerror}") from None
-    stop = threading.Event()
-    caught: list[str] = []
-
-    def on_signal(signum, frame) -> None:
-        caught.append(signal.Signals(signum).name)
-        stop.set()
-
-    bus = SlcanBoardBus(port)
-    saved = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        board = VirtualBoard(
-            bus,
-            params,
-            realism=realism,
-            faults=faults,
-            launch=SPREADS[args.launch_spread],
-            seed=args.seed,
-        )
-        print(f"slcan: {port.path}", flush=True)
-        timing = (
-            f"command watchdog {realism.watchdog_s * 1e3:g} ms, "
-            f"state frames at {1 / realism.state_period_s:g} Hz"
-        )
-        if not args.strict:
-            timing = (
-                f"a simulation on a host that is not real-time: {timing}; "
-                "--strict for the design's 20 ms and 1 kHz"
-            )
-        print(
-            f"virtual board ({args.preset}, seed {args.seed}; {timing}) ready on {port.path}; "
-            f"connect with: rig run PROTOCOL --backend slcan --channel {port.path}  "
-            "(Ctrl-C to stop)",
-            file=sys.stderr,
-            flush=True,
-        )
-        rt = run_realtime(board, stop, board.dt)
-    finally:
-        for s, handler in saved.items():
-            signal.signal(s, handler)
-        bus.shutdown()
-    st = bus.stats
-    rejected = board.decoder.stats
-    reasons = ",".join(f"{r.value}:{n}" for r, n in sorted(rejected.items()) if n) or "none"
-    sent = ",".join(f"{name}:{n}" for name, n in sorted(bus.sent_by_name().items())) or "none"
-    print(
-        f"summary: stopped_by={caught[0] if caught else 'none'} sent={st.tx_frames} "
-        f"received={st.rx_frames} rejected={sum(rejected.values())} reasons={reasons} "
-        f"fault_dropped={board.frames_dropped} unheard={st.tx_dropped + st.tx_overflow} "
-        f"garbage={st.garbage} connects={st.connects} sent_by_frame={sent} ticks={rt.ticks} "
-        f"late_p99_us={rt.late_p99_s * 1e6:.0f} late_max_us={rt.late_max_s * 1e6:.0f} "
-        f"resyncs={rt.resyncs}",
-        flush=True,
-    )
-    return 0
+    except ServeError as e:
+        raise RigError(str(e)) from None
 
 
 def cmd_run(args) -> int:
@@ -369,10 +273,7 @@ def cmd_run(args) -> int:
         raise RigError(str(e), EXIT_USAGE) from None
     from rig.backends import check_backend, default_silence_s, is_pseudo_terminal
 
-    try:
-        check_backend(backend_name, channel)
-    except BackendError as e:
-        raise RigError(str(e), EXIT_USAGE) from None
+    check_backend(backend_name, channel)
     if backend_name != "virtual" and not args.yes and not sys.stdin.isatty():
         raise RigError(
             "a real robot needs an operator at the terminal to answer the prompts "
@@ -407,11 +308,11 @@ def cmd_run(args) -> int:
         backend = make_backend(
             protocol, backend_name, channel, args.bitrate, board_session, silence_s
         )
-    except BackendError as e:
+    except BackendError:
         dash.close()
         if writer is not None:
             writer.close()
-        raise RigError(str(e), EXIT_USAGE if e.usage else 1) from None
+        raise
     if session_dir is None:
         try:
             session_dir = new_session_dir(Path(args.out), protocol.name)
@@ -471,16 +372,14 @@ def cmd_run(args) -> int:
     print(session_dir)
     if summary.interrupted:
         err.print(f"stopped: resume with  rig run --resume {session_dir}")
-        return 130
+        return EXIT_INTERRUPTED
     aborted = summary.all_aborted()
     if aborted:
         raise RigError(aborted)
     if args.report:
-        report_args = argparse.Namespace(
-            session=str(session_dir), out=None, model_trials=None, cache_dir=None,
-            test="fisher", jeffreys=False, trial=None, no_model=False,
-        )  # fmt: skip
-        return cmd_report(report_args)
+        from rig.report import ReportOptions
+
+        return _report(session_dir, ReportOptions())  # rig report's defaults
     return 0
 
 
@@ -543,8 +442,7 @@ def cmd_replay(args) -> int:
 
 def cmd_report(args) -> int:
     """The post-trial report of a session: HTML, Markdown, CSV and PNG in SESSION/report/."""
-    from rig.report import ReportError, ReportOptions, make_report
-    from rig.session import SessionError
+    from rig.report import ReportOptions
 
     options = ReportOptions(
         out=Path(args.out) if args.out else None,
@@ -555,10 +453,18 @@ def cmd_report(args) -> int:
         trial=args.trial,
         model=not args.no_model,
     )
+    return _report(Path(args.session), options)
+
+
+def _report(session_dir: Path, options) -> int:
+    """Write the report of ``session_dir``; print its warnings and the index's path."""
+    from rig.report import make_report
+    from rig.session import SessionError
+
     try:
-        files = make_report(Path(args.session), options)
-    except (ReportError, SessionError) as e:
-        raise RigError(str(e), getattr(e, "status", EXIT_FAILURE)) from None
+        files = make_report(session_dir, options)
+    except SessionError as e:
+        raise RigError(str(e)) from None
     for w in files.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(files.index_html)
@@ -679,6 +585,8 @@ def build_parser() -> argparse.ArgumentParser:
     rerun_arguments(rpl, default="spawn")
     rpl.set_defaults(func=cmd_replay)
 
+    from drivers.virtual.serve import TOLERANT_WATCHDOG_S
+
     vb = sub.add_parser(
         "virtual-board", help="the virtual robot in real time, on an slcan pseudo-terminal"
     )
@@ -721,10 +629,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except RigError as e:
         print(f"rig {args.command}: error: {e}", file=sys.stderr)
-        return e.status
+        return e.exit_status
     except KeyboardInterrupt:
         print(f"rig {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,10 +1,18 @@
+"""The ``rig`` command line, in process and as a subprocess: what each command prints, its exit
+status, and every error as one line."""
+
+import csv
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from rig.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_version(capsys):
@@ -56,6 +64,52 @@ def test_bad_parameters_are_one_line_usage_errors(capsys, argv, needle):
     err = capsys.readouterr().err
     assert needle in err
     assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--slcan", "--inject", "drop=2"], "drop=2.0 is a probability"),
+        (["--slcan", "--inject", "nonsense=1"], "--inject: unknown setting 'nonsense'"),
+        (["--slcan", "--realism", "watchdog=1"], "unknown setting 'watchdog'"),
+        (["--slcan", "--set", "m_c"], "needs the form name=value"),
+    ],
+)
+def test_bad_virtual_board_arguments_are_one_line_and_exit_2(capsys, argv, message):
+    assert main(["virtual-board", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert err.startswith("rig virtual-board: error: "), err
+
+
+def test_a_virtual_board_without_a_pseudo_terminal_is_one_line_and_exit_1(capsys, monkeypatch):
+    import drivers.virtual.realtime as realtime
+    import drivers.virtual.slcan as slcan
+
+    def no_pty():
+        raise OSError(24, "Too many open files")
+
+    monkeypatch.setattr(realtime, "warm_up", lambda *args, **kwargs: 0)
+    monkeypatch.setattr(slcan, "PtySlcanPort", no_pty)
+    assert main(["virtual-board", "--slcan"]) == 1
+    err = capsys.readouterr().err
+    assert err == "rig virtual-board: error: cannot open a pseudo-terminal: Too many open files\n"
+
+
+def test_rig_validate_imports_none_of_the_heavy_packages():
+    """A protocol is checked in a fraction of a second: no numerics, no CAN database, no
+    statistics, no package metadata (the version) are imported for it."""
+    heavy = ["numpy", "scipy", "numba", "cantools", "can", "statsmodels", "importlib.metadata"]
+    code = (
+        "import sys; from rig.cli import main; rc = main(['validate', 'protocols/demo.yaml']); "
+        f"print([m for m in {heavy!r} if m in sys.modules]); sys.exit(rc)"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert r.returncode == 0, r.stderr
+    ok, imported = r.stdout.splitlines()
+    assert ok.startswith("protocols/demo.yaml: ok: ") and imported == "[]", r.stdout
 
 
 def test_unknown_command_exits_2():
@@ -110,15 +164,20 @@ def test_impossible_numbers_are_one_line_usage_errors(argv, needle):
     assert r.stderr.count("\n") == 1 and needle in r.stderr, r.stderr
 
 
-def test_a_session_whose_attempts_all_abort_exits_non_zero_with_the_count(tmp_path):
-    from tests.rig.test_runner import FAULTY
+def _rig(*argv: str, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "rig.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        **kw,
+    )
 
-    (tmp_path / "p.yaml").write_text(FAULTY)
-    r = subprocess.run(
-        [sys.executable, "-m", "rig.cli", "run", str(tmp_path / "p.yaml"), "--out",
-         str(tmp_path / "logs")],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+
+def test_a_session_whose_attempts_all_abort_exits_non_zero_with_the_count(
+    tmp_path, faulty_protocol
+):
+    r = _rig("run", str(faulty_protocol), "--out", str(tmp_path / "logs"))
     assert r.returncode == 1, r.stderr
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("rig run: error: 4 of 4 attempts aborted: board_silent x4; "), last
@@ -127,37 +186,17 @@ def test_a_session_whose_attempts_all_abort_exits_non_zero_with_the_count(tmp_pa
     assert (tmp_path / "logs").exists() and r.stdout.strip()
 
 
-def test_printed_paths_are_never_wrapped_off_a_terminal(tmp_path):
+def test_printed_paths_are_never_wrapped_off_a_terminal(tmp_path, short_protocol):
     """A long session path stays on one line, to copy, when stderr is not a terminal."""
-    from tests.rig.test_runner import PROTOCOL
-
-    (tmp_path / "p.yaml").write_text(PROTOCOL.replace("repetitions: 2", "repetitions: 1"))
     out = tmp_path / ("a-rather-long-folder-name-for-the-sessions-of-this-lab" * 2)
-    r = subprocess.run(
-        [sys.executable, "-m", "rig.cli", "run", str(tmp_path / "p.yaml"), "--out", str(out)],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    r = _rig("run", str(short_protocol), "--out", str(out))
     assert r.returncode == 0, r.stderr
     session = r.stdout.strip()
     assert f"session: {session}\n" in r.stderr
 
 
-def _rig(*argv: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "rig.cli", *argv], capture_output=True, text=True, timeout=timeout
-    )
-
-
-def _protocol(tmp_path) -> str:
-    from tests.rig.test_runner import PROTOCOL
-
-    path = tmp_path / "p.yaml"
-    path.write_text(PROTOCOL.replace("repetitions: 2", "repetitions: 1"))
-    return str(path)
-
-
-def test_an_out_that_cannot_hold_a_session_is_one_line(tmp_path, read_only):
-    p = _protocol(tmp_path)
+def test_an_out_that_cannot_hold_a_session_is_one_line(tmp_path, read_only, short_protocol):
+    p = str(short_protocol)
     (tmp_path / "a-file").write_text("not a folder")
     r = _rig("run", p, "--out", str(tmp_path / "a-file"))
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
@@ -170,10 +209,10 @@ def test_an_out_that_cannot_hold_a_session_is_one_line(tmp_path, read_only):
     assert "Read-only file system" in r.stderr or "Permission denied" in r.stderr
 
 
-def test_resume_of_a_read_only_or_busy_session_is_one_line(tmp_path, read_only):
+def test_resume_of_a_read_only_or_busy_session_is_one_line(tmp_path, read_only, short_protocol):
     from rig.session import SessionWriter
 
-    p = _protocol(tmp_path)
+    p = str(short_protocol)
     r = _rig("run", p, "--out", str(tmp_path / "logs"))
     assert r.returncode == 0, r.stderr
     d = r.stdout.strip()
@@ -185,3 +224,23 @@ def test_resume_of_a_read_only_or_busy_session_is_one_line(tmp_path, read_only):
     r = _rig("run", "--resume", d)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "must be writable" in r.stderr
+
+
+def test_run_report_writes_the_sessions_report_with_rig_reports_defaults(tmp_path, short_protocol):
+    """``rig run --report`` ends as ``rig report SESSION`` would: the same files, the path
+    of index.html printed after the session's."""
+    short_protocol.write_text(short_protocol.read_text() + "model: {trials: 20}\n")
+    env = {**os.environ, "WALKER_RIG_CACHE": str(tmp_path / "cache")}
+    r = _rig("run", str(short_protocol), "--out", str(tmp_path / "logs"), "--report", env=env)
+    assert r.returncode == 0, r.stderr
+    session, index = r.stdout.strip().splitlines()
+    assert Path(index) == Path(session) / "report" / "index.html" and Path(index).is_file()
+    report = Path(session) / "report"
+    for name in ("report.md", "conditions.csv", "trials.csv"):
+        assert (report / name).is_file(), name
+    with open(report / "conditions.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [row["label"] for row in rows] == ["walks", "falls"]
+    assert all(row["model_p"] not in ("", "nan") for row in rows)  # the model is on
+    assert [row["model_trials"] for row in rows] == ["20", "20"]  # the protocol's model.trials
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 2  # 20 launches each, cached

@@ -8,12 +8,12 @@ import os
 import re
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from rig import session as session_mod
-from rig.recorder import TrialRecorder
 from rig.records import (
     CommandSample,
     HeelStrike,
@@ -32,12 +32,12 @@ from rig.session import (
     TrialRow,
     load_session,
     new_session_dir,
-    read_trial,
     read_trials_csv,
+    remaining,
     session_id,
-    trial_arrays,
     trial_relpath,
 )
+from rig.trialfile import TrialFileError, TrialRecorder, read_trial, trial_arrays
 
 FIXED = [
     "trial",
@@ -177,9 +177,11 @@ def test_trials_csv_columns_and_typed_rows(tmp_path):
             assert type(getattr(row, f.name)) is want, f.name
     assert s.trials[1].detail == 'said "stop", then, left'
     assert s.trials[2].mcap == "trials/0002-2.mcap"
-    assert s.finished_trials() == {(1, 1), (2, 1), (2, 2)}
-    assert s.done_trials() == {1, 2}
-    assert s.next_attempt(2) == 3 and s.next_attempt(3) == 1
+    # the resume rule: trial 1 walked, trial 2 walked at its second attempt; 3 never ran
+    plan = [SimpleNamespace(trial=k) for k in (1, 2, 3)]
+    assert [(t.planned.trial, t.attempt, t.rig_aborts) for t in remaining(s.trials, plan, 2)] == [
+        (3, 1, 0)
+    ]
 
 
 def test_a_failed_append_leaves_the_old_file_intact(tmp_path, monkeypatch):
@@ -313,16 +315,16 @@ def test_corrupt_session_yaml(tmp_path):
 
 
 def test_missing_or_bad_mcap(tmp_path):
-    with pytest.raises(SessionError, match="no such MCAP file") as e:
+    with pytest.raises(TrialFileError, match="no such MCAP file") as e:
         read_trial(tmp_path / "trials" / "0001.mcap")
     one_line(e)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"this is not an mcap file at all")
-    with pytest.raises(SessionError, match="not an MCAP file") as e:
+    with pytest.raises(TrialFileError, match="not an MCAP file") as e:
         read_trial(bad)
     one_line(e)
     bad.write_bytes(b"")
-    with pytest.raises(SessionError, match="not an MCAP file") as e:
+    with pytest.raises(TrialFileError, match="not an MCAP file") as e:
         read_trial(bad)
     one_line(e)
 
@@ -333,7 +335,7 @@ def test_missing_or_bad_mcap(tmp_path):
 def record_trial(w: SessionWriter, i: TrialInfo, r: TrialResult, n: int = 300) -> TrialLog:
     path = w.prepare_trial_path(i.trial, i.attempt)
     log = TrialLog(info=i, result=r)
-    with TrialRecorder(path, i, {"version": "test"}) as rec:
+    with TrialRecorder.open(path, i, {"version": "test"}) as rec:
         for k in range(n):
             t = 10.0 + k * 1e-3
             s = StateSample(t, k * 1e-3, 0.2, 0.2, 0.0, 0.0, 0.0, k / n, -k / n, 1.0, -1.0, 1)
@@ -344,7 +346,7 @@ def record_trial(w: SessionWriter, i: TrialInfo, r: TrialResult, n: int = 300) -
             log.commands.append(c)
             if k % 100 == 99:
                 h = HeelStrike(t, k * 1e-3, k * 1e-3, t, 2 - k // 100 % 2, k // 100, k // 100)
-                st = Step(k // 100, h.foot, h.t_trial_s, 0.1, 0.17)
+                st = Step(k // 100, h.foot, h.t_trial_s, 0.1, 0.17, t)
                 rec.heel_strike(h)
                 rec.step(st)
                 log.heel_strikes.append(h)
@@ -424,3 +426,19 @@ def test_a_read_only_session_is_one_line(tmp_path, read_only):
     read_only(d)
     with pytest.raises(SessionError, match="must be writable"):
         SessionWriter(d)
+
+
+def test_the_resume_rule_counts_rig_aborts_not_the_operators(tmp_path):
+    d = new_session_dir(tmp_path, "demo")
+    w = SessionWriter(d)
+    silent = dataclasses.replace(result("abort"), reason="board_silent")
+    w.append_trial(info(1), silent, trial_relpath(1))
+    w.append_trial(info(1, 2), silent, trial_relpath(1, 2))
+    w.append_trial(info(2), result("abort"), trial_relpath(2))  # the operator's stop
+    plan = [SimpleNamespace(trial=k) for k in (1, 2)]
+    # trial 1: two rig aborts; with one retry allowed it is done, with two it runs again
+    assert [(t.planned.trial, t.attempt) for t in remaining(w.rows, plan, 1)] == [(2, 2)]
+    assert [(t.planned.trial, t.attempt, t.rig_aborts) for t in remaining(w.rows, plan, 2)] == [
+        (1, 3, 2),
+        (2, 2, 0),
+    ]
