@@ -59,9 +59,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from drivers.codec import Command, HostCmd, Mode
-from drivers.virtual.slcan import read_first_line
+from drivers.virtual.serve import read_first_line
 from rig.records import TrialLog
-from rig.session import read_trial
+from rig.trialfile import read_trial
 from tests.reliability.fake_adapter import (
     BOTH,
     HEARTBEAT_ID,

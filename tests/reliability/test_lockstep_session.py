@@ -23,10 +23,11 @@ import pytest
 from drivers.codec import BoardStateCode, FrameDecoder, Heartbeat
 from rig.backends import VirtualBackend
 from rig.live import LiveDashboard, SinkSpec
+from rig.operator import Operator
 from rig.protocol import parse_protocol
 from rig.records import TrialLog
-from rig.runner import Operator, SessionRunner
-from rig.session import read_trial
+from rig.runner import SessionRunner
+from rig.trialfile import read_trial
 
 TICK = 1e-3
 EPS = 1e-9
