@@ -4,7 +4,10 @@ Chunks are small (~64 KiB) and never hold more than ~1 s of log time, each close
 is flushed to the OS at once, and ``end``/``finish`` (also run by ``__exit__`` on an
 exception) always writes the summary and footer. A killed process loses at most the
 open chunk; the reader beside this module recovers the rest. ``log_time`` and
-``publish_time`` are the record's ``t_host_s`` in integer nanoseconds.
+``publish_time`` are the record's ``t_host_s`` in integer nanoseconds, never before the
+channel's previous record: two threads log CAN frames (received, sent), and a frame
+logged a few ms after a later one gets that one's log time (its ``t_host_s`` stays
+exact), so that no channel's chunks overlap in time (``rerun mcap check``).
 
 A write that fails (a full disk, an I/O error) never raises into the control loop: the
 recorder keeps the first error in ``error``, drops what comes after, and the runner
@@ -115,6 +118,7 @@ class TrialRecorder:
         self._chunk_bytes = 0
         self._chunk_t0: int | None = None
         self._last_ns = 0
+        self._last_ns_of: dict[int, int] = {}
         self._channels: dict[type, int] = {}
         self._ch_frame = self._ch_state = self._ch_command = -1
         self._ch_heel = self._ch_step = self._ch_event = -1
@@ -212,6 +216,8 @@ class TrialRecorder:
                 # for a disk nearly full, how the trial ended still goes in: events)
                 self.dropped += 1
                 return
+            ns = max(ns, self._last_ns_of.get(channel, 0))
+            self._last_ns_of[channel] = ns
             try:
                 if self._chunk_t0 is None:
                     self._chunk_t0 = ns

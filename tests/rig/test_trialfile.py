@@ -449,3 +449,27 @@ def test_the_walker_of_the_trial_is_in_the_file(tmp_path):
     bare = tmp_path / "bare.mcap"
     TrialRecorder.open(bare, INFO, SOFTWARE).finish(RESULT)
     assert read_trial(bare).params is None  # a file that did not record it
+
+
+def test_frames_logged_out_of_order_by_two_threads_leave_no_chunk_unordered(tmp_path):
+    """The receive thread and the command thread both log CAN frames: a sent frame may
+    be logged a few ms after a later received one. Its log time is then its
+    predecessor's (its t_host_s stays exact), so rerun finds no channel's chunks out of
+    order."""
+    path = tmp_path / "t.mcap"
+    with TrialRecorder.open(path, INFO, SOFTWARE, chunk_size=2048) as rec:
+        for i in range(2000):
+            t = 100 + i * 1e-3
+            rec.frame(CanFrame(t, "rx", 0x160, bytes(8)))
+            if i % 10 == 9:  # a sent frame, logged 8 ms late
+                rec.frame(CanFrame(t - 0.008, "tx", 0x140, bytes(8)))
+        rec.finish(RESULT)
+    out = subprocess.run([rerun_binary(), "mcap", "check", str(path)], capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert "PROBLEM" not in out.stdout and out.returncode == 0, out.stdout + out.stderr
+    with open(path, "rb") as f:
+        msgs = [m for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+    times = [m.log_time for m in msgs]
+    assert times == sorted(times)
+    late = [json.loads(m.data) for m in msgs if json.loads(m.data)["direction"] == "tx"]
+    assert [d["t_host_s"] for d in late] == [100 + i * 1e-3 - 0.008 for i in range(9, 2000, 10)]
