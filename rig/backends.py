@@ -11,10 +11,13 @@ and one client for the whole session, so that a board reboot between trials is s
 from __future__ import annotations
 
 import contextlib
+import os
+import select
 from dataclasses import dataclass
 from typing import Protocol as TypingProtocol
 
 import can
+from can.interfaces.slcan import slcanBus
 
 from drivers.board_client import BoardClient
 from drivers.clock import Clock, RealClock
@@ -134,6 +137,42 @@ class VirtualBackend:
         pass
 
 
+class SlcanBus(slcanBus):
+    """python-can's slcan interface, with two of its failures fixed for a host that is
+    not real-time:
+
+    - a send times out only when the adapter takes no byte for the send's timeout
+      (pyserial's ``write`` also raises once that much time has passed during a write
+      that succeeded, e.g. while the thread waited for the GIL: a frame sent counted as a
+      ``bus_error``);
+    - a byte that is not ASCII from the adapter fails that one read, not every read
+      after it (python-can keeps the line it could not decode in its buffer).
+    """
+
+    def _write(self, string: str) -> None:
+        port = self.serialPortOrig
+        fd = getattr(port, "fd", None)
+        if fd is None:  # not a POSIX serial port: pyserial's own write
+            super()._write(string)
+            return
+        data = memoryview(string.encode() + self.LINE_TERMINATOR)
+        timeout = port.write_timeout
+        with can.exceptions.error_check("Could not write to serial device"):
+            while data:
+                with contextlib.suppress(BlockingIOError, InterruptedError):
+                    data = data[os.write(fd, data) :]
+                if data and not select.select([], [fd], [], timeout)[1]:
+                    raise TimeoutError(f"the adapter took no byte for {timeout} s")
+
+    def _read(self, timeout: float | None) -> str | None:
+        try:
+            return super()._read(timeout)
+        except can.CanOperationError as e:
+            if isinstance(e.__cause__, UnicodeDecodeError):
+                self._buffer.clear()
+            raise
+
+
 def open_bus(backend: str, channel: str | None, bitrate: int) -> can.BusABC:
     """A python-can bus. ``config`` uses python-can's own configuration (~/.canrc,
     ~/can.conf, /etc/can.conf, or CAN_INTERFACE/CAN_CHANNEL); ``slcan`` on a
@@ -154,8 +193,10 @@ def open_bus(backend: str, channel: str | None, bitrate: int) -> can.BusABC:
                 )
             return can.Bus(channel=channel, **kw) if channel else can.Bus(**kw)
         check_backend(backend, channel)
-        if backend == "slcan" and is_pseudo_terminal(channel):
-            kw["sleep_after_open"] = 0
+        if backend == "slcan":
+            if is_pseudo_terminal(channel):
+                kw["sleep_after_open"] = 0
+            return SlcanBus(channel, **kw)
         return can.Bus(interface=backend, channel=channel, **kw)
     except BackendError:
         raise

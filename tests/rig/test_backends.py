@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import can
 import pytest
 
@@ -73,3 +75,64 @@ def test_the_silence_rule_is_the_designs_except_behind_a_pseudo_terminal() -> No
     for backend, channel in [("socketcan", "can0"), ("slcan", "/dev/ttyACM0"), ("pcan", None)]:
         assert default_silence_s(backend, channel) == SILENCE_S
     assert default_silence_s("slcan", "/dev/pts/7") == SIMULATED_SILENCE_S > SILENCE_S
+
+
+@pytest.fixture
+def slcan_pty():
+    """An slcan bus on a pseudo-terminal (``open_bus``, as ``rig run`` opens it) and the
+    pty's other end, the adapter's."""
+    import os
+
+    master, slave = os.openpty()
+    bus = open_bus("slcan", os.ttyname(slave), 1_000_000)
+    os.set_blocking(master, False)
+    try:
+        yield bus, master
+    finally:
+        with contextlib.suppress(can.CanError):  # a full pty takes no "C" either
+            bus.shutdown()
+        os.close(master)
+        os.close(slave)
+
+
+def _read_all(fd: int) -> bytes:
+    import os
+    import select
+
+    out = b""
+    while select.select([fd], [], [], 0.2)[0]:
+        try:
+            out += os.read(fd, 65536)
+        except BlockingIOError:
+            break
+    return out
+
+
+def test_a_frame_the_adapter_takes_at_once_is_sent_however_short_the_timeout(slcan_pty):
+    """pyserial raises a write timeout once the time has passed, even when the write
+    succeeded (a thread that waited for the GIL): a sent frame is not a bus_error."""
+    bus, master = slcan_pty
+    _read_all(master)  # the setup commands
+    bus.send(can.Message(arbitration_id=0x140, data=b"\x01\x02", is_extended_id=False),
+             timeout=1e-9)  # fmt: skip
+    assert _read_all(master) == b"t14020102\r"
+
+
+def test_an_adapter_that_takes_no_byte_times_the_send_out(slcan_pty):
+    bus, _ = slcan_pty
+    msg = can.Message(arbitration_id=0x140, data=bytes(8), is_extended_id=False)
+    with pytest.raises(can.CanOperationError, match="Could not write"):
+        for _ in range(100_000):  # the pty's buffer fills up: nobody reads it
+            bus.send(msg, timeout=0.01)
+
+
+def test_a_byte_that_is_not_ascii_fails_one_read_not_every_read_after(slcan_pty):
+    import os
+
+    bus, master = slcan_pty
+    os.write(master, b"\xff\xfe\r")
+    with pytest.raises(can.CanOperationError):
+        bus.recv(1.0)
+    os.write(master, b"t1231AA\r")
+    msg = bus.recv(1.0)
+    assert msg is not None and (msg.arbitration_id, bytes(msg.data)) == (0x123, b"\xaa")
