@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import select
 from dataclasses import dataclass
 from typing import Protocol as TypingProtocol
 
 import can
+import serial
 from can.interfaces.slcan import slcanBus
 
 from drivers.board_client import BoardClient
@@ -137,14 +139,19 @@ class VirtualBackend:
         pass
 
 
+_LINE_END = re.compile(rb"[\r\a]")
+"""What ends an slcan line: OK (or a frame) and error."""
+
+
 class SlcanBus(slcanBus):
-    """python-can's slcan interface, with two of its failures fixed for a host that is
+    """python-can's slcan interface, with three of its failures fixed for a host that is
     not real-time:
 
     - a send times out only when the adapter takes no byte for the send's timeout
       (pyserial's ``write`` also raises once that much time has passed during a write
       that succeeded, e.g. while the thread waited for the GIL: a frame sent counted as a
       ``bus_error``);
+    - what the port holds is read at once, not a byte per system call;
     - a byte that is not ASCII from the adapter fails that one read, not every read
       after it (python-can keeps the line it could not decode in its buffer).
     """
@@ -165,12 +172,24 @@ class SlcanBus(slcanBus):
                     raise TimeoutError(f"the adapter took no byte for {timeout} s")
 
     def _read(self, timeout: float | None) -> str | None:
-        try:
-            return super()._read(timeout)
-        except can.CanOperationError as e:
-            if isinstance(e.__cause__, UnicodeDecodeError):
-                self._buffer.clear()
-            raise
+        """The next line (with its ``\\r`` or ``\\a``), or None after ``timeout``. What the
+        port holds is read at once (python-can reads a byte per system call, and a host
+        that receives 1000 frames/s that way falls behind the board by up to a second);
+        a line that is not text fails this read only."""
+        deadline = serial.Timeout(timeout)
+        port = self.serialPortOrig
+        buf = self._buffer
+        with can.exceptions.error_check("Could not read from serial device"):
+            while True:
+                if m := _LINE_END.search(buf):
+                    line = bytes(buf[: m.end()])
+                    del buf[: m.end()]
+                    return line.decode()
+                new = port.read(max(1, port.in_waiting))  # waits up to the port's timeout
+                if new:
+                    buf.extend(new)
+                elif deadline.expired():
+                    return None
 
 
 def open_bus(backend: str, channel: str | None, bitrate: int) -> can.BusABC:

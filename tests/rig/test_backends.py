@@ -136,3 +136,17 @@ def test_a_byte_that_is_not_ascii_fails_one_read_not_every_read_after(slcan_pty)
     os.write(master, b"t1231AA\r")
     msg = bus.recv(1.0)
     assert msg is not None and (msg.arbitration_id, bytes(msg.data)) == (0x123, b"\xaa")
+
+
+def test_what_the_port_holds_is_read_at_once_not_a_byte_per_system_call(slcan_pty):
+    import os
+
+    bus, master = slcan_pty
+    port = bus.serialPortOrig
+    reads = []
+    read = port.read
+    port.read = lambda n=1: reads.append(n) or read(n)
+    os.write(master, b"t1602AABB\r" * 200)
+    got = [bus.recv(1.0) for _ in range(200)]
+    assert all(m is not None and bytes(m.data) == b"\xaa\xbb" for m in got)
+    assert len(reads) < 20, len(reads)  # python-can's own: 2000
