@@ -88,6 +88,11 @@ FrameListener = Callable[[str, float, int, bytes, str], None]
 class BoardError(Exception):
     """The link could not be set up (no board on the bus, arming refused...)."""
 
+    def __init__(self, message: str, reason: str = "board_silent") -> None:
+        super().__init__(message)
+        self.reason = reason
+        """The abort reason it stands for (a key of FAULT_REASONS)."""
+
 
 @dataclass(frozen=True)
 class Setpoint:
@@ -265,6 +270,11 @@ class BoardClient:
         """Start, then wait for the board's first HEARTBEAT; BoardError if none comes."""
         self.start()
         if not self.wait_for(lambda: self.heartbeat is not None, timeout_s):
+            if self._last_rx_s is not None:  # the board speaks, but sends no HEARTBEAT
+                raise BoardError(
+                    f"valid frames from the board but no HEARTBEAT within {timeout_s:g} s",
+                    "heartbeat_lost",
+                )
             raise BoardError(
                 f"no HEARTBEAT from the board within {timeout_s:g} s: check the adapter, "
                 "the channel and bitrate (1 Mbit/s), and that the board is powered"

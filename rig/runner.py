@@ -369,7 +369,7 @@ class SessionRunner:
             link = self.backend.open_trial(params, info.seed)
         except BoardError as e:
             t = self.clock.start_trial(0.0)
-            result = TrialResult.abort("board_silent", str(e), t_start_s=t)
+            result = TrialResult.abort(e.reason, str(e), t_start_s=t)
             for sink in sinks:
                 sink.event(TrialEvent(t, 0.0, "abort", result.reason, result.detail))
             return result

@@ -302,6 +302,13 @@ def test_connect_without_a_board_says_what_to_check() -> None:
         bus.shutdown()
 
 
+def test_a_board_that_speaks_without_heartbeat_is_heartbeat_lost_not_silent(rig_factory):
+    rig = rig_factory(faults=FaultPlan(heartbeat_loss_at_s=0.0))
+    with pytest.raises(BoardError, match="valid frames.*no HEARTBEAT") as e:
+        rig.client.connect(timeout_s=0.3)
+    assert e.value.reason == "heartbeat_lost"
+
+
 def test_a_reboot_that_draws_the_same_boot_id_is_still_seen(rig_factory) -> None:
     """The boot id is 8 random bits: 1 reboot in 256 draws the same; the uptime restarts."""
     rig = rig_factory(faults=FaultPlan(reset_at_s=0.4))
