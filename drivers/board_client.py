@@ -366,6 +366,12 @@ class BoardClient:
             and self.clock.now() - since >= min_s
         )
 
+    def settled(self) -> bool:
+        """No control command waits for the board's answer: the last one was confirmed
+        by a HEARTBEAT sent after it (or given up). Until then ``board_in`` may still
+        report the state from before it (a FAULT that RESET_FAULTS has cleared)."""
+        return self._pending_ctrl is None
+
     def board_in(self, *states: BoardStateCode) -> bool:
         """Whether the board's latest HEARTBEAT reported one of ``states`` (False before
         the first)."""

@@ -323,7 +323,11 @@ class SessionRunner:
             f"trial aborted ({result.reason}: {result.detail}); check the robot, "
             "then reset the board's faults and repeat"
         )
-        link.client.reset_faults()
+        c = link.client
+        c.reset_faults()
+        # the repeat's ARM must meet the board's answer, not the FAULT or E-STOP it
+        # reported before the reset (that would abort the repeat at once)
+        c.wait_for(c.settled, c.confirm_timeout_s + 0.1)
 
     # --- one trial ---------------------------------------------------------------------
 

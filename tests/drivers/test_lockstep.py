@@ -309,6 +309,22 @@ def test_a_board_that_speaks_without_heartbeat_is_heartbeat_lost_not_silent(rig_
     assert e.value.reason == "heartbeat_lost"
 
 
+def test_a_reset_is_settled_once_a_heartbeat_after_it_says_the_board_left_estop(
+    rig_factory,
+) -> None:
+    """What the runner waits for before repeating a trial: until then the board's state
+    is the one from before the reset, and an ARM would abort at once."""
+    rig = rig_factory()
+    c = rig.client
+    c.connect()
+    c.estop()
+    assert rig.until(lambda: c.board_in(BoardStateCode.ESTOP), 0.2)
+    c.reset_faults()
+    assert not c.settled() and c.board_in(BoardStateCode.ESTOP)
+    assert rig.until(c.settled, 0.5)
+    assert c.board_in(BoardStateCode.IDLE)
+
+
 def test_a_reboot_that_draws_the_same_boot_id_is_still_seen(rig_factory) -> None:
     """The boot id is 8 random bits: 1 reboot in 256 draws the same; the uptime restarts."""
     rig = rig_factory(faults=FaultPlan(reset_at_s=0.4))
