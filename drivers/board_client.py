@@ -8,11 +8,12 @@
 - setpoints clamped to the leg's stroke, and flushed on every ARM (until the
   controller gives a new one the stream holds the measured lengths);
 - supervision: no valid board frame for 50 ms is ``board_silent``, no HEARTBEAT for
-  150 ms is ``heartbeat_lost``, a new boot id is ``board_rebooted`` (never resumed
-  silently), a board in FAULT or ESTOP while armed is ``board_fault``/``board_estop``,
-  and a CAN error (in the Notifier thread or on send) is ``bus_error``. A fault is an
-  explicit value (``client.fault``), latched until ``clear_fault()``; from the moment
-  it is raised the stream commands HOLD.
+  150 ms is ``heartbeat_lost``, a HEARTBEAT that arrives more than 50 ms later than the
+  board's clock says (beyond the link's least latency) is ``link_late``, a new boot
+  id is ``board_rebooted`` (never resumed silently), a board in FAULT or ESTOP while
+  armed is ``board_fault``/``board_estop``, and a CAN error (in the Notifier thread or
+  on send) is ``bus_error``. A fault is an explicit value (``client.fault``), latched
+  until ``clear_fault()``; from the moment it is raised the stream commands HOLD.
 - heel strikes arrive on a queue with board timestamps mapped to host time by a
   running linear clock fit (``drivers.clockfit``).
 
@@ -69,7 +70,11 @@ FAULT_REASONS = {
     "board_unresponsive": "the board did not confirm a control command in time",
     "board_disarmed": "the board left ARMED/TRACKING without this host asking (another "
     "host's command, or the board's own)",
+    "link_late": "the board's frames reach the host later than the silence limit (by its "
+    "HEARTBEAT clock): the host would act on stale data",
 }
+#: HEARTBEATs the clock fit needs before a late one counts (``link_late``): 0.8 s of them.
+LATE_MIN_PAIRS = 16
 
 #: An adapter that cannot take a frame for this long has failed (``bus_error``); the
 #: command thread must not block forever on it.
@@ -567,6 +572,13 @@ class BoardClient:
             self._raise_fault("board_rebooted", detail)
         self._uptime_s = hb.uptime_ms * 1e-3
         self.clock_fit.add(self._uptime_s, t)
+        # every frame is late by the link's least latency: one later than that by the
+        # silence limit says what the board did that long ago (a host or a link that
+        # falls behind): as stale as no frame at all
+        late = t - self.clock_fit.to_host(self._uptime_s)
+        if self.clock_fit.n >= LATE_MIN_PAIRS and late > self.silence_timeout_s:
+            detail = f"HEARTBEAT {late * 1e3:.0f} ms later than the board's clock says"
+            self._raise_fault("link_late", detail, t)
         S = BoardStateCode
         if self._engaged and hb.state in (S.FAULT, S.ESTOP):
             reason = "board_estop" if hb.state == S.ESTOP else "board_fault"

@@ -62,8 +62,9 @@ MIN_FREE_BYTES = 4 * 1024 * 1024
 #: Aborts that say the link itself is down; a trial whose every attempt ended so stops
 #: the session.
 LINK_DOWN = frozenset(
-    {"board_silent", "heartbeat_lost", "bus_error", "board_unresponsive", "board_rebooted"}
-)
+    {"board_silent", "heartbeat_lost", "link_late", "bus_error", "board_unresponsive",
+     "board_rebooted"}
+)  # fmt: skip
 
 
 class RunnerError(RigError):
@@ -76,6 +77,8 @@ ABORT_HINTS = {
     "and the board's power; on a host that stalls, raise --silence-ms",
     "heartbeat_lost": "the board's HEARTBEAT stopped: check the link; on a host that stalls "
     "(a simulated board on a loaded machine), raise --silence-ms",
+    "link_late": "the board's frames reach the host late: check the adapter and the host's "
+    "load; on a host that stalls, raise --silence-ms",
     "board_unresponsive": "the board did not confirm ARM or DISARM: check it is not held by "
     "another host, and raise --silence-ms on a host that stalls",
     "board_rebooted": "the board keeps resetting: check its power supply",

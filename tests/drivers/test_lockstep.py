@@ -13,7 +13,7 @@ import pytest
 
 from drivers.board_client import BoardClient, BoardError, Setpoint
 from drivers.clock import RealClock
-from drivers.codec import BoardStateCode, FaultBits, HostEstop, Mode, default_codec
+from drivers.codec import BoardStateCode, FaultBits, Heartbeat, HostEstop, Mode, default_codec
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
 from sim_model.hybrid import simulate
@@ -323,6 +323,32 @@ def test_a_reset_is_settled_once_a_heartbeat_after_it_says_the_board_left_estop(
     assert not c.settled() and c.board_in(BoardStateCode.ESTOP)
     assert rig.until(c.settled, 0.5)
     assert c.board_in(BoardStateCode.IDLE)
+
+
+def _heartbeats(client: BoardClient, arrivals: list[tuple[float, float]]) -> None:
+    """HEARTBEATs of board uptime u (s), each received at host time t: (u, t) pairs."""
+    codec = default_codec()
+    for i, (u, t) in enumerate(arrivals):
+        hb = Heartbeat(BoardStateCode.IDLE, FaultBits.NONE, 7, round(u * 1e3))
+        fid, data = codec.encode(hb, i % 16)
+        client._on_rx(can.Message(arbitration_id=fid, data=data, is_extended_id=False), t)
+
+
+def test_a_heartbeat_later_than_the_boards_clock_says_is_link_late() -> None:
+    """Frames that arrive ever later (a link, or a host, that falls behind) never go
+    quiet, but say what the board did long ago: beyond the silence limit, an abort."""
+    bus = can.Bus(interface="virtual", channel="late", preserve_timestamps=True)
+    try:
+        steady = BoardClient(bus, silence_timeout_s=0.05)
+        _heartbeats(steady, [(0.05 * k, 100.0 + 0.05 * k + 0.01 * (k % 3)) for k in range(60)])
+        assert steady.fault is None  # a steady latency, however long, and its jitter
+        late = BoardClient(bus, silence_timeout_s=0.05)
+        ramp = [(0.05 * k, 100.0 + 0.05 * k + max(0.0, 0.02 * (k - 20))) for k in range(40)]
+        _heartbeats(late, ramp)
+        assert late.fault is not None and late.fault.reason == "link_late", late.fault
+        assert 0.05 < late.fault.t_host_s - 100.0 - 0.05 * 23 < 0.2
+    finally:
+        bus.shutdown()
 
 
 def test_a_reboot_that_draws_the_same_boot_id_is_still_seen(rig_factory) -> None:
