@@ -37,6 +37,7 @@ model) neither counts per cell nor takes CPU from the cell running in real time.
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import csv
 import functools
@@ -94,12 +95,13 @@ adapter for that.)"""
 TRIALS = 2
 RETRY_ABORTED = 1
 #: Timing aborts the host's recording can justify (see check c).
-TIMING = frozenset({"board_silent", "heartbeat_lost"})
+TIMING = frozenset({"board_silent", "heartbeat_lost", "link_late"})
 WALK = "walk"
 """In an expectation: the attempt walked (success or fall), the fault was tolerated."""
 LINK_DOWN = frozenset(
-    {"board_silent", "heartbeat_lost", "bus_error", "board_unresponsive", "board_rebooted"}
-)
+    {"board_silent", "heartbeat_lost", "link_late", "bus_error", "board_unresponsive",
+     "board_rebooted"}
+)  # fmt: skip
 
 
 def protocol_text(rate_hz: int) -> str:
@@ -322,6 +324,8 @@ class Ctx:
     spare: Board | None = None
     fault_t: list[float] = field(default_factory=list)
     """When the fault struck (monotonic), once it has."""
+    action_s: list[float] = field(default_factory=list)
+    """How long the fault's action took (in the adapter's turn, if it ran there)."""
 
     def at_moment(self, action: Callable[[FakeAdapter], None]) -> None:
         a = self.adapter
@@ -329,6 +333,7 @@ class Ctx:
         def act() -> None:
             self.fault_t.append(time.monotonic())
             action(a)
+            self.action_s.append(time.monotonic() - self.fault_t[-1])
 
         if self.moment is None:
             act()
@@ -621,6 +626,8 @@ class CellResult:
     adapter_error: str | None = None
     adapter_gap_s: float | None = None
     """The fake adapter's longest turn: more than IDLE_POLL_S, it fell behind itself."""
+    adapter_gap_at: float | None = None
+    """When that turn began (monotonic)."""
     started_t: float | None = None
     host_opened_t: float | None = None
     """When ``rig run`` opened the adapter's channel (monotonic)."""
@@ -712,15 +719,28 @@ def run_cell(cell: Cell, boards: list[Board], work: Path) -> CellResult:
         res.fault_t = ctx.fault_t[0]
     if adapter.error is not None:
         res.adapter_error = repr(adapter.error)
-    res.adapter_gap_s = adapter.worst_gap[0]
+    res.adapter_gap_s, res.adapter_gap_at = adapter.worst_gap
     res.host_opened_t = adapter.host_opened_t
     if adapter.host_opened_t is not None:
         res.startup_s = adapter.host_opened_t - t0
-    res.quick_inconclusive = res.fault_t is None or not any(
-        p.source == "host" and p.t > res.fault_t for p in adapter.traffic.log
+    res.quick_inconclusive = (
+        res.fault_t is None
+        or not any(p.source == "host" and p.t > res.fault_t for p in adapter.traffic.log)
+        or adapter_stalled(res, ctx.fault_t, ctx.action_s)
     )
     save_run(res, adapter.traffic, work)
     return res
+
+
+def adapter_stalled(res: CellResult, fault_t: list[float], action_s: list[float]) -> bool:
+    """The test's own equipment went quiet longer than the host's silence rule while the
+    host had the port (this machine's load, not the fault: the run tested the machine).
+    The time a fault's own action took in that turn (a board swapped in, a second host
+    started) is the fault's."""
+    gap, since = (res.adapter_gap_s, res.adapter_gap_at) if res.adapter_gap_at else (0.0, 0.0)
+    opened = res.host_opened_t
+    gap -= sum(d for t, d in zip(fault_t, action_s, strict=False) if since <= t <= since + gap)
+    return gap >= SILENCE_S and opened is not None and since >= opened
 
 
 RUN_FIELDS = (
@@ -734,6 +754,7 @@ RUN_FIELDS = (
     "started_t",
     "host_opened_t",
     "adapter_gap_s",
+    "adapter_gap_at",
     "startup_s",
     "quick_inconclusive",
 )
@@ -995,11 +1016,19 @@ def justified(a: Attempt, res: CellResult, traffic: Traffic) -> str | None:
         t0 = res.host_opened_t
         if t0 is None:
             return "the host never opened the port"
+        fid = HEARTBEAT_ID if reason == "heartbeat_lost" else None
         came = [p for p in traffic.log if p.direction == TO_HOST and p.source == "board"
-                and p.fate == "relayed" and t0 <= p.t <= t0 + CONNECT_S + MARGIN_S]  # fmt: skip
+                and p.fate == "relayed" and t0 <= p.t <= t0 + CONNECT_S + MARGIN_S
+                and fid in (None, p.fid)]  # fmt: skip
         if not came:
-            return f"{reason}: nothing came from a board"
+            return (
+                f"{reason}: nothing came from a board"
+                if fid is None
+                else (f"{reason}: no HEARTBEAT came from the board")
+            )
         return None  # the board spoke (a HEARTBEAT, or frames without one) and was not heard
+    if reason == "link_late":
+        return _late(a, res)
     # the host's own view, across attempts (one client for the session): a gap in what it
     # received valid, of the rule's length, that ended by the time it gave up; the last
     # valid frame before the attempt counts (a silence carries over into the repeat)
@@ -1020,6 +1049,37 @@ def justified(a: Attempt, res: CellResult, traffic: Traffic) -> str | None:
             return f"{reason}: {(t1 - t0) * 1e3:.0f} ms without"
     if len(points) == 1:
         return f"{reason}: nothing valid before it"
+    return None
+
+
+LATE_WINDOW = 64
+"""HEARTBEATs the host's clock fit keeps (``drivers.clockfit.ClockFit``)."""
+
+
+def _late(a: Attempt, res: CellResult) -> str | None:
+    """``link_late`` as the host's recording bears it out: a HEARTBEAT, in this attempt
+    and before its abort, that came later than the least latency of the ones before it
+    (the clock fit's window, since the last boot) by the silence limit."""
+    beats = []
+    for other in res.attempts:
+        for f in other.log.frames if other.log is not None else ():
+            if f.direction == "rx" and f.status == "ok" and f.arbitration_id == HEARTBEAT_ID:
+                v = decode_value(f.arbitration_id, bytes(f.data))
+                if v is not None:
+                    beats.append((f.t_host_s, v.uptime_ms * 1e-3, v.boot_id))
+    start = float(a.row["t_start_s"])
+    window: collections.deque[float] = collections.deque(maxlen=LATE_WINDOW)
+    boot = None
+    for t, uptime, boot_id in sorted(beats):
+        if t > a.notice_s + 1e-6:
+            break
+        if boot_id != boot:
+            window.clear()
+            boot = boot_id
+        window.append(t - uptime)
+        late = window[-1] - min(window)
+        if t >= start and late >= SILENCE_S - 1e-3:
+            return f"link_late: a HEARTBEAT {late * 1e3:.0f} ms late"
     return None
 
 
