@@ -634,6 +634,9 @@ class CellResult:
     startup_s: float | None = None
     """From starting ``rig run`` to its opening the port (its imports)."""
     quick_inconclusive: bool = False
+    adapter_stalled: bool = False
+    """The fake adapter fell silent past the silence limit (see ``adapter_stalled``): a
+    cell that fails so is run once more."""
     """Seen without the analysis: the moment never came, or the host sent nothing after."""
     ran_twice: bool = False
     inconclusive: bool = False
@@ -723,11 +726,10 @@ def run_cell(cell: Cell, boards: list[Board], work: Path) -> CellResult:
     res.host_opened_t = adapter.host_opened_t
     if adapter.host_opened_t is not None:
         res.startup_s = adapter.host_opened_t - t0
-    res.quick_inconclusive = (
-        res.fault_t is None
-        or not any(p.source == "host" and p.t > res.fault_t for p in adapter.traffic.log)
-        or adapter_stalled(res, ctx.fault_t, ctx.action_s)
+    res.quick_inconclusive = res.fault_t is None or not any(
+        p.source == "host" and p.t > res.fault_t for p in adapter.traffic.log
     )
+    res.adapter_stalled = adapter_stalled(res, ctx.fault_t, ctx.action_s)
     save_run(res, adapter.traffic, work)
     return res
 
@@ -757,6 +759,7 @@ RUN_FIELDS = (
     "adapter_gap_at",
     "startup_s",
     "quick_inconclusive",
+    "adapter_stalled",
 )
 
 
@@ -1280,6 +1283,17 @@ def run_matrix(
             future.add_done_callback(functools.partial(_checked, cell, again, progress))
             pending.append(future)
         results = [f.result() for f in pending]
+        for i, (cell, r) in enumerate(zip(cells, results, strict=True)):
+            if r.ok or not r.adapter_stalled or r.ran_twice:
+                continue
+            # the test's own adapter fell silent (this machine's load): once more, alone
+            work_i = base / f"cell-{i:02d}-stalled"
+            run_cell(cell, pool.take(-100 - i, cell), work_i)
+            again = _analyse_kept(str(work_i))
+            again.cell, again.ran_twice = cell, True
+            if progress:
+                progress(again)
+            results[i] = again
     finally:
         checks.shutdown(cancel_futures=True)
         pool.close()
