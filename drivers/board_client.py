@@ -73,8 +73,9 @@ FAULT_REASONS = {
     "link_late": "the board's frames reach the host later than the silence limit (by its "
     "HEARTBEAT clock): the host would act on stale data",
 }
-#: HEARTBEATs the clock fit needs before a late one counts (``link_late``): 0.8 s of them.
-LATE_MIN_PAIRS = 16
+#: HEARTBEATs the clock fit needs before a late one counts (``link_late``): 0.2 s of them
+#: (a latency that grows from the first ARM must be told before a step times out).
+LATE_MIN_PAIRS = 4
 
 #: An adapter that cannot take a frame for this long has failed (``bus_error``); the
 #: command thread must not block forever on it.
