@@ -726,8 +726,10 @@ def run_cell(cell: Cell, boards: list[Board], work: Path) -> CellResult:
     res.host_opened_t = adapter.host_opened_t
     if adapter.host_opened_t is not None:
         res.startup_s = adapter.host_opened_t - t0
+    # the host was still talking when the fault struck (after a disconnect it cannot
+    # talk to the adapter any more: its last command, a period before, is what shows it)
     res.quick_inconclusive = res.fault_t is None or not any(
-        p.source == "host" and p.t > res.fault_t for p in adapter.traffic.log
+        p.source == "host" and p.t > res.fault_t - STILL_TALKING_S for p in adapter.traffic.log
     )
     res.adapter_stalled = adapter_stalled(res, ctx.fault_t, ctx.action_s)
     save_run(res, adapter.traffic, work)
@@ -910,6 +912,9 @@ def locate(a: Attempt, traffic: Traffic) -> None:
     a.lag_s = max(back) - a.offset if back else None
 
 
+STILL_TALKING_S = 0.1
+"""A host that sent nothing for this long before the fault was not running any more (it
+sends a command every period, 4 ms)."""
 MARGIN_S = 0.3
 """On top of a rule's own time: the host is a program on a busy machine."""
 
@@ -1031,7 +1036,7 @@ def justified(a: Attempt, res: CellResult, traffic: Traffic) -> str | None:
             )
         return None  # the board spoke (a HEARTBEAT, or frames without one) and was not heard
     if reason == "link_late":
-        return _late(a, res)
+        return _late(a, res, traffic)
     # the host's own view, across attempts (one client for the session): a gap in what it
     # received valid, of the rule's length, that ended by the time it gave up; the last
     # valid frame before the attempt counts (a silence carries over into the repeat)
@@ -1059,10 +1064,17 @@ LATE_WINDOW = 64
 """HEARTBEATs the host's clock fit keeps (``drivers.clockfit.ClockFit``)."""
 
 
-def _late(a: Attempt, res: CellResult) -> str | None:
+CARRY_S = 1.5
+"""How long before an attempt a fault may have latched and still end it at its ARM (the
+repeat's RESET_FAULTS and its confirmation)."""
+
+
+def _late(a: Attempt, res: CellResult, traffic: Traffic) -> str | None:
     """``link_late`` as the host's recording bears it out: a HEARTBEAT, in this attempt
     and before its abort, that came later than the least latency of the ones before it
-    (the clock fit's window, since the last boot) by the silence limit."""
+    (the clock fit's window, since the last boot) by the silence limit. An attempt that
+    recorded no HEARTBEAT ended at its ARM on a fault latched before it: late frames
+    carry over (as a silence does) if the adapter was delaying them just before."""
     beats = []
     for other in res.attempts:
         for f in other.log.frames if other.log is not None else ():
@@ -1071,6 +1083,11 @@ def _late(a: Attempt, res: CellResult) -> str | None:
                 if v is not None:
                     beats.append((f.t_host_s, v.uptime_ms * 1e-3, v.boot_id))
     start = float(a.row["t_start_s"])
+    if a.offset is not None and not any(start <= t <= a.notice_s for t, _, _ in beats):
+        begun = start - a.offset  # on the adapter's clock
+        delayed = [p.t for p in traffic.log if p.fate == "delayed" and p.t <= begun]
+        if delayed and begun - max(delayed) < CARRY_S:
+            return "link_late: latched on frames the adapter delayed just before it"
     window: collections.deque[float] = collections.deque(maxlen=LATE_WINDOW)
     boot = None
     for t, uptime, boot_id in sorted(beats):
