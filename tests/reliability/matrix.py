@@ -1082,6 +1082,15 @@ def _late(a: Attempt, res: CellResult, traffic: Traffic) -> str | None:
                 v = decode_value(f.arbitration_id, bytes(f.data))
                 if v is not None:
                     beats.append((f.t_host_s, v.uptime_ms * 1e-3, v.boot_id))
+    if a.offset is not None:
+        # the least latency may be from before the attempt (the HEARTBEATs of connecting,
+        # which no MCAP holds): those the adapter relayed at once, at the earliest the
+        # host could have had them
+        for p in traffic.log:
+            if p.direction == TO_HOST and p.fid == HEARTBEAT_ID and p.fate == "relayed":
+                v = decode_value(p.fid, p.data)
+                if v is not None:
+                    beats.append((p.t + a.offset, v.uptime_ms * 1e-3, v.boot_id))
     start = float(a.row["t_start_s"])
     if a.offset is not None and not any(start <= t <= a.notice_s for t, _, _ in beats):
         begun = start - a.offset  # on the adapter's clock
