@@ -62,8 +62,9 @@ MIN_FREE_BYTES = 4 * 1024 * 1024
 #: Aborts that say the link itself is down; a trial whose every attempt ended so stops
 #: the session.
 LINK_DOWN = frozenset(
-    {"board_silent", "heartbeat_lost", "bus_error", "board_unresponsive", "board_rebooted"}
-)
+    {"board_silent", "heartbeat_lost", "link_late", "bus_error", "board_unresponsive",
+     "board_rebooted"}
+)  # fmt: skip
 
 
 class RunnerError(RigError):
@@ -76,6 +77,8 @@ ABORT_HINTS = {
     "and the board's power; on a host that stalls, raise --silence-ms",
     "heartbeat_lost": "the board's HEARTBEAT stopped: check the link; on a host that stalls "
     "(a simulated board on a loaded machine), raise --silence-ms",
+    "link_late": "the board's frames reach the host late: check the adapter and the host's "
+    "load; on a host that stalls, raise --silence-ms",
     "board_unresponsive": "the board did not confirm ARM or DISARM: check it is not held by "
     "another host, and raise --silence-ms on a host that stalls",
     "board_rebooted": "the board keeps resetting: check its power supply",
@@ -323,7 +326,11 @@ class SessionRunner:
             f"trial aborted ({result.reason}: {result.detail}); check the robot, "
             "then reset the board's faults and repeat"
         )
-        link.client.reset_faults()
+        c = link.client
+        c.reset_faults()
+        # the repeat's ARM must meet the board's answer, not the FAULT or E-STOP it
+        # reported before the reset (that would abort the repeat at once)
+        c.wait_for(c.settled, c.confirm_timeout_s + 0.1)
 
     # --- one trial ---------------------------------------------------------------------
 
@@ -369,7 +376,7 @@ class SessionRunner:
             link = self.backend.open_trial(params, info.seed)
         except BoardError as e:
             t = self.clock.start_trial(0.0)
-            result = TrialResult.abort("board_silent", str(e), t_start_s=t)
+            result = TrialResult.abort(e.reason, str(e), t_start_s=t)
             for sink in sinks:
                 sink.event(TrialEvent(t, 0.0, "abort", result.reason, result.detail))
             return result
