@@ -22,7 +22,7 @@ receives and a thread streams commands. On a ``SimClock`` the client is a peer o
 clock: each tick it drains the bus and sends one command, so a lockstep run is
 deterministic. Nothing here is specific to one adapter.
 
-One module (about 650 lines) on purpose: the stream, the supervision and the fault latch
+One module (about 700 lines) on purpose: the stream, the supervision and the fault latch
 share one lock and one state, and the rule "a fault makes the very next command HOLD" is
 only checkable where all three are in view.
 """
