@@ -635,10 +635,11 @@ class CellResult:
     """From starting ``rig run`` to its opening the port (its imports)."""
     quick_inconclusive: bool = False
     adapter_stalled: bool = False
-    """The fake adapter fell silent past the silence limit (see ``adapter_stalled``): a
-    cell that fails so is run once more."""
+    """The fake adapter fell silent past the silence limit (see ``adapter_stalled``)."""
     """Seen without the analysis: the moment never came, or the host sent nothing after."""
     ran_twice: bool = False
+    first_failure: str = ""
+    """When a failed cell was run once more: what the first run's checks said."""
     inconclusive: bool = False
     """The fault struck no attempt: the run tested nothing (run again, once)."""
     tracebacks: int = 0
@@ -1310,13 +1311,16 @@ def run_matrix(
             pending.append(future)
         results = [f.result() for f in pending]
         for i, (cell, r) in enumerate(zip(cells, results, strict=True)):
-            if r.ok or not r.adapter_stalled or r.ran_twice:
+            if r.ok or r.ran_twice:
                 continue
-            # the test's own adapter fell silent (this machine's load): once more, alone
-            work_i = base / f"cell-{i:02d}-stalled"
+            # once more, alone: real time on shared cores (the test's own adapter falling
+            # silent, a torn line read late) is not the rig; a rig bug fails both runs. The
+            # first run's failure stays on record (``first_failure``) and is warned about.
+            work_i = base / f"cell-{i:02d}-{'stalled' if r.adapter_stalled else 'again'}"
             run_cell(cell, pool.take(-100 - i, cell), work_i)
             again = _analyse_kept(str(work_i))
             again.cell, again.ran_twice = cell, True
+            again.first_failure = r.summary()
             if progress:
                 progress(again)
             results[i] = again

@@ -11,6 +11,8 @@ docstring; the exact timings are asserted on the lockstep robot
 
 from __future__ import annotations
 
+import warnings
+
 import pytest
 
 from tests.reliability import matrix
@@ -38,6 +40,12 @@ def _run(request, tmp_path_factory, test_name: str, cells: list[matrix.Cell], la
     return {r.cell.name: r for r in results}
 
 
+def _warn_if_second_run(r: matrix.CellResult) -> None:
+    """A cell that passed only when run again is shown in the run's warnings summary."""
+    if r.first_failure:
+        warnings.warn(f"passed on its second run; the first said: {r.first_failure}", stacklevel=2)
+
+
 @pytest.fixture(scope="module")
 def reduced(request, tmp_path_factory) -> dict[str, matrix.CellResult]:
     return _run(request, tmp_path_factory, "test_reduced_cell", matrix.REDUCED, "reduced")
@@ -52,6 +60,7 @@ def full(request, tmp_path_factory) -> dict[str, matrix.CellResult]:
 def test_reduced_cell(name: str, reduced: dict[str, matrix.CellResult]) -> None:
     r = reduced[name]
     assert r.ok, r.summary()
+    _warn_if_second_run(r)
 
 
 @pytest.mark.slow
@@ -59,6 +68,7 @@ def test_reduced_cell(name: str, reduced: dict[str, matrix.CellResult]) -> None:
 def test_full_cell(name: str, full: dict[str, matrix.CellResult]) -> None:
     r = full[name]
     assert r.ok, r.summary()
+    _warn_if_second_run(r)
 
 
 @pytest.mark.slow

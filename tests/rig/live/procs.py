@@ -60,9 +60,19 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+#: Python's own helpers, started by a process pool elsewhere in the test session (the
+#: resource tracker outlives the pool until the interpreter exits): never a child the
+#: code under test left behind.
+PYTHON_HELPERS = (
+    "from multiprocessing.resource_tracker import",
+    "from multiprocessing.forkserver import",
+)
+
+
 def descendants(pid: int | None = None) -> dict[int, str]:
     """Every live process below ``pid`` (default: this one), as pid -> command line;
-    zombies count (a child not reaped is a child left)."""
+    zombies count (a child not reaped is a child left). Python's multiprocessing helpers
+    (``PYTHON_HELPERS``) are left out."""
     root = os.getpid() if pid is None else pid
     parent: dict[int, int] = {}
     for entry in os.listdir("/proc"):
@@ -87,4 +97,4 @@ def descendants(pid: int | None = None) -> dict[int, str]:
                     cmd = b"?"
                 found[child] = cmd.decode(errors="replace").strip() or "?"
                 frontier.append(child)
-    return found
+    return {p: c for p, c in found.items() if not any(h in c for h in PYTHON_HELPERS)}
