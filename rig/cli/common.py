@@ -4,6 +4,7 @@ the walker from --preset/--set, and the executor from --scheduler."""
 from __future__ import annotations
 
 import argparse
+import sys
 
 from rig.errors import EXIT_FAILURE, EXIT_USAGE, RigError
 from rig.version import software_version
@@ -124,3 +125,16 @@ class Executing:
         self.executor.close()
         if isinstance(value, ExecutorError):
             raise RigError(str(value), EXIT_USAGE if value.usage else EXIT_FAILURE) from None
+
+
+def read_protocol(path: str):
+    """The protocol at ``path``, or None once its problems are printed, one per line on
+    stderr (the caller exits 2)."""
+    from rig.protocol import ProtocolError, load_protocol
+
+    try:
+        return load_protocol(path)
+    except ProtocolError as e:
+        for problem in e.problems:
+            print(problem, file=sys.stderr)
+        return None

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from rig.cli.common import Executing, console, walker_params
+from rig.cli.common import Executing, console, read_protocol, walker_params
 from rig.errors import EXIT_FAILURE, EXIT_USAGE, RigError
 
 
@@ -121,14 +121,10 @@ def _nan_none(v):
 
 def cmd_predict(args) -> int:
     """The model's prediction for every condition of a protocol, without running a trial."""
-    from rig.protocol import ProtocolError, load_protocol
     from rig.report.model import predictions
 
-    try:
-        protocol = load_protocol(args.protocol)
-    except ProtocolError as e:
-        for problem in e.problems:
-            print(problem, file=sys.stderr)
+    protocol = read_protocol(args.protocol)
+    if protocol is None:
         return EXIT_USAGE
     if args.seed is not None:
         import dataclasses

@@ -6,20 +6,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rig.cli.common import Executing, console, walker_params
+from rig.cli.common import Executing, console, read_protocol, walker_params
 from rig.errors import EXIT_INTERRUPTED, EXIT_USAGE, RigError
 from rig.version import software_version
 
 
 def cmd_validate(args) -> int:
     """Check a protocol file; print one summary line, or every problem (exit 2). Writes nothing."""
-    from rig.protocol import ProtocolError, load_protocol
-
-    try:
-        protocol = load_protocol(args.protocol)
-    except ProtocolError as e:
-        for problem in e.problems:
-            print(problem, file=sys.stderr)
+    protocol = read_protocol(args.protocol)
+    if protocol is None:
         return EXIT_USAGE
     for w in protocol.warnings():
         print(f"{args.protocol}: warning: {w}", file=sys.stderr)

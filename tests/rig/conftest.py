@@ -8,23 +8,10 @@ from pathlib import Path
 import pytest
 
 import rig.predict as rp
+from tests.rig.protocol_texts import two_conditions
 
 #: Two trials on the virtual robot, noise off: one condition walks, the other falls.
-SHORT_PROTOCOL = """
-name: runner-test
-robot: {preset: model2}
-controller: {A: 0.08, T_set: 0.55, rate_hz: 1000}
-success: {min_steps: 4, track_length_m: 4.0, step_timeout_s: 1.0, max_steps: 5}
-conditions:
-  list:
-    - {m_c: 0.05, l_6: 0.17, label: walks}
-    - {m_c: 1.0, l_6: 0.3, label: falls}
-repetitions: 1
-order: sequential
-seed: 3
-launch: {spread: none}
-virtual: {length_noise_m: 0.0, angle_noise_rad: 0.0, rate_noise_rad_s: 0.0}
-"""
+SHORT_PROTOCOL = two_conditions(1)
 
 
 @pytest.fixture
