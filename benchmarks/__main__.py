@@ -33,17 +33,30 @@ ARGS: dict[str, list[str]] = {
     # 500 agreement launches per preset, not the script's 2000 (the README's figure): the
     # rtol 1e-9 path alone took over 7 minutes for 2 x 2000 on the shared 2 cores
     "mc_speed.py": ["--launches", "30", "--runs", "3", "--agreement-launches", "500"],
+    # a quarter of the issue's 1k / 4k / 16k (the script's default), the same 16x range
+    "growth.py": ["--launches", "250,1000,4000"],
+    # Tables II-III and the variants' gaits; the l_6 sweeps took 200 s of the 10 minutes
     "paper_comparison.py": ["--quick", "--markdown", str(ROOT / "out" / "paper_comparison.md")],
     "can_loop.py": ["--seconds", "5"],
     "dashboard_jitter.py": ["--seconds", "4"],
     "recording_cost.py": ["--messages", "10000"],
 }
 #: Seconds a script may take before it is stopped (and recorded as timed out).
-TIMEOUT_S = {"mc_speed.py": 420, "scaling.py": 600, "growth.py": 420, "paper_comparison.py": 420}
+TIMEOUT_S = {"mc_speed.py": 420, "scaling.py": 600, "growth.py": 420}
 DEFAULT_TIMEOUT_S = 240
 
 PACKAGES = ("walker-rig", "numpy", "scipy", "numba", "llvmlite", "dask", "distributed",
             "rerun-sdk", "mcap", "python-can", "cantools", "statsmodels", "rich")  # fmt: skip
+
+
+def python_loop_s(n: int = 10**7) -> float:
+    """Seconds for an empty ``for`` loop of ``n``: how fast this (shared, virtual) machine
+    runs plain Python right now, so figures taken against real time can be compared
+    between runs (the lockstep's 13.5x and 5.2x came from days 3x apart on this loop)."""
+    start = time.perf_counter()
+    for _ in range(n):
+        pass
+    return round(time.perf_counter() - start, 3)
 
 
 def machine() -> dict:
@@ -61,6 +74,7 @@ def machine() -> dict:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "load_average": list(os.getloadavg()),
+        "python_loop_10M_s": python_loop_s(),
     }
 
 
@@ -119,6 +133,7 @@ def main(argv: list[str]) -> int:
         doc["scripts"][s.stem] = entry
     doc["total_wall_s"] = round(time.perf_counter() - start, 1)
     doc["machine"]["load_average_after"] = list(os.getloadavg())
+    doc["machine"]["python_loop_10M_s_after"] = python_loop_s()
     out = HERE / "results.json"
     this_run = {"scripts": [s.stem for s in todo], "total_wall_s": doc["total_wall_s"],
                 "machine": doc["machine"]}  # fmt: skip

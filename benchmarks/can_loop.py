@@ -192,6 +192,8 @@ def lockstep(seconds: float, seed: int) -> dict:
     out["speedup"] = speedups[1]  # the median of three: the VM stalls now and then
     out["speedup_target"] = SPEEDUP_TARGET
     out["speedup_ok"] = out["speedup"] >= SPEEDUP_TARGET
+    if not out["speedup_ok"]:
+        out["speedup_missed_by"] = round(SPEEDUP_TARGET / out["speedup"], 2)
     out["load_average_1min"] = round(os.getloadavg()[0], 2)
     log(f"  {out['simulated_s']:.1f} s each: {out['speedup_runs']}x real time")
     out["profile_top"] = lockstep_profile(min(seconds, 2.0), seed)

@@ -1,13 +1,14 @@
 """How the cost grows: prediction time against launches, report time against session size.
 
-    python benchmarks/growth.py [--launches 500,2000,8000] [--trials 10,40,160]
-    python benchmarks/growth.py --launches 1000,4000,16000     # the issue's sizes (~4x longer)
+    python benchmarks/growth.py [--launches 1000,4000,16000] [--trials 10,40,160]
+    python benchmarks/growth.py --launches 250,1000,4000       # python -m benchmarks' sizes
 
 - prediction: one condition's Monte Carlo (Model 2, the demo's counterweight, nominal
   spread, 8 steps, seed 0) of each number of launches on a warm local pool (all cores),
-  one run each (said in ``repeats``). The default sizes are a quarter of the issue's
-  1k/4k/16k (the same 16x range): on a shared 2-core machine 16k launches alone took
-  over 5 minutes, and ``python -m benchmarks`` must stay under 10;
+  one run each (said in ``repeats``). The default sizes are the issue's 1k/4k/16k;
+  ``python -m benchmarks`` passes a quarter of them (the same 16x range): on a shared
+  2-core machine 16k launches alone took over 5 minutes, and the whole run must stay
+  under 10;
 - report: ``rig report`` (``make_report``, the model off: its predictions are cached in
   practice, and their cost is the other curve) of sessions of each number of trials,
   synthesized with the project's own writers (``SessionWriter``, ``TrialRecorder``:
@@ -60,7 +61,7 @@ def curve(sizes, times, repeats, note) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--launches", type=ints, default=[500, 2000, 8000])
+    ap.add_argument("--launches", type=ints, default=[1000, 4000, 16000])
     ap.add_argument("--trials", type=ints, default=[10, 40, 160])
     ap.add_argument("--repeats", type=int, default=3, help="report runs per size (median)")
     args = ap.parse_args()

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from sim_model.gait import NoGaitError, find_limit_cycle
 from sim_model.params import MODEL1, MODEL2, WalkerParams
-from sim_model.sweep import continue_cycle, sweep_l6, trend_sign
+from sim_model.sweep import continue_cycle, sweep_grid, trend_sign
 
 PAPER = {
     ("Model 1", 0.08): (0.5523, 0.2076, 0.1921),
@@ -69,9 +69,9 @@ def tables(base1: WalkerParams, base2: WalkerParams) -> dict:
 
 
 def trends(base: WalkerParams, masses, l6) -> dict:
+    """Trend signs along l_6 for every (angle, mass): one batch of branches on the pool."""
     out = {}
-    for th in ANGLES:
-        pts = sweep_l6(masses, l6, th, base=base)
+    for th, pts in zip(ANGLES, sweep_grid(masses, l6, ANGLES, base=base), strict=True):
         out[th] = {}
         for m in masses:
             br = [p for p in pts if p.m_c_kg == m]
@@ -128,9 +128,12 @@ def markdown(res: dict) -> str:
         "### Trend signs against l_6 (speed / restored energy / SR), paper in brackets",
         "",
     ]
-    masses = list(next(iter(res["trends"].values())).keys())
-    lines.append("| theta_c | " + " | ".join(f"m_c {m} kg" for m in masses) + " |")
-    lines.append("|---|" + "---|" * len(masses))
+    if not res["trends"]:
+        lines.append("Not run (`--quick`); `python benchmarks/paper_comparison.py` runs them.")
+    else:
+        masses = list(next(iter(res["trends"].values())).keys())
+        lines.append("| theta_c | " + " | ".join(f"m_c {m} kg" for m in masses) + " |")
+        lines.append("|---|" + "---|" * len(masses))
     for th, row in res["trends"].items():
         th = float(th)
         paper = f"({PAPER_SPEED_TREND[th]} {PAPER_ENERGY_TREND[th]} {PAPER_SR_TREND[th]})"
@@ -167,27 +170,32 @@ def markdown(res: dict) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="fewer sweep points")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="Tables II-III and the variants' gaits, no l_6 sweeps (python -m benchmarks)",
+    )
     ap.add_argument("--markdown", default="out/paper_comparison.md")
     args = ap.parse_args()
     t0 = time.perf_counter()
+    # the sweeps (trend signs) are most of the time: 5 s a point on 2 cores; the README's
+    # trend table comes from the full run
     masses = [0.05, 0.1, 0.2, 0.3]
-    l6 = (
-        [0.0, 0.05, 0.1, 0.15, 0.2]
-        if args.quick
-        else [0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25]
-    )
-    res = {"tables": tables(MODEL1, MODEL2)}
+    l6 = [0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25]
+    res = {"quick": args.quick, "tables": tables(MODEL1, MODEL2)}
+    res["section_seconds"] = {"tables": round(time.perf_counter() - t0, 1)}
     print("tables done", file=sys.stderr)
-    res["trends"] = trends(MODEL1, masses, l6)
+    res["trends"] = {} if args.quick else trends(MODEL1, masses, l6)
+    res["section_seconds"]["trends"] = round(time.perf_counter() - t0, 1)
     print("trends done", file=sys.stderr)
     res["variants"] = {}
     for name, change in VARIANTS.items():
         b1, b2 = MODEL1.replace(**change), MODEL2.replace(**change)
-        signs = []
-        for th in (0.79, 1.18):
-            br = sweep_l6([0.2], [0.0, 0.05, 0.1, 0.15], th, base=b1, workers=1)
-            signs.append(trend_sign(br, "speed_m_s"))
+        if args.quick:
+            signs = ["not run (--quick)"]
+        else:
+            branches = sweep_grid([0.2], [0.0, 0.05, 0.1, 0.15], (0.79, 1.18), base=b1)
+            signs = [trend_sign(br, "speed_m_s") for br in branches]
         res["variants"][name] = {
             "model1": gait_row(b1, MODEL1),
             "model2": gait_row(b2, MODEL2),
@@ -195,6 +203,7 @@ def main() -> int:
         }
         print(f"variant done: {name}", file=sys.stderr)
     res["seconds"] = time.perf_counter() - t0
+    res["section_seconds"]["variants"] = round(res["seconds"], 1)  # cumulative, like the others
     md = markdown(res)
     Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
     Path(args.markdown).write_text(md)

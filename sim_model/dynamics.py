@@ -493,8 +493,13 @@ def rhs_paper(t, y, p, dy):
 
 
 @jit
-def impact(q, qd_minus, p):
-    """Eq. 10: qdot+ = (I - M^-1 J_I^T X_I^-1 J_I) qdot- (velocities only; q is continuous)."""
+def impact(q, qd_minus, p, new_stance_rate=0.0):
+    """Eq. 10: qdot+ = (I - M^-1 J_I^T X_I^-1 J_I) qdot- (velocities only; q is continuous).
+
+    ``new_stance_rate`` (m/s): the rate the new stance leg's telescopic joint (leg 2's,
+    before relabelling) leaves the impact with, J_I qdot+ = (0, ..., rate), so
+    qdot+ = qdot- - M^-1 J_I^T X_I^-1 (J_I qdot- - b). 0 is eq. 12's lock; the
+    ``keep_stance_rate`` rule passes its commanded rate (``hybrid.new_stance_rate``)."""
     M, _ = system_dynamics(q, qd_minus, p)
     Minv = np.zeros((N_Q, N_Q))
     Minv[0:4, 0:4] = np.linalg.inv(M[0:4, 0:4])
@@ -502,7 +507,9 @@ def impact(q, qd_minus, p):
     JI = impact_jacobian(q, p)
     MinvJt = Minv @ JI.T
     XI = JI @ MinvJt
-    return qd_minus - MinvJt @ np.linalg.solve(XI, JI @ qd_minus)
+    b = np.zeros(6)
+    b[5] = new_stance_rate
+    return qd_minus - MinvJt @ np.linalg.solve(XI, JI @ qd_minus - b)
 
 
 @jit

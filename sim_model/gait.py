@@ -18,12 +18,13 @@ both versions are reported and compared in the README.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from sim_model.hybrid import ATOL, RTOL, GaitState, Integrator, SimResult, StepRecord, simulate
-from sim_model.params import WalkerParams
+from sim_model.params import FIELDS, MODEL1, WalkerParams
 
 #: A launch that walks for the Table I walkers; the limit cycle is found from it.
 DEFAULT_GUESS = GaitState(
@@ -46,6 +47,11 @@ class GaitDescriptors:
     restored_energy_abs_j: float
     """Absolute actuator work per step."""
     impact_loss_j: float
+    """Heel-strike loss: ``impact_loss_foot_j + impact_loss_lock_j``."""
+    impact_loss_foot_j: float
+    """The foot's share (the new stance leg's joint keeping its rate)."""
+    impact_loss_lock_j: float
+    """The joint's share: what eq. 12's lock adds (about zero under keep_stance_rate)."""
     specific_resistance: float
     """restored_energy_j / (M g S)."""
     specific_resistance_abs: float
@@ -62,6 +68,8 @@ def descriptors(params: WalkerParams, step: StepRecord) -> GaitDescriptors:
         restored_energy_j=step.work_net_j,
         restored_energy_abs_j=step.work_abs_j,
         impact_loss_j=step.impact_loss_j,
+        impact_loss_foot_j=step.impact_loss_foot_j,
+        impact_loss_lock_j=step.impact_loss_lock_j,
         specific_resistance=step.work_net_j / mgs,
         specific_resistance_abs=step.work_abs_j / mgs,
         peak_force_n=step.peak_force_n,
@@ -184,3 +192,85 @@ def find_limit_cycle(
         eigenvalues=np.linalg.eigvals(Jm),
         residual=float(np.max(np.abs(fx - x))),
     )
+
+
+def continue_cycle(base: WalkerParams, target: dict[str, float], start: LimitCycle, n: int):
+    """Walk the fixed point from ``start`` to ``base.replace(**target)`` in n even steps."""
+    lc = start
+    p0 = start.params
+    for k in range(1, n + 1):
+        f = k / n
+        changes = {
+            name: getattr(p0, name) + f * (v - getattr(p0, name)) for name, v in target.items()
+        }
+        lc = find_limit_cycle(base.replace(**changes), lc.state, walk_steps=0)
+    return lc
+
+
+#: Fields that are thresholds of the simulator, not of the walker: set at once, never
+#: continued in.
+_THRESHOLDS = ("theta_fall_rad", "hip_min_m", "step_timeout_s")
+#: The smallest continuation step, as a fraction of the way, before the gait counts as lost.
+_MIN_FRACTION = 1.0 / 256
+
+
+def continue_adaptive(start: LimitCycle, target: WalkerParams) -> LimitCycle:
+    """The fixed point of ``target``, followed from ``start`` (a gait of a walker with the
+    same rules) along the straight line between their numeric parameters, with a step
+    that halves where Newton loses the gait and grows where it holds. NoGaitError when
+    even a 1/256 step fails, saying how far it got."""
+    p0 = start.params
+    names = [
+        f
+        for f in FIELDS
+        if FIELDS[f].type != "str" and f not in _THRESHOLDS and getattr(p0, f) != getattr(target, f)
+    ]
+    fixed = {f: getattr(target, f) for f in _THRESHOLDS}
+    lc, frac, df = start, 0.0, 1.0 / 8
+    while frac < 1.0:
+        df = min(df, 1.0 - frac)
+        nxt = frac + df
+        p = (
+            target
+            if nxt >= 1.0
+            else p0.replace(
+                **fixed,
+                **{f: getattr(p0, f) + nxt * (getattr(target, f) - getattr(p0, f)) for f in names},
+            )
+        )
+        try:
+            lc = find_limit_cycle(p, lc.state, walk_steps=0)
+        except NoGaitError as e:
+            df /= 2.0
+            if df < _MIN_FRACTION:
+                raise NoGaitError(
+                    e.reason,
+                    f"continuation in {', '.join(names)} lost the gait {frac:.0%} of the way",
+                ) from None
+            continue
+        frac, df = nxt, df * 1.5
+    return lc
+
+
+def reach_limit_cycle(params: WalkerParams, walk_steps: int = 20) -> LimitCycle:
+    """``find_limit_cycle`` from the default guess, and where that fails (a small foot, a
+    heavy leg: the guess is outside the gait's basin), by continuation from the nominal
+    walker (Model 1 with ``params``' rules) to ``params`` (``continue_adaptive``).
+
+    The direct failure is raised if the nominal walker has no gait either, or nothing
+    numeric differs; the continuation's if it loses the gait on the way."""
+    try:
+        return find_limit_cycle(params, walk_steps=walk_steps)
+    except NoGaitError as direct:
+        failure = direct
+    base = MODEL1.replace(stance_rule=params.stance_rule, impact_rule=params.impact_rule)
+    if not math.isfinite(base.u_max_N) and math.isfinite(params.u_max_N):
+        # from "no limit" to a limit: start where the limit does not bind yet
+        base = base.replace(u_max_N=max(400.0, 4.0 * params.u_max_N))
+    if base == params:
+        raise failure
+    try:
+        start = find_limit_cycle(base)
+    except NoGaitError:
+        raise failure from None
+    return continue_adaptive(start, params)

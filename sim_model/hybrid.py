@@ -28,6 +28,7 @@ from typing import Literal
 import numpy as np
 
 from sim_model._jit import jit
+from sim_model.control import swing_trajectory
 from sim_model.dynamics import (
     I_WABS,
     I_WNET,
@@ -41,7 +42,18 @@ from sim_model.dynamics import (
 )
 from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANCE_REVERSED
 from sim_model.integrators import fast, reference
-from sim_model.params import P_HOLD, P_L3, P_LHOLD, P_R, P_T, P_TAU0, WalkerParams
+from sim_model.params import (
+    P_A,
+    P_HOLD,
+    P_IMPACT,
+    P_L3,
+    P_LHOLD,
+    P_LMAX,
+    P_R,
+    P_T,
+    P_TAU0,
+    WalkerParams,
+)
 
 Integrator = Literal["fast", "reference"]
 INTEGRATORS = {"fast": fast.integrate_step, "reference": reference.integrate_step}
@@ -67,12 +79,24 @@ OUTCOME_RTOL = 1e-4
 OUTCOME_ATOL = 1e-5
 
 
+@jit
+def new_stance_rate(p, tau_s):
+    """The telescopic rate (m/s) the new stance leg leaves a heel strike with, ``tau_s``
+    into its eq. 13 trajectory: 0 under eq. 12's lock (and under the ``hold`` stance
+    rule, which holds the leg still); the trajectory's own rate under
+    ``keep_stance_rate`` with the ``finish`` rule, which goes on driving it."""
+    if p[P_IMPACT] < 0.5 or p[P_HOLD] > 0.5:
+        return 0.0
+    return swing_trajectory(tau_s, p[P_LMAX], p[P_A], p[P_T])[1]
+
+
 @dataclass(frozen=True)
 class GaitState:
     """The state just after a heel strike (legs relabelled): the Poincare section.
 
-    Both feet are on the ground, so theta_2 follows from the others, and both
-    telescopic rates are zero (eq. 12). Six numbers define it.
+    Both feet are on the ground, so theta_2 follows from the others; the telescopic
+    rates are zero (eq. 12), or under ``keep_stance_rate`` the stance leg's is eq. 13's
+    at ``tau0_s`` (``new_stance_rate``). Six numbers define it.
     """
 
     theta_1_rad: float
@@ -128,15 +152,16 @@ class GaitState:
             ]
         )
         w1, w2 = self.dtheta_1_rad_s, self.dtheta_2_rad_s
+        ld1 = new_stance_rate(params.to_array(), self.tau0_s)
         vx1 = R * w1
-        vhx = vx1 + r1 * math.cos(th1) * w1
-        vhz = -r1 * math.sin(th1) * w1
+        vhx = vx1 + r1 * math.cos(th1) * w1 + ld1 * math.sin(th1)
+        vhz = -r1 * math.sin(th1) * w1 + ld1 * math.cos(th1)
         qd = np.array(
             [
                 vx1,
                 0.0,
                 w1,
-                0.0,
+                ld1,
                 vhx - r2 * math.cos(th2) * w2,
                 vhz + r2 * math.sin(th2) * w2,
                 w2,
@@ -166,7 +191,14 @@ class StepRecord:
     qd_plus: np.ndarray
     """Post-impact velocities, before relabelling."""
     impact_loss_j: float
-    """Kinetic energy lost in the heel strike (eq. 10)."""
+    """Kinetic energy lost in the heel strike (eq. 10): the foot's share plus the lock's."""
+    impact_loss_foot_j: float
+    """The foot's share: what the same impact takes when the new stance leg's telescopic
+    joint keeps the rate it had (the foot stops, the joint does not)."""
+    impact_loss_lock_j: float
+    """The joint's share, ``impact_loss_j - impact_loss_foot_j``: stopping the new stance
+    leg's extension under eq. 12's lock (1/2 m_eff v^2 of its rate), about zero under
+    ``keep_stance_rate`` (only the rate's difference from eq. 13's)."""
     work_net_j: float
     """Actuators' net work over the step: integral of u . l'."""
     work_abs_j: float
@@ -232,9 +264,10 @@ def step(
     return failure, t, y, nfev, peak
 
 
-def heel_strike(q: np.ndarray, qd_minus: np.ndarray, p: np.ndarray):
-    """Impact (eq. 10) and relabelling. Returns (qd_plus before relabel, q', qd')."""
-    qd_plus = impact(q, qd_minus, p)
+def heel_strike(q: np.ndarray, qd_minus: np.ndarray, p: np.ndarray, t_s: float):
+    """Impact (eq. 10, under ``p``'s impact rule) ``t_s`` into the step, and relabelling.
+    Returns (qd_plus before relabel, q', qd')."""
+    qd_plus = impact(q, qd_minus, p, new_stance_rate(p, t_s))
     return qd_plus, relabel(q), relabel(qd_plus)
 
 
@@ -259,7 +292,7 @@ def simulate(
             return result
         q = y[:N_Q].copy()
         qd_minus = y[N_Q : 2 * N_Q].copy()
-        qd_plus, q_new, qd_new = heel_strike(q, qd_minus, p)
+        qd_plus, q_new, qd_new = heel_strike(q, qd_minus, p, t)
         if qd_plus[1] < -1e-9:
             # the old stance foot would be pushed into the ground: no single support
             result.failure = "no_liftoff"
@@ -267,6 +300,8 @@ def simulate(
             return result
         ke_minus = kinetic_energy(q, qd_minus, p)
         ke_plus = kinetic_energy(q, qd_plus, p)
+        # the foot's share: the same impact with the new stance joint keeping its rate
+        ke_foot = kinetic_energy(q, impact(q, qd_minus, p, qd_minus[7]), p)
         q0, qd0 = state.full_state(params)
         length = q[4] - q0[0]  # contact point is directly below the arc centre
         result.steps.append(
@@ -280,6 +315,8 @@ def simulate(
                 qd_minus=qd_minus,
                 qd_plus=qd_plus,
                 impact_loss_j=ke_minus - ke_plus,
+                impact_loss_foot_j=ke_minus - ke_foot,
+                impact_loss_lock_j=ke_foot - ke_plus,
                 work_net_j=y[I_WNET],
                 work_abs_j=y[I_WABS],
                 peak_force_n=peak,
@@ -352,13 +389,14 @@ def _full_state_into(x, p, y):
     y[7] = l2
     w1 = x[3]
     w2 = x[4]
+    ld1 = new_stance_rate(p, x[5])
     vx1 = R * w1
-    vhx = vx1 + r1 * math.cos(th1) * w1
-    vhz = -r1 * math.sin(th1) * w1
+    vhx = vx1 + r1 * math.cos(th1) * w1 + ld1 * math.sin(th1)
+    vhz = -r1 * math.sin(th1) * w1 + ld1 * math.cos(th1)
     y[8] = vx1
     y[9] = 0.0
     y[10] = w1
-    y[11] = 0.0
+    y[11] = ld1
     y[12] = vhx - r2 * math.cos(th2) * w2
     y[13] = vhz + r2 * math.sin(th2) * w2
     y[14] = w2
@@ -397,7 +435,7 @@ def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws):
         if not y[4] > y[0]:
             return k, _SCUFF, t_total + t, nfev
         q = y[0:N_Q].copy()
-        qd_plus = impact(q, y[N_Q : 2 * N_Q].copy(), p)
+        qd_plus = impact(q, y[N_Q : 2 * N_Q].copy(), p, new_stance_rate(p, t))
         if qd_plus[1] < -1e-9:
             return k, _NO_LIFTOFF, t_total + t, nfev
         q_new = relabel(q)

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from sim_model.executor import Executor, local_executor
-from sim_model.gait import DEFAULT_GUESS, GaitDescriptors, NoGaitError, find_limit_cycle
+from sim_model.gait import DEFAULT_GUESS, GaitDescriptors, NoGaitError, reach_limit_cycle
 from sim_model.hybrid import GaitState, simulate, walk_outcomes
 from sim_model.launch import SPREADS, LaunchDistribution
 from sim_model.params import WalkerParams
@@ -72,7 +72,7 @@ def launch_centre(params: WalkerParams) -> GaitState:
     Without a gait, the default guess (stance straightened the same way).
     """
     try:
-        cycle = find_limit_cycle(params).state
+        cycle = reach_limit_cycle(params).state
     except NoGaitError:
         cycle = DEFAULT_GUESS
     return dataclasses.replace(cycle, l_1_m=params.l_2max_m, tau0_s=params.T_set_s)
@@ -115,7 +115,7 @@ class SurvivalJob:
 
 def _centre(params: WalkerParams) -> GaitState:
     try:
-        return find_limit_cycle(params).state
+        return reach_limit_cycle(params).state
     except NoGaitError:
         return DEFAULT_GUESS
 
@@ -202,7 +202,7 @@ class ConditionGait:
 def condition_gait(params: WalkerParams) -> ConditionGait:
     """One condition's limit cycle (rtol 1e-9), eigenvalues and launch centre: a task."""
     try:
-        lc = find_limit_cycle(params)
+        lc = reach_limit_cycle(params)
     except NoGaitError as e:
         return ConditionGait(False, e.reason, None, (), False, launch_centre(params))
     return ConditionGait(

@@ -30,6 +30,8 @@ if TYPE_CHECKING:  # numpy only where the model runs: a protocol is checked with
     import numpy as np
 
 STANCE_RULES = ("finish", "hold")
+#: The heel-strike laws (``WalkerParams.impact_rule``).
+IMPACT_RULES = ("lock", "keep_stance_rate")
 
 # Limits of the walker's parameters, declared with them (as Drake declares a named
 # vector's doc, unit and range): the protocol checker, the recorder and the report read
@@ -143,6 +145,15 @@ class WalkerParams:
         lo=None,
         choices=STANCE_RULES,
     )
+    impact_rule: str = _param(
+        "lock",
+        "The telescopic joints at a heel strike: ``lock`` (eq. 12 read literally) locks "
+        "both, so the new stance leg's extension rate is lost in the impact; "
+        "``keep_stance_rate`` locks only the old stance leg and lets the new one leave the "
+        "impact at the rate its trajectory commands (the reconstruction notes' reference).",
+        lo=None,
+        choices=IMPACT_RULES,
+    )
     stroke_m: float = _param(
         0.12,
         "Telescopic stroke below l_2max (Table IV: 0.3 m +0 -0.12); setpoints are clamped to it.",
@@ -170,6 +181,10 @@ class WalkerParams:
         if self.stance_rule not in STANCE_RULES:
             raise ValueError(
                 f"stance_rule {self.stance_rule!r} is not one of {', '.join(STANCE_RULES)}"
+            )
+        if self.impact_rule not in IMPACT_RULES:
+            raise ValueError(
+                f"impact_rule {self.impact_rule!r} is not one of {', '.join(IMPACT_RULES)}"
             )
 
     @property
@@ -214,6 +229,7 @@ class WalkerParams:
         a[P_LHOLD] = l_hold_m
         a[P_THFALL] = self.theta_fall_rad
         a[P_HIPMIN] = self.hip_min_m
+        a[P_IMPACT] = 1.0 if self.impact_rule == "keep_stance_rate" else 0.0
         return a
 
 
@@ -246,8 +262,9 @@ class WalkerParams:
     P_UEXT,
     P_U1,
     P_U2,
-) = range(27)
-N_P = 27
+    P_IMPACT,
+) = range(28)
+N_P = 28
 #: P_UEXT = 1 makes the dynamics apply the forces P_U1, P_U2 (N, stance then swing)
 #: instead of the eq. 19 controller: the virtual robot's plant, driven by its board's
 #: own digital loop (``sim_model.dynamics.board_force``) with a zero-order hold.
@@ -329,7 +346,25 @@ MODEL1 = WalkerParams(m_c_kg=0.0)
 #: Model 2: Table I, with counterweights.
 MODEL2 = WalkerParams(m_c_kg=0.05, l_6_m=0.17, theta_c_rad=1.18)
 
-PRESETS: dict[str, WalkerParams] = {"model1": MODEL1, "model2": MODEL2}
+#: Reading B of the paper's scrambled Table I (MODEL-NOTES, "A second reading"): the hip
+#: mass at Table IV's 2.2 kg and a 0.2 kg counterweight, everything else as Table I. A
+#: reading, not a measurement: it is the one found under which Model 2 walks faster than
+#: Model 1 (10.2 %; the paper 10.4 %) with all eight speed and energy trend signs of Figs.
+#: 5-8, both gaits stable (tests/sim_model/test_readings.py checks each figure).
+MODEL1_B = WalkerParams(m_H_kg=2.2, m_c_kg=0.0)
+MODEL2_B = WalkerParams(m_H_kg=2.2, m_c_kg=0.2, l_6_m=0.17, theta_c_rad=1.18)
+
+PRESETS: dict[str, WalkerParams] = {
+    "model1": MODEL1,
+    "model2": MODEL2,
+    "model1_b": MODEL1_B,
+    "model2_b": MODEL2_B,
+}
+#: The two readings of Table I, each a (Model 1, Model 2) pair.
+READINGS: dict[str, tuple[str, str]] = {
+    "table_i": ("model1", "model2"),
+    "b": ("model1_b", "model2_b"),
+}
 
 
 def preset(name: str) -> WalkerParams:

@@ -17,7 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_model.executor import Executor, local_executor
-from sim_model.gait import LimitCycle, NoGaitError, find_limit_cycle
+from sim_model.gait import (  # noqa: F401 (continue_cycle: where the sweeps' users find it)
+    LimitCycle,
+    NoGaitError,
+    continue_cycle,
+    find_limit_cycle,
+    reach_limit_cycle,
+)
 from sim_model.params import MODEL1, WalkerParams
 
 
@@ -60,19 +66,6 @@ class SweepPoint:
         )
 
 
-def continue_cycle(base: WalkerParams, target: dict[str, float], start: LimitCycle, n: int):
-    """Walk the fixed point from ``start`` to ``base.replace(**target)`` in n even steps."""
-    lc = start
-    p0 = start.params
-    for k in range(1, n + 1):
-        f = k / n
-        changes = {
-            name: getattr(p0, name) + f * (v - getattr(p0, name)) for name, v in target.items()
-        }
-        lc = find_limit_cycle(base.replace(**changes), lc.state, walk_steps=0)
-    return lc
-
-
 def sweep_branch(
     base: WalkerParams, m_c_kg: float, theta_c_rad: float, l_6_values_m: Sequence[float]
 ) -> list[SweepPoint]:
@@ -81,7 +74,7 @@ def sweep_branch(
     ls = sorted(l_6_values_m)
     p_start = base.replace(m_c_kg=0.0, l_6_m=0.0, theta_c_rad=theta_c_rad)
     try:
-        lc = find_limit_cycle(p_start)
+        lc = reach_limit_cycle(p_start)
         # ramp the mass in with a zero-length arm (0.05 kg per continuation step)
         lc = continue_cycle(p_start, {"m_c_kg": m_c_kg}, lc, max(1, math.ceil(m_c_kg / 0.05)))
     except NoGaitError as e:

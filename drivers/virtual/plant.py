@@ -26,7 +26,7 @@ from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANC
 from sim_model.hybrid import GaitState
 from sim_model.integrators import fast
 from sim_model.integrators.held import integrate_held
-from sim_model.params import P_U1, P_U2, P_UEXT, P_UMAX, WalkerParams
+from sim_model.params import P_IMPACT, P_U1, P_U2, P_UEXT, P_UMAX, WalkerParams
 
 #: Leg angle at which a toppled walker lies on the ground (rad).
 LYING_RAD = 1.45
@@ -125,7 +125,10 @@ class Plant:
                     events.append(self._fail("scuff"))
                     break
                 q = y[:N_Q].copy()
-                qd_plus = impact(q, y[N_Q : 2 * N_Q].copy(), self.p)
+                qd_minus = y[N_Q : 2 * N_Q].copy()
+                # the joint keeps its rate through the impact unless the rule locks it
+                kept = qd_minus[7] if self.p[P_IMPACT] > 0.5 else 0.0
+                qd_plus = impact(q, qd_minus, self.p, kept)
                 if qd_plus[1] < -1e-9:
                     events.append(self._fail("no_liftoff"))
                     break

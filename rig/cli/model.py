@@ -13,13 +13,13 @@ from rig.errors import EXIT_FAILURE, EXIT_USAGE, RigError
 def cmd_sim(args) -> int:
     from rich.console import Console
 
-    from sim_model.gait import NoGaitError, find_limit_cycle
+    from sim_model.gait import NoGaitError, reach_limit_cycle
 
     params = walker_params(args)
     try:
         # the first run on a machine compiles the model (about 30 s); say so
         with console().status(f"{args.preset}: finding the limit cycle"):
-            lc = find_limit_cycle(params, walk_steps=args.steps)
+            lc = reach_limit_cycle(params, walk_steps=args.steps)
     except NoGaitError as e:
         out = {"preset": args.preset, "walks": False, "failure": e.reason, "detail": str(e)}
         if args.json:
@@ -41,7 +41,11 @@ def cmd_sim(args) -> int:
         ("step length", f"{g.step_length_m:.4f} m"),
         ("restored energy (net work)", f"{g.restored_energy_j:.4f} J/step"),
         ("absolute actuator work", f"{g.restored_energy_abs_j:.4f} J/step"),
-        ("heel-strike loss", f"{g.impact_loss_j:.4f} J/step"),
+        (
+            f"heel-strike loss ({lc.params.impact_rule})",
+            f"{g.impact_loss_j:.4f} J/step (foot {g.impact_loss_foot_j:.4f}"
+            f", lock {g.impact_loss_lock_j:.4f})",
+        ),
         (
             "specific resistance (net / abs)",
             f"{g.specific_resistance:.4f} / {g.specific_resistance_abs:.4f}",

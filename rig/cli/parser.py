@@ -19,7 +19,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     def model_args(p):
-        p.add_argument("--preset", default="model2", help="model1 or model2 (default model2)")
+        p.add_argument(
+            "--preset",
+            default="model2",
+            help="model1, model2 (Table I) or model1_b, model2_b (reading B; README) (default model2)",
+        )
         p.add_argument(
             "--set",
             action="append",

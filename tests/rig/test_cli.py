@@ -46,9 +46,21 @@ def test_sim_set_takes_paper_symbols(capsys):
 
 
 def test_sim_reports_a_failure_with_its_reason(capsys):
-    assert main(["sim", "--set", "R=0.2", "--json"]) == 1
+    """No pumping, no gait: the default guess falls and so does the continuation to A = 0,
+    which says how far it got."""
+    assert main(["sim", "--set", "A=0.0", "--json"]) == 1
     out = json.loads(capsys.readouterr().out)
     assert out["walks"] is False and out["failure"]
+    assert "continuation in" in out["detail"] and "of the way" in out["detail"]
+
+
+def test_sim_reports_an_unstable_gait_as_unstable(capsys):
+    """R = 0.2: continuation finds the gait, with a step-map eigenvalue outside the unit
+    circle (MODEL-NOTES: nothing walks for long at R <= 0.2)."""
+    assert main(["sim", "--set", "R=0.2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["walks"] is True and out["stable"] is False
+    assert out["eigenvalues_abs"][0] > 1.0
 
 
 @pytest.mark.parametrize(

@@ -11,7 +11,7 @@ def test_presets_hold_table_one():
     assert (p.l_2max_m, p.l_3_m, p.l_4_m, p.l_5_m, p.l_6_m) == (0.42, 0.10, 0.30, 0.03, 0.17)
     assert (p.R_m, p.A_m, p.T_set_s, p.theta_c_rad) == (0.50, 0.08, 0.55, 1.18)
     assert MODEL1.m_c_kg == 0.0
-    assert set(PRESETS) == {"model1", "model2"}
+    assert set(PRESETS) == {"model1", "model2", "model1_b", "model2_b"}
 
 
 def test_total_mass_counts_the_hip_once():
