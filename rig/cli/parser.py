@@ -22,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--preset",
             default="model2",
-            help="model1, model2 (Table I) or model1_b, model2_b (reading B; README) (default model2)",
+            help="model1, model2 (Table I) or model1_b, model2_b (reading B) (default model2)",
         )
         p.add_argument(
             "--set",
