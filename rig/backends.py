@@ -125,7 +125,8 @@ class VirtualBackend:
 
     def open_trial(self, params: WalkerParams, seed: int) -> Link:
         p = self.protocol
-        ls = open_lockstep(params, realism=p.realism, faults=p.faults, launch=p.launch, seed=seed)
+        ls = open_lockstep(params, realism=p.realism, faults=p.faults, launch=p.launch, seed=seed,
+                           truth=p.truth)  # fmt: skip
         client = _client(ls.host_bus, ls.clock, params, p, self.session_id)
         client.connect(timeout_s=1.0)
         return Link(client, ls.clock, ls)

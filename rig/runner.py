@@ -44,6 +44,7 @@ from typing import Any
 
 from drivers.board_client import BoardError
 from drivers.codec import BoardStateCode
+from drivers.virtual.truth import read_truth, write_truth
 from rig.backends import Backend, Link
 from rig.errors import RigError
 from rig.operator import Interrupted, Operator, SigInt
@@ -221,6 +222,8 @@ class SessionRunner:
     def _run(self, results: list[tuple[TrialInfo, TrialResult]]) -> None:
         if not self.resume:
             self.writer.write_session(self.meta())
+            if self.backend.simulated and not self.protocol.truth.empty:
+                write_truth(self.dir, self.protocol.truth)
         else:
             self._resume_clock()
         todo = remaining(self.writer.rows, self.plan, self.protocol.retry_aborted)
@@ -443,4 +446,7 @@ def resume_protocol(session_dir: Path) -> tuple[Protocol, dict[str, Any]]:
                 f"{session_dir}: this software plans the session differently than the one "
                 f"that started it ({meta.get('software_version')}): resume with that version"
             )
+    truth = read_truth(session_dir)
+    if not truth.empty:
+        protocol = dataclasses.replace(protocol, truth=truth)
     return protocol, meta

@@ -15,15 +15,21 @@ from pathlib import Path
 from numba import njit
 
 _ROOT = Path(__file__).resolve().parent
+"""sim_model/; its sibling drivers/ holds the virtual robot's compiled plant."""
 _STAMP = _ROOT / "__pycache__" / "numba-sources.sha256"
+
+
+def _packages() -> list[Path]:
+    return [d for d in (_ROOT, _ROOT.parent / "drivers") if d.is_dir()]
 
 
 def _compiled_sources_digest() -> str:
     h = hashlib.sha256()
-    for f in sorted(_ROOT.rglob("*.py")):
-        text = f.read_bytes()
-        if f.name == "params.py" or b"sim_model._jit import jit" in text:
-            h.update(str(f.relative_to(_ROOT)).encode() + b"\0" + text)
+    for pkg in _packages():
+        for f in sorted(pkg.rglob("*.py")):
+            text = f.read_bytes()
+            if f.name == "params.py" or b"sim_model._jit import jit" in text:
+                h.update(str(f.relative_to(pkg.parent)).encode() + b"\0" + text)
     return h.hexdigest()
 
 
@@ -33,9 +39,10 @@ def _drop_stale_cache() -> None:
         digest = _compiled_sources_digest()
         if _STAMP.exists() and _STAMP.read_text().strip() == digest:
             return
-        for pattern in ("*.nbi", "*.nbc"):
-            for f in _ROOT.rglob(f"__pycache__/{pattern}"):
-                f.unlink(missing_ok=True)
+        for pkg in _packages():
+            for pattern in ("*.nbi", "*.nbc"):
+                for f in pkg.rglob(f"__pycache__/{pattern}"):
+                    f.unlink(missing_ok=True)
         _STAMP.parent.mkdir(exist_ok=True)
         _STAMP.write_text(digest + "\n")
     except OSError:  # a read-only install: numba then caches elsewhere or not at all

@@ -21,6 +21,7 @@ Two ways to walk:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -175,6 +176,23 @@ class GaitState:
         return GaitState(q[2], q[3], q[7], qd[2], qd[6], tau0_s)
 
 
+def kick_rates(q: np.ndarray, qd: np.ndarray, params: WalkerParams, dw1: float, dw2: float):
+    """Post-impact velocities ``qd`` (legs relabelled, double support) with the stance
+    and swing legs' angular rates changed by dw1, dw2 (rad/s) and every other velocity
+    changed with them as the hip and rolling constraints require: what adding to
+    ``GaitState``'s two rates does, in full coordinates (the virtual robot's plant)."""
+    R, l3 = params.R_m, params.l_3_m
+    th1, th2 = q[2], q[6]
+    r1, r2 = l3 + q[3], l3 + q[7]
+    out = qd.copy()
+    out[0] += R * dw1
+    out[2] += dw1
+    out[4] += (R + r1 * math.cos(th1)) * dw1 - r2 * math.cos(th2) * dw2
+    out[5] += -r1 * math.sin(th1) * dw1 + r2 * math.sin(th2) * dw2
+    out[6] += dw2
+    return out
+
+
 @dataclass
 class StepRecord:
     """One step, from one heel strike to the next, with its impact."""
@@ -278,8 +296,12 @@ def simulate(
     integrator: Integrator = "fast",
     rtol: float = RTOL,
     atol: float = ATOL,
+    kicks: np.ndarray | None = None,
 ) -> SimResult:
-    """Walk up to ``n_steps`` steps from ``start``; stop at the first failure."""
+    """Walk up to ``n_steps`` steps from ``start``; stop at the first failure.
+
+    ``kicks``: (n_steps, 2) changes of the two rates after each heel strike
+    (``launch.StepDisturbance.draw``), or None for the undisturbed walk."""
     result = SimResult(params=params)
     state = start
     t0 = 0.0
@@ -328,6 +350,12 @@ def simulate(
         )
         tau0 = t if params.stance_rule == "finish" else 0.0
         state = GaitState.from_full_state(q_new, qd_new, tau0)
+        if kicks is not None:
+            state = dataclasses.replace(
+                state,
+                dtheta_1_rad_s=state.dtheta_1_rad_s + kicks[k, 0],
+                dtheta_2_rad_s=state.dtheta_2_rad_s + kicks[k, 1],
+            )
         t0 += t
     result.final = state
     return result
@@ -404,9 +432,10 @@ def _full_state_into(x, p, y):
 
 
 @jit
-def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws):
-    """``simulate``'s hybrid loop for the outcome only. Returns (steps walked, failure
-    code, time of the last heel strike or of the failure, RHS evaluations)."""
+def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws, kicks):
+    """``simulate``'s hybrid loop for the outcome only, ``kicks`` (n_steps, 2) added to the
+    rates after each heel strike. Returns (steps walked, failure code, time of the last
+    heel strike or of the failure, RHS evaluations)."""
     p = p_base.copy()
     x = start.copy()
     y0 = np.empty(2 * N_Q)
@@ -443,15 +472,15 @@ def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws):
         x[0] = q_new[2]
         x[1] = q_new[3]
         x[2] = q_new[7]
-        x[3] = qd_new[2]
-        x[4] = qd_new[6]
+        x[3] = qd_new[2] + kicks[k, 0]
+        x[4] = qd_new[6] + kicks[k, 1]
         x[5] = t if finish else 0.0
         t_total += t
     return n_steps, 0, t_total, nfev
 
 
 @jit
-def _walk_many(p_base, starts, n_steps, t_timeout, rtol, atol):
+def _walk_many(p_base, starts, n_steps, t_timeout, rtol, atol, kicks):
     m = starts.shape[0]
     steps = np.empty(m, dtype=np.int64)
     codes = np.empty(m, dtype=np.int64)
@@ -460,7 +489,7 @@ def _walk_many(p_base, starts, n_steps, t_timeout, rtol, atol):
     ws = workspace()
     for i in range(m):
         steps[i], codes[i], t_end[i], nfev[i] = _walk(
-            p_base, starts[i], n_steps, t_timeout, rtol, atol, ws
+            p_base, starts[i], n_steps, t_timeout, rtol, atol, ws, kicks[i]
         )
     return steps, codes, t_end, nfev
 
@@ -485,17 +514,23 @@ def walk_outcomes(
     n_steps: int,
     rtol: float = OUTCOME_RTOL,
     atol: float = OUTCOME_ATOL,
+    kicks: np.ndarray | None = None,
 ) -> Outcomes:
     """How many of ``n_steps`` steps each start walks, and how it fell: ``simulate``'s
     ``n_steps`` and ``failure`` without its records, every trial in one compiled call.
 
-    ``starts``: GaitStates, or an array of their vectors (one per row).
+    ``starts``: GaitStates, or an array of their vectors (one per row). ``kicks``:
+    (launches, n_steps, 2) rate changes after each heel strike, or None.
     """
     if len(starts) and isinstance(starts[0], GaitState):
         starts = [s.to_vector() for s in starts]
     x = np.ascontiguousarray(np.asarray(starts, dtype=float).reshape(-1, 6))
+    n_steps = int(n_steps)
+    if kicks is None:
+        kicks = np.zeros((x.shape[0], n_steps, 2))
+    kicks = np.ascontiguousarray(np.asarray(kicks, dtype=float).reshape(x.shape[0], n_steps, 2))
     steps, codes, t_end, nfev = _walk_many(
-        params.to_array(), x, int(n_steps), params.step_timeout_s, rtol, atol
+        params.to_array(), x, n_steps, params.step_timeout_s, rtol, atol, kicks
     )
     return Outcomes(steps, tuple(OUTCOME_FAILURES[c] for c in codes), t_end, nfev)
 
@@ -506,7 +541,8 @@ def walk_outcome(
     n_steps: int,
     rtol: float = OUTCOME_RTOL,
     atol: float = OUTCOME_ATOL,
+    kicks: np.ndarray | None = None,
 ) -> tuple[int, str | None]:
     """(steps walked, failure or None) of one start: ``walk_outcomes`` of one launch."""
-    r = walk_outcomes(params, [start], n_steps, rtol, atol)
+    r = walk_outcomes(params, [start], n_steps, rtol, atol, None if kicks is None else [kicks])
     return int(r.steps[0]), r.failures[0] or None

@@ -34,7 +34,7 @@ from scipy.stats import binomtest
 from sim_model.executor import Executor, local_executor
 from sim_model.gait import DEFAULT_GUESS, GaitDescriptors, NoGaitError, reach_limit_cycle
 from sim_model.hybrid import GaitState, simulate, walk_outcomes
-from sim_model.launch import SPREADS, LaunchDistribution
+from sim_model.launch import NO_DISTURBANCE, SPREADS, LaunchDistribution, StepDisturbance
 from sim_model.params import WalkerParams
 
 
@@ -83,15 +83,20 @@ def trial_rng(seed: int, index: int) -> np.random.Generator:
 
 
 def _run_chunk(args) -> list[tuple[int, str]]:
-    params, centre, launch, min_steps, seed, indices, exact = args
-    starts = [launch.sample(centre, trial_rng(seed, i)) for i in indices]
+    params, centre, launch, min_steps, seed, indices, exact, disturbance = args
+    starts, kicks = [], []
+    for i in indices:  # launch i's numbers, then its disturbances, from its own generator
+        rng = trial_rng(seed, i)
+        starts.append(launch.sample(centre, rng))
+        if disturbance.active:
+            kicks.append(disturbance.draw(rng, min_steps))
     if exact:
         out = []
-        for start in starts:
-            r = simulate(params, start, min_steps)
+        for j, start in enumerate(starts):
+            r = simulate(params, start, min_steps, kicks=kicks[j] if kicks else None)
             out.append((r.n_steps, r.failure or ""))
         return out
-    r = walk_outcomes(params, starts, min_steps)
+    r = walk_outcomes(params, starts, min_steps, kicks=np.array(kicks) if kicks else None)
     return [(int(n), f) for n, f in zip(r.steps, r.failures, strict=True)]
 
 
@@ -111,6 +116,8 @@ class SurvivalJob:
     seed: int
     centre: GaitState
     exact: bool = False
+    disturbance: StepDisturbance = NO_DISTURBANCE
+    """Per-step disturbances after the launch (none: only the launch can fell a walk)."""
 
 
 def _centre(params: WalkerParams) -> GaitState:
@@ -135,7 +142,16 @@ def survival_many(
         for i in range(0, job.n_trials, chunk):
             rng = range(i, min(i + chunk, job.n_trials))
             tasks.append(
-                (job.params, job.centre, job.launch, job.min_steps, job.seed, rng, job.exact)
+                (
+                    job.params,
+                    job.centre,
+                    job.launch,
+                    job.min_steps,
+                    job.seed,
+                    rng,
+                    job.exact,
+                    job.disturbance,
+                )  # fmt: skip
             )
             owners.append(j)
     own = executor is None
@@ -167,6 +183,7 @@ def survival(
     progress: Callable[[int, int], None] | None = None,
     exact: bool = False,
     executor: Executor | None = None,
+    disturbance: StepDisturbance = NO_DISTURBANCE,
 ) -> MonteCarloResult:
     """Launch ``n_trials`` times around the limit cycle; count who walks ``min_steps``.
 
@@ -180,7 +197,7 @@ def survival(
     launch = launch or SPREADS["nominal"]
     if centre is None:
         centre = _centre(params)
-    job = SurvivalJob(params, min_steps, n_trials, launch, seed, centre, exact)
+    job = SurvivalJob(params, min_steps, n_trials, launch, seed, centre, exact, disturbance)
     return survival_many([job], executor, workers, progress)[0]
 
 

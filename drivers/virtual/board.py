@@ -50,6 +50,7 @@ from drivers.codec import (
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.plant import Plant, board_actuation
 from drivers.virtual.realism import Realism
+from drivers.virtual.truth import VirtualTruth
 from sim_model.launch import SPREADS, LaunchDistribution
 from sim_model.montecarlo import launch_centre
 from sim_model.params import P_UMAX, WalkerParams
@@ -79,12 +80,17 @@ class VirtualBoard:
         launch: LaunchDistribution | None = None,
         seed: int = 0,
         codec: WalkerCodec | None = None,
+        truth: VirtualTruth | None = None,
     ) -> None:
+        """``params``: the walker the board's firmware is set up for (the nominal one, as
+        the host and the model know it); ``truth``: how the robot itself differs from it
+        (its mechanics, its operator's launch, the floor), unseen by the host."""
         self.bus = bus
         self.params = params
+        self.truth = truth or VirtualTruth()
         self.realism = realism or Realism()
         self.faults = faults or FaultPlan()
-        self.launch_distribution = launch or SPREADS["nominal"]
+        self.launch_distribution = self.truth.launch or launch or SPREADS["nominal"]
         seq = np.random.SeedSequence(seed)
         board_seq, noise_seq = seq.spawn(2)
         self.rng = np.random.default_rng(board_seq)
@@ -98,7 +104,14 @@ class VirtualBoard:
         self.dt = self.realism.control_period_s
         self._state_every = max(1, round(self.realism.state_period_s / self.dt))
         self._periods = 0
-        self.plant = Plant(params, rtol=self.realism.integrator_rtol)
+        self.plant_params = self.truth.apply(params)
+        """The robot's true mechanics: the plant's, and the launch centre's."""
+        self.plant = Plant(
+            self.plant_params,
+            rtol=self.realism.integrator_rtol,
+            disturbance=self.truth.disturbance,
+            rng=np.random.default_rng(seq.spawn(1)[0]),
+        )
         self._p_ctrl = params.to_array()
         self._p_ctrl[P_UMAX] = 1e300
         bw = self.realism.actuator_bandwidth_hz
@@ -227,7 +240,7 @@ class VirtualBoard:
                 self._launch(v)
 
     def _launch(self, cmd: HostCmd) -> None:
-        centre = launch_centre(self.params)
+        centre = launch_centre(self.plant_params)
         start = self.launch_distribution.sample(centre, self.rng)
         self.plant.launch(start, stance=cmd.stance_leg)
         self._u[:] = 0.0

@@ -16,6 +16,7 @@ from drivers.clock import SimClock
 from drivers.virtual.board import VirtualBoard
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
+from drivers.virtual.truth import VirtualTruth
 from sim_model.launch import LaunchDistribution
 from sim_model.params import WalkerParams
 
@@ -103,6 +104,7 @@ def open_lockstep(
     faults: FaultPlan | None = None,
     launch: LaunchDistribution | None = None,
     seed: int = 0,
+    truth: VirtualTruth | None = None,
 ) -> Lockstep:
     """A simulated clock with the virtual board registered on it, and the host's bus.
 
@@ -115,7 +117,7 @@ def open_lockstep(
     board_bus = LockstepBus(channel=channel, preserve_timestamps=True)
     host_bus = LockstepBus(channel=channel, preserve_timestamps=True)
     board = VirtualBoard(
-        board_bus, params, realism=realism, faults=faults, launch=launch, seed=seed
+        board_bus, params, realism=realism, faults=faults, launch=launch, seed=seed, truth=truth
     )
     clock.register(board)
     return Lockstep(clock, board, host_bus, board_bus)

@@ -23,9 +23,10 @@ import numpy as np
 from sim_model._jit import jit
 from sim_model.dynamics import N_Q, N_Y, board_force, impact, relabel
 from sim_model.events import EV_FALL_FORWARD, EV_FOOT_DOWN, EV_HIP_LOW, EV_STANCE_REVERSED
-from sim_model.hybrid import GaitState
+from sim_model.hybrid import GaitState, kick_rates
 from sim_model.integrators import fast
 from sim_model.integrators.held import integrate_held
+from sim_model.launch import NO_DISTURBANCE, StepDisturbance
 from sim_model.params import P_IMPACT, P_U1, P_U2, P_UEXT, P_UMAX, WalkerParams
 
 #: Leg angle at which a toppled walker lies on the ground (rad).
@@ -51,8 +52,19 @@ class PlantEvent:
 
 
 class Plant:
-    def __init__(self, params: WalkerParams, rtol: float = 1e-8, atol: float = 1e-10) -> None:
+    def __init__(
+        self,
+        params: WalkerParams,
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+        disturbance: StepDisturbance = NO_DISTURBANCE,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        """``params``: the robot's true mechanics; ``disturbance``: what each heel strike
+        does to the legs' rates on top of the impact, drawn from ``rng``."""
         self.params = params
+        self.disturbance = disturbance
+        self._rng = rng if rng is not None else np.random.default_rng(0)
         self.rtol = rtol
         self.atol = atol
         self.p = params.to_array()
@@ -134,6 +146,11 @@ class Plant:
                     break
                 self.y[:N_Q] = relabel(q)
                 self.y[N_Q : 2 * N_Q] = relabel(qd_plus)
+                if self.disturbance.active:
+                    dw = self.disturbance.draw(self._rng, 1)[0]
+                    self.y[N_Q : 2 * N_Q] = kick_rates(
+                        self.y[:N_Q], self.y[N_Q : 2 * N_Q], self.params, dw[0], dw[1]
+                    )
                 self.stance = 1 - self.stance
                 self.strikes += 1
                 events.append(PlantEvent(t, "strike", foot=self.stance))

@@ -71,9 +71,9 @@ def _canonical(field_name: str) -> str:
 CANONICAL: dict[str, str] = {f: _canonical(f) for f in FIELDS}
 ALIASES: dict[str, str] = {**{f: f for f in FIELDS}, **SYMBOLS}
 #: Where parameters that are not the robot's belong instead.
-_CONTROLLER_FIELDS = ("A_m", "T_set_s", "K_P_1_s2", "K_D_1_s")
+CONTROLLER_FIELDS = ("A_m", "T_set_s", "K_P_1_s2", "K_D_1_s")
 _MISPLACED = {
-    **{f: "set it under controller:" for f in _CONTROLLER_FIELDS},
+    **{f: "set it under controller:" for f in CONTROLLER_FIELDS},
     "step_timeout_s": "set it under success:",
 }
 

@@ -14,6 +14,7 @@ from typing import Any
 
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
+from drivers.virtual.truth import VirtualTruth
 from rig.yamlcheck import ProblemsError
 from sim_model.launch import LaunchDistribution
 from sim_model.params import STEP_TIMEOUT_MAX_S, WalkerParams, preset
@@ -139,6 +140,9 @@ class Protocol:
     """Monte Carlo size of the model's prediction, per condition."""
     realism: Realism
     faults: FaultPlan
+    truth: VirtualTruth = field(default_factory=VirtualTruth)
+    """The virtual robot's hidden truth (``drivers.virtual.truth``): kept out of
+    ``resolved()`` and so out of session.yaml; a session keeps it in its own file."""
     description: str = ""
     source: str | None = None
     """The file it was loaded from."""

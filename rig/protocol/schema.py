@@ -17,7 +17,10 @@ from yaml.nodes import Node
 
 from drivers.virtual.faults import FAULT_LIMITS, FaultPlan
 from drivers.virtual.realism import REALISM_LIMITS, Realism
+from drivers.virtual.truth import VirtualTruth
 from rig.protocol.conditions import (
+    ALIASES,
+    CONTROLLER_FIELDS,
     PARAM_HINT,
     check_conditions,
     read_conditions,
@@ -51,7 +54,7 @@ from rig.yamlcheck import (
     compose,
     read_text,
 )
-from sim_model.launch import SPREADS, LaunchDistribution
+from sim_model.launch import NO_DISTURBANCE, SPREADS, LaunchDistribution, StepDisturbance
 from sim_model.params import (
     PRESETS,
     WalkerParams,
@@ -80,6 +83,19 @@ TOP_KEYS = (
 )
 REQUIRED_TOP = ("name", "robot", "conditions", "repetitions")
 LAUNCH_SIGMAS = ("sigma_theta_1_rad", "sigma_dtheta_1_rad_s", "sigma_dtheta_2_rad_s")
+#: A launch's mean offsets from the limit cycle, at most a hand's worth: 0.3 rad, 3 rad/s.
+LAUNCH_MEANS = {"mean_theta_1_rad": 0.3, "mean_dtheta_1_rad_s": 3.0, "mean_dtheta_2_rad_s": 3.0}
+#: A heel strike's rate disturbance, at most 2 rad/s (a leg's own swing rate).
+DISTURBANCE_SIGMAS = {"sigma_dtheta_1_rad_s": 2.0, "sigma_dtheta_2_rad_s": 2.0}
+
+
+def _launch_specs(with_spread: bool) -> dict[str, Spec]:
+    specs = {"spread": Spec(kind="enum", choices=tuple(SPREADS))} if with_spread else {}
+    specs.update({s: Spec(unit=unit_of(s), lo=0.0) for s in LAUNCH_SIGMAS})
+    specs.update({m: Spec(unit=unit_of(m), lo=-hi, hi=hi) for m, hi in LAUNCH_MEANS.items()})
+    return specs
+
+
 #: FaultPlan checks these itself, with its own messages (probabilities, the switch number).
 _FAULTS_SELF_CHECKED = ("drop", "delay", "corrupt", "duplicate", "stuck_switch")
 
@@ -224,10 +240,7 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
     # --- launch ---
     launch: LaunchDistribution | None = None
     spread = "nominal"
-    launch_specs = {
-        "spread": Spec(kind="enum", choices=tuple(SPREADS)),
-        **{s: Spec(unit=unit_of(s), lo=0.0) for s in LAUNCH_SIGMAS},
-    }
+    launch_specs = _launch_specs(with_spread=True)
     launch_keys = r.mapping(get("launch"), "launch", tuple(launch_specs)) if "launch" in top else {}
     if launch_keys is not None:
         n0 = len(r.problems)
@@ -246,7 +259,9 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
         model_trials = r.value(model_keys["trials"][1], "model.trials", trials_spec)
 
     # --- virtual robot and faults ---
-    realism = _read_dataclass(r, get("virtual"), "virtual", Realism)
+    virtual_node, truth_node = _split_truth(get("virtual"))
+    realism = _read_dataclass(r, virtual_node, "virtual", Realism)
+    truth = _read_truth(r, truth_node) if truth_node is not None else VirtualTruth()
     faults = _read_dataclass(r, get("faults"), "faults", FaultPlan)
 
     # --- the session's size: conditions x repetitions ---
@@ -291,9 +306,56 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
         model_trials=model_trials,
         realism=realism,
         faults=faults,
+        truth=truth,
         description=description,
         source=source,
     )
+
+
+def _split_truth(node: Node | None) -> tuple[Node | None, Node | None]:
+    """``virtual:`` without its ``truth:`` (the Realism fields), and the truth's node."""
+    if not isinstance(node, yaml.MappingNode):
+        return node, None
+    rest, truth = [], None
+    for k, v in node.value:
+        if isinstance(k, yaml.ScalarNode) and k.value == "truth":
+            truth = v
+        else:
+            rest.append((k, v))
+    return yaml.MappingNode(node.tag, rest, node.start_mark, node.end_mark), truth
+
+
+def _read_truth(r: Reader, node: Node) -> VirtualTruth | None:
+    """``virtual.truth``: walker parameters, ``launch:`` and ``disturbance:``."""
+    path = "virtual.truth"
+    keys = r.mapping(node, path, (*robot_names()[1:], "launch", "disturbance"),
+                     hint="launch, disturbance, " + PARAM_HINT)  # fmt: skip
+    if keys is None:
+        return None
+    n0 = len(r.problems)
+    launch_node = keys.pop("launch", (None, None))[1]
+    dist_node = keys.pop("disturbance", (None, None))[1]
+    for key, (knode, _) in list(keys.items()):
+        if ALIASES.get(key) in (*CONTROLLER_FIELDS, "step_timeout_s"):
+            r.problem(knode, f"{path}.{key}", "not the robot's mechanics: the board runs "
+                      "the protocol's controller and success criterion")  # fmt: skip
+            del keys[key]
+    walker = walker_values(r, keys, path, "truth") or {}
+    launch = None
+    if launch_node is not None:
+        specs = _launch_specs(with_spread=False)
+        lkeys = r.mapping(launch_node, f"{path}.launch", tuple(specs))
+        if lkeys is not None:
+            launch = LaunchDistribution(**r.section(lkeys, specs, f"{path}.launch"))
+    disturbance = NO_DISTURBANCE
+    if dist_node is not None:
+        specs = {k: Spec(unit=unit_of(k), lo=0.0, hi=hi) for k, hi in DISTURBANCE_SIGMAS.items()}
+        dkeys = r.mapping(dist_node, f"{path}.disturbance", tuple(specs))
+        if dkeys is not None:
+            disturbance = StepDisturbance(**r.section(dkeys, specs, f"{path}.disturbance"))
+    if len(r.problems) > n0:
+        return None
+    return VirtualTruth(walker=tuple(walker.items()), launch=launch, disturbance=disturbance)
 
 
 def _read_dataclass(r: Reader, node: Node | None, path: str, cls: type) -> Any:

@@ -10,7 +10,7 @@ from rig.predict import PredictionRequest, cache_key, predict, predict_many
 from rig.stats import wilson_interval
 from sim_model.gait import find_limit_cycle
 from sim_model.launch import SPREADS, LaunchDistribution
-from sim_model.params import MODEL1, MODEL2, WalkerParams
+from sim_model.params import MODEL1, MODEL2, WalkerParams, range_of
 
 WIDE = SPREADS["wide"]
 N, STEPS = 24, 8
@@ -107,9 +107,10 @@ def test_a_truncated_entry_with_a_missing_field_is_recomputed(tmp_path, counted)
     assert counted == [0, 0] and q == p
 
 
-def _changed(value):
-    if isinstance(value, str):
-        return "hold" if value != "hold" else "finish"
+def _changed(value, name: str = ""):
+    if isinstance(value, str):  # a text parameter: another of its choices
+        choices = range_of(name).choices
+        return next(c for c in choices if c != value)
     return 1.0 if math.isinf(value) else value * 1.01 + 1e-3
 
 
@@ -118,7 +119,7 @@ def test_cache_key_changes_with_every_input():
     assert base == cache_key(MODEL2, 8, WIDE, 100, 0, version="1.0")
     keys = {base}
     for f in dataclasses.fields(WalkerParams):
-        p = dataclasses.replace(MODEL2, **{f.name: _changed(getattr(MODEL2, f.name))})
+        p = dataclasses.replace(MODEL2, **{f.name: _changed(getattr(MODEL2, f.name), f.name)})
         keys.add(cache_key(p, 8, WIDE, 100, 0, version="1.0"))
     for f in dataclasses.fields(LaunchDistribution):
         launch = dataclasses.replace(WIDE, **{f.name: _changed(getattr(WIDE, f.name))})

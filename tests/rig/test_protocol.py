@@ -345,7 +345,9 @@ def test_bad_enum_value(write, line, expected):
 
 def test_bad_preset(write):
     path = write(BASE.replace("model2", "model3"))
-    assert problems(path) == ["p.yaml:2: robot.preset: 'model3' is not one of model1, model2"]
+    assert problems(path) == [
+        "p.yaml:2: robot.preset: 'model3' is not one of model1, model2, model1_b, model2_b"
+    ]
 
 
 @pytest.mark.parametrize(
