@@ -134,6 +134,13 @@ def cmd_predict(args) -> int:
         import dataclasses
 
         protocol = dataclasses.replace(protocol, seed=args.seed)
+    if args.calibration:
+        import dataclasses
+
+        from rig.calibrate import read_calibration_launch
+
+        launch = read_calibration_launch(Path(args.calibration))
+        protocol = dataclasses.replace(protocol, launch=launch)
     n = protocol.model_trials if args.trials is None else args.trials
     with Executing(args.scheduler, args.workers) as ex:
         preds = predictions(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from rig.cli.calibrate import cmd_calibrate
 from rig.cli.common import MAX_MODEL_TRIALS, Parser, Version, float_list, number, scheduler_address
 from rig.cli.model import cmd_predict, cmd_sim, cmd_sweep
 from rig.cli.session import cmd_replay, cmd_report, cmd_run, cmd_validate, cmd_virtual_board
@@ -112,9 +113,36 @@ def build_parser() -> argparse.ArgumentParser:
         "--cache-dir", help="prediction cache (default ~/.cache/walker-rig/predictions)"
     )
     pr.add_argument("--no-cache", action="store_true", help="compute all, read and write no cache")
+    pr.add_argument(
+        "--calibration",
+        metavar="FILE",
+        help="predict with this calibration's launch (rig calibrate)",
+    )
     pr.add_argument("--json", action="store_true", help="print one JSON object")
     executor_args(pr)
     pr.set_defaults(func=cmd_predict)
+
+    cal = sub.add_parser(
+        "calibrate",
+        help="estimate what the model does not know (the launch) from recorded sessions, "
+        "and predict with it",
+    )
+    cal.add_argument("sessions", nargs="+", metavar="SESSION", help="session directories")
+    cal.add_argument(
+        "--fit", default="launch", help="what to estimate, comma-separated (default launch)"
+    )
+    cal.add_argument(
+        "--holdout", type=number(int, 1), action="append", metavar="CONDITION",
+        help="leave this condition out of the fit (repeatable); its prediction tests the fit",
+    )  # fmt: skip
+    cal.add_argument(
+        "--trials", type=number(int, 1, MAX_MODEL_TRIALS), metavar="N",
+        help="Monte Carlo launches per condition (default: the protocol's model.trials)",
+    )  # fmt: skip
+    cal.add_argument("-o", "--output", metavar="calibration.yaml", help="write the calibration")
+    cal.add_argument("--json", action="store_true", help="print one JSON object")
+    executor_args(cal)
+    cal.set_defaults(func=cmd_calibrate)
 
     run = sub.add_parser("run", help="run a protocol on the robot or the virtual robot")
     run.add_argument("protocol", nargs="?", help="protocol YAML (not needed with --resume)")

@@ -1,0 +1,333 @@
+"""``rig calibrate``: what the model does not know, estimated from recorded trials.
+
+A lab has the robot's logs, not its true parameters. This reads only what a real
+robot's session holds (session.yaml's protocol and trials.csv, and each trial's MCAP;
+never a virtual robot's ``virtual_truth.yaml``) and estimates, with an interval, what
+the model otherwise assumes:
+
+- ``launch``: the operator's launch, from the state the board reports when the host
+  starts the trajectory (``launch_sample``: the first BOARD_STATE/LEG_ANGLES after the
+  trial's ``launch`` event that shows the release), as an offset from each condition's
+  nominal launch centre (``sim_model.montecarlo.launch_centre``): mean offsets and
+  standard deviations of the stance angle and the two rates, pooled over conditions
+  (one operator, one hand). Intervals: 95 % profile likelihood of the Gaussian launch
+  model the predictions use (``profile_intervals``; a bootstrap's percentile interval
+  of a standard deviation under-covers at 20-40 launches). Sensor noise (IMU-grade,
+  ~1e-3 rad, 1e-2 rad/s) is left in: it is two orders below the launch's scatter.
+
+A quantity counts as pinned down when its 95 % interval is narrower than the launch's
+estimated scatter in that coordinate (for a mean offset: about 16 launches or more; for
+a sigma, its own estimate: about 8). Anything else is reported as not pinned down, with its
+interval, rather than as a confident number.
+
+The calibrated model predicts every condition with the estimated launch; held-out
+conditions (``--holdout``) are left out of the estimate and marked, so the prediction for
+them is a test of the calibration, not a fit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from rig.atomic import atomic_write_text
+from rig.errors import EXIT_USAGE, RigError
+from rig.protocol import Protocol, protocol_from_resolved
+from rig.session import Session, load_session
+from sim_model.launch import LaunchDistribution
+
+#: What ``--fit`` can estimate today.
+FITTABLE = ("launch",)
+#: The launch coordinates, as (GaitState field, LaunchDistribution mean, sigma).
+LAUNCH_COORDS = (
+    ("theta_1_rad", "mean_theta_1_rad", "sigma_theta_1_rad"),
+    ("dtheta_1_rad_s", "mean_dtheta_1_rad_s", "sigma_dtheta_1_rad_s"),
+    ("dtheta_2_rad_s", "mean_dtheta_2_rad_s", "sigma_dtheta_2_rad_s"),
+)
+#: Fewer launches than this give no launch estimate.
+MIN_LAUNCHES = 5
+#: The calibration file's format version.
+FORMAT = 1
+
+
+class CalibrationError(RigError):
+    """A calibration that cannot be made (one line, what to do)."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message, EXIT_USAGE)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    estimate: float
+    ci_low: float
+    ci_high: float
+    nominal: float
+    pinned: bool
+    """Whether the data pin the quantity down (see the module docstring)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class LaunchSample:
+    """One trial's launch, as the board reported it."""
+
+    trial: int
+    condition: int
+    offset: tuple[float, float, float]
+    """(theta_1, dtheta_1, dtheta_2) minus the condition's nominal launch centre."""
+
+
+@dataclass
+class Calibration:
+    """What ``rig calibrate`` found: the estimates and the launch the model now uses."""
+
+    sessions: list[str]
+    fit: tuple[str, ...]
+    parameters: dict[str, Estimate] = field(default_factory=dict)
+    launch: LaunchDistribution | None = None
+    impact_rule: str = "lock"
+    method: str = "profile likelihood (Gaussian launches), 95 %"
+    held_out: tuple[int, ...] = ()
+    n_launches: int = 0
+
+    def to_doc(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "sessions": self.sessions,
+            "fit": list(self.fit),
+            "method": self.method,
+            "held_out_conditions": list(self.held_out),
+            "n_launches": self.n_launches,
+            "impact_rule": self.impact_rule,
+            "launch": dataclasses.asdict(self.launch) if self.launch else None,
+            "parameters": {k: v.as_dict() for k, v in self.parameters.items()},
+        }
+
+
+def write_calibration(path: Path, cal: Calibration) -> None:
+    atomic_write_text(Path(path), yaml.safe_dump(cal.to_doc(), sort_keys=False))
+
+
+def read_calibration_launch(path: Path) -> LaunchDistribution:
+    """The launch a calibration file gives the model; CalibrationError (one line) if the
+    file is not one."""
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        why = e.__class__.__name__
+        raise CalibrationError(
+            f"{path}: cannot read the calibration ({why}); write one with rig calibrate -o FILE"
+        ) from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT or not doc.get("launch"):
+        raise CalibrationError(
+            f"{path}: not a calibration with a launch; write one with rig calibrate SESSION -o FILE"
+        )
+    try:
+        return LaunchDistribution(**doc["launch"])
+    except TypeError as e:
+        raise CalibrationError(f"{path}: bad launch ({e}); rewrite it with rig calibrate") from None
+
+
+def session_protocol(session: Session) -> Protocol:
+    if "protocol" not in session.meta:
+        raise CalibrationError(f"{session.dir}: session.yaml has no protocol; not a rig session")
+    return protocol_from_resolved(session.meta["protocol"])
+
+
+#: A change between two state samples this large (rad, rad/s) is the launch itself: the
+#: virtual robot is held upright and set into its launch state at once, a few ms after
+#: the host's launch event (the command's way to the board and the next state frame).
+LAUNCH_JUMP = (0.05, 0.2)
+#: How long after the launch event a jump is looked for (s).
+LAUNCH_WINDOW_S = 0.05
+
+
+def _legs(s) -> tuple[float, float, float]:
+    """(stance angle, stance rate, swing rate) of a state sample."""
+    if s.stance_leg == 1:
+        return s.theta1_rad, s.theta1_dot_rad_s, s.theta2_dot_rad_s
+    return s.theta2_rad, s.theta2_dot_rad_s, s.theta1_dot_rad_s
+
+
+def launch_sample(log, centre) -> tuple[float, float, float] | None:
+    """(theta_1, dtheta_1, dtheta_2) of the trial's launch minus ``centre``, or None if
+    the trial has no launch or no state after it.
+
+    The launch state is the first sample after the trial's ``launch`` event that jumps
+    away from the one before it (``LAUNCH_JUMP``, within ``LAUNCH_WINDOW_S``): where the
+    robot is released into motion, as the virtual robot is. Without such a jump (a hand
+    that moves the robot smoothly up to the release) it is the first sample at the event,
+    back-dated to it along its rate."""
+    t_launch = next((e.t_trial_s for e in log.events if e.kind == "launch"), None)
+    if t_launch is None:
+        return None
+    after = [s for s in log.states if s.t_trial_s >= t_launch]
+    if not after:
+        return None
+    before = [s for s in log.states if s.t_trial_s < t_launch]
+    prev = _legs(before[-1]) if before else _legs(after[0])
+    chosen = None
+    for s in after:
+        if s.t_trial_s > t_launch + LAUNCH_WINDOW_S:
+            break
+        x = _legs(s)
+        if (
+            abs(x[0] - prev[0]) > LAUNCH_JUMP[0]
+            or max(abs(x[1] - prev[1]), abs(x[2] - prev[2])) > LAUNCH_JUMP[1]
+        ):
+            chosen = x
+            break
+        prev = x
+    if chosen is None:
+        th, w1, w2 = _legs(after[0])
+        chosen = (th - w1 * (after[0].t_trial_s - t_launch), w1, w2)
+    th, w1, w2 = chosen
+    return (th - centre.theta_1_rad, w1 - centre.dtheta_1_rad_s, w2 - centre.dtheta_2_rad_s)
+
+
+def launch_samples(
+    sessions: Sequence[Session], protocol: Protocol, holdout: Sequence[int] = ()
+) -> list[LaunchSample]:
+    """Every recorded launch of the sessions' trials outside ``holdout`` conditions."""
+    from sim_model.montecarlo import launch_centre
+
+    centres = {c.index: launch_centre(protocol.params_for(c)) for c in protocol.conditions}
+    out = []
+    for session in sessions:
+        for row in session.trials:
+            if row.condition in holdout or row.condition not in centres:
+                continue
+            try:
+                log = session.read(row)
+            except Exception:  # an unreadable trial file adds nothing; the others count
+                continue
+            off = launch_sample(log, centres[row.condition])
+            if off is not None:
+                out.append(LaunchSample(row.trial, row.condition, off))
+    return out
+
+
+#: chi-square(1) at 95 %: the likelihood-ratio cut of every interval.
+_LR_CUT = 3.841458820694124
+
+
+def profile_intervals(x: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """95 % profile-likelihood intervals of a Gaussian sample's mean and standard
+    deviation (the other profiled out): {theta : 2 (l(theta_hat) - l_p(theta)) <= 3.84}.
+
+    Mean: n log(1 + n (xbar - mu)^2 / S) <= c, so |xbar - mu| <= sqrt(S/n (e^(c/n) - 1)).
+    Sigma: 2 n log(sigma / s0) + S / sigma^2 - n <= c with s0^2 = S / n, solved both sides."""
+    from scipy.optimize import brentq
+
+    n = len(x)
+    S = float(np.sum((x - x.mean()) ** 2))
+    half = math.sqrt(S / n * math.expm1(_LR_CUT / n))
+    mean_ci = (float(x.mean() - half), float(x.mean() + half))
+    s0 = math.sqrt(S / n)
+    if s0 == 0.0:
+        return mean_ci, (0.0, 0.0)
+
+    def excess(sig: float) -> float:
+        return 2 * n * math.log(sig / s0) + S / sig**2 - n - _LR_CUT
+
+    lo = brentq(excess, s0 * 1e-3, s0)
+    hi = brentq(excess, s0, s0 * 1e3)
+    return mean_ci, (float(lo), float(hi))
+
+
+def estimate_launch(
+    samples: Sequence[LaunchSample], nominal: LaunchDistribution
+) -> tuple[LaunchDistribution, dict[str, Estimate]]:
+    """Mean offsets and sigmas of the launches (maximum likelihood for the sigma's
+    interval, the unbiased sample sd as its estimate), with profile-likelihood intervals."""
+    if len(samples) < MIN_LAUNCHES:
+        raise CalibrationError(
+            f"only {len(samples)} recorded launches (at least {MIN_LAUNCHES} are needed to "
+            "estimate the launch); record more trials"
+        )
+    x = np.array([s.offset for s in samples])
+    est: dict[str, Estimate] = {}
+    values: dict[str, float] = {}
+    for j, (_, mean_name, sigma_name) in enumerate(LAUNCH_COORDS):
+        m, s = float(x[:, j].mean()), float(x[:, j].std(ddof=1))
+        (m_lo, m_hi), (s_lo, s_hi) = profile_intervals(x[:, j])
+        nominal_sigma = getattr(nominal, sigma_name)
+        pinned = s > 0 and m_hi - m_lo < s  # the mean, to within one launch's own scatter
+        est[mean_name] = Estimate(m, m_lo, m_hi, getattr(nominal, mean_name), pinned)
+        est[sigma_name] = Estimate(s, s_lo, s_hi, nominal_sigma, s > 0 and s_hi - s_lo < s)
+        values[mean_name], values[sigma_name] = m, s
+    return LaunchDistribution(**values), est
+
+
+def calibrate(
+    session_dirs: Sequence[Path],
+    fit: Sequence[str] = ("launch",),
+    holdout: Sequence[int] = (),
+) -> tuple[Calibration, Protocol, list[Session]]:
+    """Estimate ``fit`` from the sessions (which must share one protocol's conditions)."""
+    unknown = [f for f in fit if f not in FITTABLE]
+    if unknown:
+        raise CalibrationError(
+            f"--fit {','.join(unknown)}: not estimable yet; choose from {', '.join(FITTABLE)}"
+        )
+    sessions = [load_session(Path(d)) for d in session_dirs]
+    protocols = [session_protocol(s) for s in sessions]
+    protocol = protocols[0]
+    first = [(c.index, c.label) for c in protocol.conditions]
+    for s, p in zip(sessions[1:], protocols[1:], strict=True):
+        if [(c.index, c.label) for c in p.conditions] != first:
+            raise CalibrationError(
+                f"{s.dir}: its conditions differ from {sessions[0].dir}'s; calibrate sessions "
+                "of one protocol together"
+            )
+    known = {c.index for c in protocol.conditions}
+    bad = [h for h in holdout if h not in known]
+    if bad:
+        raise CalibrationError(
+            f"--holdout {bad[0]}: no such condition (the protocol has 1..{len(known)})"
+        )
+    cal = Calibration(
+        sessions=[str(s.dir) for s in sessions],
+        fit=tuple(fit),
+        impact_rule=protocol.base_params().impact_rule,
+        held_out=tuple(sorted(set(holdout))),
+    )
+    if "launch" in fit:
+        samples = launch_samples(sessions, protocol, holdout)
+        cal.launch, est = estimate_launch(samples, protocol.launch)
+        cal.parameters.update(est)
+        cal.n_launches = len(samples)
+    return cal, protocol, sessions
+
+
+def observed(sessions: Sequence[Session]) -> dict[int, tuple[int, int]]:
+    """Condition -> (successes, walks): the trials that ended in a success or a fall."""
+    out: dict[int, list[int]] = {}
+    for s in sessions:
+        for row in s.trials:
+            if row.outcome in ("success", "fall"):
+                k = out.setdefault(row.condition, [0, 0])
+                k[0] += row.outcome == "success"
+                k[1] += 1
+    return {c: (k, n) for c, (k, n) in out.items()}
+
+
+def log_likelihood(obs: dict[int, tuple[int, int]], p: dict[int, float], use: set[int]) -> float:
+    """Binomial log-likelihood of the observed successes of conditions ``use``."""
+    from scipy.stats import binom
+
+    total = 0.0
+    for c, (k, n) in obs.items():
+        if c in use and n:
+            total += float(binom.logpmf(k, n, min(max(p[c], 1e-12), 1 - 1e-12)))
+    return total if math.isfinite(total) else -math.inf

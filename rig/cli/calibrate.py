@@ -1,0 +1,97 @@
+"""``rig calibrate SESSION [SESSION ...]``: estimate what the model does not know, then
+predict every condition with the nominal and the calibrated model side by side."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+from rig.cli.common import Executing, console
+
+
+def _wilson(k: int, n: int) -> tuple[float, float]:
+    from scipy.stats import binomtest
+
+    if n == 0:
+        return math.nan, math.nan
+    ci = binomtest(k, n).proportion_ci(0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def cmd_calibrate(args) -> int:
+    from rig.calibrate import calibrate, log_likelihood, observed, write_calibration
+    from rig.report.model import predictions
+
+    fit = tuple(f.strip() for f in args.fit.split(",") if f.strip())
+    with console().status("reading the sessions' launches"):
+        cal, protocol, sessions = calibrate(args.sessions, fit, args.holdout or ())
+    n = protocol.model_trials if args.trials is None else args.trials
+    calibrated_protocol = dataclasses.replace(protocol, launch=cal.launch or protocol.launch)
+    with Executing(args.scheduler, args.workers) as ex:
+        nominal = predictions(protocol, n, show_progress=True, executor=ex)
+        calibrated = predictions(calibrated_protocol, n, show_progress=True, executor=ex)
+    obs = observed(sessions)
+    fitted = {c.index for c in protocol.conditions if c.index not in cal.held_out}
+    ll = log_likelihood(obs, {c: p.p_success for c, p in calibrated.items()}, fitted)
+    ll_nominal = log_likelihood(obs, {c: p.p_success for c, p in nominal.items()}, fitted)
+    rows = []
+    for c in protocol.conditions:
+        k, m = obs.get(c.index, (0, 0))
+        lo, hi = _wilson(k, m)
+        pn, pc = nominal[c.index], calibrated[c.index]
+        rows.append({
+            "condition": c.index, "label": c.label, "observed_successes": k, "trials": m,
+            "observed_ci_low": lo, "observed_ci_high": hi,
+            "nominal_p": pn.p_success, "calibrated_p": pc.p_success,
+            "calibrated_ci_low": pc.ci_low, "calibrated_ci_high": pc.ci_high,
+            "held_out": c.index in cal.held_out,
+        })  # fmt: skip
+    if args.output:
+        write_calibration(Path(args.output), cal)
+    if args.json:
+        doc = {
+            "parameters": {k: v.as_dict() for k, v in cal.parameters.items()},
+            "impact_rule": cal.impact_rule,
+            "method": cal.method,
+            "n_launches": cal.n_launches,
+            "log_likelihood": ll,
+            "log_likelihood_nominal": ll_nominal,
+            "conditions": rows,
+            "n_trials": n,
+            "executor": ex.describe(),
+        }
+        print(json.dumps(doc, default=float))
+        return 0
+    _print(cal, rows, ll, ll_nominal, args.output)
+    return 0
+
+
+def _print(cal, rows, ll, ll_nominal, output) -> None:
+    from rich.table import Table
+
+    out = console()
+    t = Table(title=f"estimated from {cal.n_launches} launches ({cal.method})")
+    for col in ("quantity", "estimate", "95 % interval", "nominal", "pinned down"):
+        t.add_column(col)
+    for name, e in cal.parameters.items():
+        t.add_row(name, f"{e.estimate:+.4f}", f"{e.ci_low:+.4f} .. {e.ci_high:+.4f}",
+                  f"{e.nominal:.4f}", "yes" if e.pinned else "NO: more launches")  # fmt: skip
+    out.print(t)
+    t = Table(title="success rate: observed, nominal model, calibrated model")
+    for col in ("condition", "observed", "nominal", "calibrated (95 %)", ""):
+        t.add_column(col)
+    for r in rows:
+        t.add_row(
+            r["label"],
+            f"{r['observed_successes']}/{r['trials']}",
+            f"{r['nominal_p']:.2f}",
+            f"{r['calibrated_p']:.2f} ({r['calibrated_ci_low']:.2f}-{r['calibrated_ci_high']:.2f})",
+            "held out" if r["held_out"] else "",
+        )
+    out.print(t)
+    out.print(f"log-likelihood of the fitted conditions: {ll:.2f} calibrated, {ll_nominal:.2f} "
+              "nominal")  # fmt: skip
+    if output:
+        out.print(f"calibration: {output}")

@@ -1,0 +1,160 @@
+"""``rig calibrate`` recovers a virtual robot's hidden launch from its recorded trials.
+
+The session: Model 2 at two arm lengths, 20 trials each, on a virtual robot whose
+operator launches with twice the nominal scatter and a bias (the truth, stored in
+virtual_truth.yaml, which the calibration never reads). Condition 2 is held out of
+the fit. What a lab relies on: every true value lies in its interval; the calibrated
+prediction for the held-out condition agrees with what the robot did there while the
+nominal one does not; a quantity the data cannot pin down is said to be so.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.virtual.truth import TRUTH_FILE
+from rig.backends import VirtualBackend
+from rig.calibrate import LaunchSample, estimate_launch, profile_intervals
+from rig.cli import main
+from rig.live import LiveDashboard, SinkSpec
+from rig.protocol import parse_protocol
+from rig.runner import Operator, SessionRunner
+from sim_model.launch import SPREADS
+
+TRUTH = {
+    "sigma_theta_1_rad": 0.06, "sigma_dtheta_1_rad_s": 0.5, "sigma_dtheta_2_rad_s": 1.0,
+    "mean_theta_1_rad": 0.02, "mean_dtheta_1_rad_s": 0.2, "mean_dtheta_2_rad_s": -0.3,
+}  # fmt: skip
+
+PROTOCOL = f"""
+name: recovery
+robot: {{preset: model2}}
+controller: {{A: 0.08, T_set: 0.55, rate_hz: 1000}}
+success: {{min_steps: 8, track_length_m: 6.0, step_timeout_s: 1.5, max_steps: 8}}
+conditions:
+  grid: {{l_6: [0.17, 0.10]}}
+repetitions: 20
+order: sequential
+seed: 11
+launch: {{spread: nominal}}
+model: {{trials: 1000}}
+virtual:
+  truth:
+    launch: {json.dumps(TRUTH)}
+"""
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    protocol = parse_protocol(PROTOCOL, file="recovery.yaml")
+    d = tmp_path_factory.mktemp("cal") / "session"
+    dashboard = LiveDashboard(SinkSpec.off())
+    runner = SessionRunner(protocol, VirtualBackend(protocol), d, operator=Operator(auto=True),
+                           dashboard=dashboard, software_version="test")  # fmt: skip
+    runner.run()
+    return d
+
+
+def _calibrate(capsys, *argv) -> dict:
+    assert main(["calibrate", *argv, "--json", "--workers", "2"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.fixture(scope="module")
+def result(session, tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("calout")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["calibrate", str(session), "--holdout", "2", "--json", "--workers", "2",
+                   "-o", str(out / "calibration.yaml")])  # fmt: skip
+    assert rc == 0
+    doc = json.loads(buf.getvalue())
+    doc["_file"] = str(out / "calibration.yaml")
+    return doc
+
+
+def test_every_true_launch_value_is_inside_its_interval(result) -> None:
+    assert result["method"].startswith("profile likelihood")
+    assert result["n_launches"] == 20  # condition 2's 20 launches are held out
+    for name, truth in TRUTH.items():
+        p = result["parameters"][name]
+        assert p["ci_low"] <= truth <= p["ci_high"], (name, truth, p)
+    # the doubled scatter is pinned down and told apart from the nominal one
+    for name in ("sigma_theta_1_rad", "sigma_dtheta_2_rad_s"):
+        p = result["parameters"][name]
+        assert p["pinned"] and p["ci_low"] > p["nominal"]
+
+
+def test_the_held_out_condition_is_predicted_by_the_calibration_not_the_nominal_model(
+    result,
+) -> None:
+    held = next(c for c in result["conditions"] if c["held_out"])
+    assert held["condition"] == 2 and held["trials"] == 20
+    lo, hi = held["observed_ci_low"], held["observed_ci_high"]
+    assert lo <= held["calibrated_p"] <= hi, held
+    assert not lo <= held["nominal_p"] <= hi, held
+    assert result["log_likelihood"] > result["log_likelihood_nominal"]
+
+
+def test_the_truth_is_never_read(session, result, tmp_path, capsys) -> None:
+    """The same session without its virtual_truth.yaml calibrates to the same numbers."""
+    bare = tmp_path / "bare"
+    shutil.copytree(session, bare)
+    (bare / TRUTH_FILE).unlink()
+    again = _calibrate(capsys, str(bare), "--holdout", "2")
+    assert again["parameters"] == result["parameters"]
+    assert [c["calibrated_p"] for c in again["conditions"]] == [
+        c["calibrated_p"] for c in result["conditions"]
+    ]
+
+
+def test_predict_uses_the_calibration_file(result, capsys) -> None:
+    protocol = Path(result["_file"]).parent / "recovery.yaml"
+    protocol.write_text(PROTOCOL)
+    assert main(["predict", str(protocol), "--calibration", result["_file"], "--json",
+                 "--no-cache", "--workers", "2"]) == 0  # fmt: skip
+    got = json.loads(capsys.readouterr().out)
+    want = {c["condition"]: c["calibrated_p"] for c in result["conditions"]}
+    assert {c["condition"]: c["p_success"] for c in got["conditions"]} == want
+
+
+def test_a_few_launches_are_reported_as_not_pinned_down() -> None:
+    """Six launches: every interval is as wide as the estimate or wider, said so."""
+    rng = np.random.default_rng(3)
+    nominal = SPREADS["nominal"]
+    x = rng.normal(0.0, [0.03, 0.25, 0.5], size=(6, 3))
+    _, est = estimate_launch([LaunchSample(i, 1, tuple(r)) for i, r in enumerate(x)], nominal)
+    assert not any(e.pinned for e in est.values()), est
+    for name in ("sigma_theta_1_rad", "sigma_dtheta_1_rad_s", "sigma_dtheta_2_rad_s"):
+        assert est[name].ci_high - est[name].ci_low > est[name].estimate
+
+
+def test_profile_interval_of_sigma_covers_at_its_level() -> None:
+    """Over 400 Gaussian samples of 20, the sigma interval covers the truth 93-97 % of the
+    time: a 95 % interval at the sample sizes a session has."""
+    rng = np.random.default_rng(0)
+    hits = 0
+    for _ in range(400):
+        _, (lo, hi) = profile_intervals(rng.normal(0.0, 2.0, 20))
+        hits += lo <= 2.0 <= hi
+    assert 0.93 <= hits / 400 <= 0.97, hits
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--fit", "actuator"], "--fit actuator: not estimable yet; choose from launch"),
+        (["--holdout", "9"], "--holdout 9: no such condition"),
+    ],
+)
+def test_bad_requests_are_one_line(session, argv, needle, capsys) -> None:
+    assert main(["calibrate", str(session), *argv]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err
