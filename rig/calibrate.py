@@ -121,6 +121,11 @@ def write_calibration(path: Path, cal: Calibration) -> None:
 def read_calibration_launch(path: Path) -> LaunchDistribution:
     """The launch a calibration file gives the model; CalibrationError (one line) if the
     file is not one."""
+    return read_calibration(path)[0]
+
+
+def read_calibration(path: Path) -> tuple[LaunchDistribution, tuple[int, ...]]:
+    """(the calibrated launch, the held-out conditions) of a calibration file."""
     try:
         doc = yaml.safe_load(Path(path).read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
@@ -133,8 +138,9 @@ def read_calibration_launch(path: Path) -> LaunchDistribution:
             f"{path}: not a calibration with a launch; write one with rig calibrate SESSION -o FILE"
         )
     try:
-        return LaunchDistribution(**doc["launch"])
-    except TypeError as e:
+        held = tuple(int(c) for c in doc.get("held_out_conditions") or ())
+        return LaunchDistribution(**doc["launch"]), held
+    except (TypeError, ValueError) as e:
         raise CalibrationError(f"{path}: bad launch ({e}); rewrite it with rig calibrate") from None
 
 

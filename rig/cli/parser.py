@@ -92,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--jeffreys", action="store_true", help="Jeffreys instead of Wilson intervals")
     rp.add_argument("--trial", type=number(int, 1), metavar="N", help="trial for the period plot")
     rp.add_argument("--no-model", action="store_true", help="skip the model predictions")
+    rp.add_argument(
+        "--calibration", metavar="FILE", help="also predict with this calibration (rig calibrate)"
+    )
     executor_args(rp)
     rp.set_defaults(func=cmd_report)
 

@@ -267,6 +267,7 @@ def cmd_report(args) -> int:
             jeffreys=args.jeffreys,
             trial=args.trial,
             model=not args.no_model,
+            calibration=Path(args.calibration) if args.calibration else None,
             executor=ex,
         )
         return _report(Path(args.session), options)

@@ -14,6 +14,7 @@ no mass on the arm it means nothing, so it must not pull the fitted slope.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +84,8 @@ class ReportOptions:
     show_progress: bool = True
     executor: Executor | None = None
     """Runs the model's predictions (default: the local pool, all cores)."""
+    calibration: Path | None = None
+    """A ``rig calibrate`` file: its model is predicted beside the nominal one."""
 
 
 @dataclass
@@ -110,6 +113,10 @@ class ConditionResult:
     theta_c_rad: float
     summary: ConditionSummary
     prediction: Prediction | None
+    calibrated: Prediction | None = None
+    """The calibrated model's prediction (``--calibration``), else None."""
+    held_out: bool = False
+    """The calibration left this condition out of its fit."""
     total_mass_kg: float = math.nan
     p_value: float = math.nan
     p_holm: float = math.nan
@@ -258,6 +265,15 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
         if options.model
         else {}
     )
+    cal_preds, held_out = {}, ()
+    if options.calibration is not None and options.model:
+        from rig.calibrate import read_calibration
+
+        launch, held_out = read_calibration(options.calibration)
+        cal_preds = predictions(
+            dataclasses.replace(protocol, launch=launch), n_model, options.cache_dir,
+            options.show_progress, executor=options.executor,
+        )  # fmt: skip
     known = {c.index for c in protocol.conditions}
     extra = sorted({t.row.condition for t in trials} - known)
     for i in extra:
@@ -278,6 +294,8 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
                     [_stats_row(t) for t in mine], jeffreys=options.jeffreys
                 ),
                 prediction=preds.get(index),
+                calibrated=cal_preds.get(index),
+                held_out=index in held_out,
                 total_mass_kg=(
                     math.nan if isinstance(c, int) else protocol.params_for(c).total_mass_kg
                 ),

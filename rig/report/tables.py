@@ -289,9 +289,39 @@ def outcomes_table(report: Report) -> Table:
     return Table("outcomes", "Outcomes", cols, page_rows(report), note)
 
 
+def calibration_table(report: Report) -> Table:
+    """The nominal and the calibrated model side by side (``rig report --calibration``)."""
+    cols = [
+        Column("label", "condition label"),
+        Column("success_rate", "rig rate"),
+        Column("ci_low", "rig CI low"),
+        Column("ci_high", "rig CI high"),
+        Column("model_p", "nominal model p"),
+        Column("calibrated_p", "calibrated model p"),
+        Column("calibrated_ci_low", "calibrated CI low"),
+        Column("calibrated_ci_high", "calibrated CI high"),
+        Column("held_out", "held out of the fit"),
+    ]
+    rows = []
+    for c, row in zip(report.conditions, page_rows(report), strict=True):
+        p = c.calibrated
+        rows.append({**row, "calibrated_p": p.p_success if p else math.nan,
+                     "calibrated_ci_low": p.ci_low if p else math.nan,
+                     "calibrated_ci_high": p.ci_high if p else math.nan,
+                     "held_out": "held out" if c.held_out else ""})  # fmt: skip
+    note = (
+        f"The calibrated model ({report.options.calibration}) launches as the recorded trials "
+        "did (rig calibrate); a held-out condition was not used to fit it, so its row tests "
+        "the calibration."
+    )
+    return Table("calibration", "Nominal and calibrated model", cols, rows, note)
+
+
 def page_tables(report: Report) -> list[Table]:
+    extra = [calibration_table(report)] if report.options.calibration is not None else []
     return [
         conditions_table(report),
+        *extra,
         outcomes_table(report),
         gait_table(report),
         survival_table(report),

@@ -158,3 +158,17 @@ def test_bad_requests_are_one_line(session, argv, needle, capsys) -> None:
     assert main(["calibrate", str(session), *argv]) == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1, err
+
+
+def test_report_shows_both_models_and_marks_the_held_out_condition(session, result, tmp_path):
+    out = tmp_path / "report"
+    assert main(["report", str(session), "--calibration", result["_file"], "--out", str(out),
+                 "--workers", "2"]) == 0  # fmt: skip
+    md = (out / "report.md").read_text()
+    section = md[md.index("## Nominal and calibrated model") :].split("\n## ")[0]
+    rows = [r for r in section.splitlines() if r.startswith("| m_c=")]
+    assert len(rows) == 2 and rows[1].rstrip().endswith("| held out |")
+    for row, cond in zip(rows, result["conditions"], strict=True):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[5] == f"{cond['calibrated_p']:.3f}"  # the same launches as calibrate's
+        assert cells[4] == f"{cond['nominal_p']:.3f}"
