@@ -42,6 +42,7 @@ from rig.errors import EXIT_USAGE, RigError
 from rig.protocol import Protocol, protocol_from_resolved
 from rig.session import Session, load_session
 from sim_model.launch import LaunchDistribution
+from sim_model.params import IMPACT_RULES
 
 #: What ``--fit`` can estimate today.
 FITTABLE = ("launch",)
@@ -118,14 +119,19 @@ def write_calibration(path: Path, cal: Calibration) -> None:
     atomic_write_text(Path(path), yaml.safe_dump(cal.to_doc(), sort_keys=False))
 
 
-def read_calibration_launch(path: Path) -> LaunchDistribution:
-    """The launch a calibration file gives the model; CalibrationError (one line) if the
-    file is not one."""
-    return read_calibration(path)[0]
+def calibrated_protocol(protocol: Protocol, path: Path) -> tuple[Protocol, tuple[int, ...]]:
+    """``protocol`` with a calibration file's launch and impact law (what ``--calibration``
+    predicts with), and the conditions the calibration held out."""
+    launch, held, rule = read_calibration(path)
+    out = dataclasses.replace(protocol, launch=launch)
+    if rule != out.base_params().impact_rule:
+        out = with_impact_rule(out, rule)
+    return out, held
 
 
-def read_calibration(path: Path) -> tuple[LaunchDistribution, tuple[int, ...]]:
-    """(the calibrated launch, the held-out conditions) of a calibration file."""
+def read_calibration(path: Path) -> tuple[LaunchDistribution, tuple[int, ...], str]:
+    """(the calibrated launch, the held-out conditions, the impact law) of a calibration
+    file; CalibrationError (one line) if the file is not one."""
     try:
         doc = yaml.safe_load(Path(path).read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
@@ -139,7 +145,10 @@ def read_calibration(path: Path) -> tuple[LaunchDistribution, tuple[int, ...]]:
         )
     try:
         held = tuple(int(c) for c in doc.get("held_out_conditions") or ())
-        return LaunchDistribution(**doc["launch"]), held
+        rule = str(doc.get("impact_rule", "lock"))
+        if rule not in IMPACT_RULES:
+            raise ValueError(f"impact_rule {rule!r}")
+        return LaunchDistribution(**doc["launch"]), held, rule
     except (TypeError, ValueError) as e:
         raise CalibrationError(f"{path}: bad launch ({e}); rewrite it with rig calibrate") from None
 
@@ -314,6 +323,17 @@ def calibrate(
         cal.parameters.update(est)
         cal.n_launches = len(samples)
     return cal, protocol, sessions
+
+
+#: Half the chi-square(1) 95 % point: a log-likelihood difference that tells two impact
+#: laws apart (a likelihood ratio of 6.8).
+TOLD_APART_LL = _LR_CUT / 2
+
+
+def with_impact_rule(protocol: Protocol, rule: str) -> Protocol:
+    """The protocol with every condition's walker under the impact law ``rule``."""
+    overrides = {**protocol.robot_overrides, "impact_rule": rule}
+    return dataclasses.replace(protocol, robot_overrides=overrides)
 
 
 def observed(sessions: Sequence[Session]) -> dict[int, tuple[int, int]]:

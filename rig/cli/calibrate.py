@@ -21,21 +21,42 @@ def _wilson(k: int, n: int) -> tuple[float, float]:
 
 
 def cmd_calibrate(args) -> int:
-    from rig.calibrate import calibrate, log_likelihood, observed, write_calibration
+    from rig.calibrate import (
+        TOLD_APART_LL,
+        calibrate,
+        log_likelihood,
+        observed,
+        with_impact_rule,
+        write_calibration,
+    )
     from rig.report.model import predictions
+    from sim_model.params import IMPACT_RULES
 
     fit = tuple(f.strip() for f in args.fit.split(",") if f.strip())
     with console().status("reading the sessions' launches"):
         cal, protocol, sessions = calibrate(args.sessions, fit, args.holdout or ())
     n = protocol.model_trials if args.trials is None else args.trials
     calibrated_protocol = dataclasses.replace(protocol, launch=cal.launch or protocol.launch)
+    obs = observed(sessions)
+    fitted = {c.index for c in protocol.conditions if c.index not in cal.held_out}
+
+    def ll_of(preds) -> float:
+        return log_likelihood(obs, {c: p.p_success for c, p in preds.items()}, fitted)
+
     with Executing(args.scheduler, args.workers) as ex:
         nominal = predictions(protocol, n, show_progress=True, executor=ex)
         calibrated = predictions(calibrated_protocol, n, show_progress=True, executor=ex)
-    obs = observed(sessions)
-    fitted = {c.index for c in protocol.conditions if c.index not in cal.held_out}
-    ll = log_likelihood(obs, {c: p.p_success for c, p in calibrated.items()}, fitted)
-    ll_nominal = log_likelihood(obs, {c: p.p_success for c, p in nominal.items()}, fitted)
+        # the impact laws compared by likelihood, each with the calibrated launch
+        by_rule = {cal.impact_rule: ll_of(calibrated)}
+        for rule in IMPACT_RULES:
+            if rule not in by_rule:
+                other = with_impact_rule(calibrated_protocol, rule)
+                by_rule[rule] = ll_of(predictions(other, n, show_progress=True, executor=ex))
+    ll, ll_nominal = ll_of(calibrated), ll_of(nominal)
+    best = max(by_rule, key=by_rule.get)
+    told_apart = by_rule[best] - min(by_rule.values()) >= TOLD_APART_LL
+    if told_apart and best != cal.impact_rule:
+        cal.impact_rule = best
     rows = []
     for c in protocol.conditions:
         k, m = obs.get(c.index, (0, 0))
@@ -54,6 +75,8 @@ def cmd_calibrate(args) -> int:
         doc = {
             "parameters": {k: v.as_dict() for k, v in cal.parameters.items()},
             "impact_rule": cal.impact_rule,
+            "impact_rule_log_likelihood": by_rule,
+            "impact_rule_told_apart": told_apart,
             "method": cal.method,
             "n_launches": cal.n_launches,
             "log_likelihood": ll,
@@ -64,11 +87,11 @@ def cmd_calibrate(args) -> int:
         }
         print(json.dumps(doc, default=float))
         return 0
-    _print(cal, rows, ll, ll_nominal, args.output)
+    _print(cal, rows, ll, ll_nominal, args.output, by_rule, told_apart)
     return 0
 
 
-def _print(cal, rows, ll, ll_nominal, output) -> None:
+def _print(cal, rows, ll, ll_nominal, output, by_rule, told_apart) -> None:
     from rich.table import Table
 
     out = console()
@@ -93,5 +116,8 @@ def _print(cal, rows, ll, ll_nominal, output) -> None:
     out.print(t)
     out.print(f"log-likelihood of the fitted conditions: {ll:.2f} calibrated, {ll_nominal:.2f} "
               "nominal")  # fmt: skip
+    laws = ", ".join(f"{rule} {v:.2f}" for rule, v in by_rule.items())
+    verdict = f"favours {cal.impact_rule}" if told_apart else "cannot tell them apart"
+    out.print(f"impact laws (calibrated launch): {laws}: the data {verdict}")
     if output:
         out.print(f"calibration: {output}")

@@ -134,13 +134,11 @@ def cmd_predict(args) -> int:
         import dataclasses
 
         protocol = dataclasses.replace(protocol, seed=args.seed)
-    if args.calibration:
-        import dataclasses
+    calibration = args.calibration or protocol.model_calibration
+    if calibration:
+        from rig.calibrate import calibrated_protocol
 
-        from rig.calibrate import read_calibration_launch
-
-        launch = read_calibration_launch(Path(args.calibration))
-        protocol = dataclasses.replace(protocol, launch=launch)
+        protocol, _ = calibrated_protocol(protocol, Path(calibration))
     n = protocol.model_trials if args.trials is None else args.trials
     with Executing(args.scheduler, args.workers) as ex:
         preds = predictions(

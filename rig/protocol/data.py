@@ -138,6 +138,8 @@ class Protocol:
     """The named spread ``launch`` started from (sigmas may override it)."""
     model_trials: int
     """Monte Carlo size of the model's prediction, per condition."""
+    model_calibration: str | None = field(default=None, kw_only=True)
+    """``model.calibration``: a ``rig calibrate`` file the predictions also use (absolute)."""
     realism: Realism
     faults: FaultPlan
     truth: VirtualTruth = field(default_factory=VirtualTruth)
@@ -206,7 +208,10 @@ class Protocol:
             "seed": self.seed,
             "retry_aborted": self.retry_aborted,
             "launch": {"spread": self.launch_spread, **dataclasses.asdict(self.launch)},
-            "model": {"trials": self.model_trials},
+            "model": {
+                "trials": self.model_trials,
+                **({"calibration": self.model_calibration} if self.model_calibration else {}),
+            },
             "virtual": dataclasses.asdict(self.realism),
             "faults": dataclasses.asdict(self.faults),
             "source": self.source,

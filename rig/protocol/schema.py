@@ -251,12 +251,28 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
 
     # --- model ---
     model_trials: Any = 2000
-    model_keys = r.mapping(get("model"), "model", ("trials",)) if "model" in top else {}
+    calibration: str | None = None
+    model_keys = (
+        r.mapping(get("model"), "model", ("trials", "calibration")) if "model" in top else {}
+    )
     if model_keys is None:
         model_trials = BAD
     elif "trials" in model_keys:
         trials_spec = Spec(kind="int", lo=1, hi=MAX_MODEL_TRIALS)
         model_trials = r.value(model_keys["trials"][1], "model.trials", trials_spec)
+    if model_keys and "calibration" in model_keys:
+        cal_node = model_keys["calibration"][1]
+        text = r.value(cal_node, "model.calibration", Spec(kind="str"))
+        if text is not BAD:
+            # relative to the protocol's own folder; kept absolute (session.yaml)
+            path = Path(text)
+            if not path.is_absolute() and source:
+                path = Path(source).resolve().parent / path
+            if not path.is_file():
+                r.problem(cal_node, "model.calibration", f"{text}: no such calibration file "
+                          "(write one with rig calibrate SESSION -o FILE)")  # fmt: skip
+            else:
+                calibration = str(path.resolve())
 
     # --- virtual robot and faults ---
     virtual_node, truth_node = _split_truth(get("virtual"))
@@ -304,6 +320,7 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
         launch=launch,
         launch_spread=spread,
         model_trials=model_trials,
+        model_calibration=calibration,
         realism=realism,
         faults=faults,
         truth=truth,

@@ -14,7 +14,6 @@ no mass on the arm it means nothing, so it must not pull the fitted slope.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -163,6 +162,8 @@ class Report:
     chosen: TrialEntry | None
     model_trials: int
     warnings: list[str] = field(default_factory=list)
+    calibration: str | None = None
+    """The calibration file the calibrated predictions came from (None: none)."""
 
     @property
     def ci_method(self) -> str:
@@ -266,13 +267,14 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
         else {}
     )
     cal_preds, held_out = {}, ()
-    if options.calibration is not None and options.model:
-        from rig.calibrate import read_calibration
+    calibration = options.calibration or protocol.model_calibration
+    if calibration is not None and options.model:
+        from rig.calibrate import calibrated_protocol
 
-        launch, held_out = read_calibration(options.calibration)
+        cal_protocol, held_out = calibrated_protocol(protocol, Path(calibration))
         cal_preds = predictions(
-            dataclasses.replace(protocol, launch=launch), n_model, options.cache_dir,
-            options.show_progress, executor=options.executor,
+            cal_protocol, n_model, options.cache_dir, options.show_progress,
+            executor=options.executor,
         )  # fmt: skip
     known = {c.index for c in protocol.conditions}
     extra = sorted({t.row.condition for t in trials} - known)
@@ -323,4 +325,5 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
         chosen=chosen,
         model_trials=n_model if options.model else 0,
         warnings=warnings,
+        calibration=str(calibration) if cal_preds else None,
     )

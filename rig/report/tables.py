@@ -310,7 +310,7 @@ def calibration_table(report: Report) -> Table:
                      "calibrated_ci_high": p.ci_high if p else math.nan,
                      "held_out": "held out" if c.held_out else ""})  # fmt: skip
     note = (
-        f"The calibrated model ({report.options.calibration}) launches as the recorded trials "
+        f"The calibrated model ({report.calibration}) launches as the recorded trials "
         "did (rig calibrate); a held-out condition was not used to fit it, so its row tests "
         "the calibration."
     )
@@ -318,7 +318,7 @@ def calibration_table(report: Report) -> Table:
 
 
 def page_tables(report: Report) -> list[Table]:
-    extra = [calibration_table(report)] if report.options.calibration is not None else []
+    extra = [calibration_table(report)] if report.calibration else []
     return [
         conditions_table(report),
         *extra,

@@ -101,6 +101,12 @@ def test_the_held_out_condition_is_predicted_by_the_calibration_not_the_nominal_
     assert lo <= held["calibrated_p"] <= hi, held
     assert not lo <= held["nominal_p"] <= hi, held
     assert result["log_likelihood"] > result["log_likelihood_nominal"]
+    # the two impact laws, each with the calibrated launch, compared by likelihood
+    by_rule = result["impact_rule_log_likelihood"]
+    assert set(by_rule) == {"lock", "keep_stance_rate"}
+    told = abs(by_rule["lock"] - by_rule["keep_stance_rate"]) >= 3.841458820694124 / 2
+    assert result["impact_rule_told_apart"] is told
+    assert result["impact_rule"] == (max(by_rule, key=by_rule.get) if told else "lock")
 
 
 def test_the_truth_is_never_read(session, result, tmp_path, capsys) -> None:
@@ -123,6 +129,21 @@ def test_predict_uses_the_calibration_file(result, capsys) -> None:
     got = json.loads(capsys.readouterr().out)
     want = {c["condition"]: c["calibrated_p"] for c in result["conditions"]}
     assert {c["condition"]: c["p_success"] for c in got["conditions"]} == want
+    # the same from the protocol's own model: {calibration: FILE}, relative to its folder
+    named = protocol.with_name("named.yaml")
+    own = "model: {trials: 1000, calibration: calibration.yaml}"
+    named.write_text(PROTOCOL.replace("model: {trials: 1000}", own))
+    assert main(["predict", str(named), "--json", "--no-cache", "--workers", "2"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert {c["condition"]: c["p_success"] for c in got["conditions"]} == want
+
+
+def test_a_missing_calibration_file_is_a_protocol_problem(tmp_path, capsys) -> None:
+    p = tmp_path / "p.yaml"
+    p.write_text(PROTOCOL.replace("model: {trials: 1000}", "model: {calibration: nope.yaml}"))
+    assert main(["validate", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "model.calibration: nope.yaml: no such calibration file" in err
 
 
 def test_a_few_launches_are_reported_as_not_pinned_down() -> None:
