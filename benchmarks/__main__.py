@@ -88,6 +88,66 @@ def versions() -> dict:
     return out
 
 
+#: The whole run's own target (the issue's): under 10 minutes on this 2-core machine.
+TOTAL_TARGET_S = 600.0
+
+
+def _get(doc: dict, script: str, *path):
+    """A figure of a script's JSON, or None if the script (or the figure) is missing."""
+    x = doc["scripts"].get(script, {}).get("result")
+    for key in path:
+        if not isinstance(x, dict) or key not in x:
+            return None
+        x = x[key]
+    return x
+
+
+def summary(doc: dict) -> list[dict]:
+    """One row per target: what was measured against what, met or missed (and by how
+    much: the factor the figure has to improve by)."""
+    rows = []
+
+    def add(what: str, measured, goal: float, higher_is_better: bool, unit: str = "",
+            note: str = "") -> None:  # fmt: skip
+        if measured is None:
+            return
+        met = measured >= goal if higher_is_better else measured <= goal
+        missed = None if met else round(goal / measured if higher_is_better else measured / goal, 2)
+        rows.append({"target": what, "measured": round(float(measured), 3), "goal": goal,
+                     "unit": unit, "met": met, "missed_by_factor": missed,
+                     **({"note": note} if note and not met else {})})  # fmt: skip
+
+    add("Monte Carlo per core, outcome path / rtol 1e-9 path (worst preset)",
+        _get(doc, "mc_speed", "speedup", "min_over_presets"), 4.0, True, "x")  # fmt: skip
+    add("same steps reached as the rtol 1e-9 path (worst preset)",
+        _get(doc, "mc_speed", "agreement", "min_over_presets"), 0.995, True)  # fmt: skip
+    add("peak resident memory, 10,000-launch prediction",
+        _get(doc, "memory", "peak_rss_mib"), 1024.0, False, "MiB")  # fmt: skip
+    add("prediction time against launches, log-log exponent",
+        _get(doc, "growth", "prediction_vs_launches", "exponent"), 1.1, False)  # fmt: skip
+    add("report time against session size, log-log exponent",
+        _get(doc, "growth", "report_vs_trials", "exponent"), 1.1, False)  # fmt: skip
+    add("lockstep virtual robot against real time",
+        _get(doc, "can_loop", "lockstep", "speedup"), 20.0, True, "x",
+        "a flat profile (scripts.can_loop.result.lockstep.profile_top): per-frame Python "
+        "work in the codec, the board's sensing and actuation and the client's period, no "
+        "single hot spot; machine.python_loop_10M_s says how fast this machine ran")  # fmt: skip
+    add("bus load at the DBC's rates", _get(doc, "can_loop", "bus_load", "fraction"), 0.5, False)
+    add("the whole python -m benchmarks", doc.get("total_wall_s"), TOTAL_TARGET_S, False, "s")
+    return rows
+
+
+def summary_markdown(rows: list[dict]) -> str:
+    lines = ["| target | measured | goal | met |", "|---|---|---|---|"]
+    for r in rows:
+        verdict = "yes" if r["met"] else f"no (missed by {r['missed_by_factor']}x)"
+        unit = f" {r['unit']}" if r["unit"] else ""
+        lines.append(
+            f"| {r['target']} | {r['measured']:g}{unit} | {r['goal']:g}{unit} | {verdict} |"
+        )
+    return "\n".join(lines)
+
+
 def scripts(only: list[str]) -> list[Path]:
     found = sorted(p for p in HERE.glob("*.py") if not p.name.startswith("_"))
     if only:
@@ -149,7 +209,9 @@ def main(argv: list[str]) -> int:
             doc["total_wall_s"] = sum(r["total_wall_s"] or 0 for r in doc["runs"])
         except (ValueError, KeyError):
             pass
+    doc["summary"] = summary(doc)
     out.write_text(json.dumps(doc, indent=1, default=str) + "\n")
+    print(summary_markdown(doc["summary"]), file=sys.stderr)
     print(f"benchmarks: wrote {out} in {doc['total_wall_s']} s", file=sys.stderr)
     return 0 if all(e["status"] == "ok" for e in doc["scripts"].values()) else 1
 
