@@ -43,7 +43,7 @@ test-latest:
 	$(LATEST)/bin/pip list --format=freeze | grep -iE '^(numpy|scipy|numba|rerun-sdk|mcap|python-can|cantools)=='
 	$(LATEST)/bin/pytest -q
 
-## clean-cache: drop numba's compiled-function cache (it does not notice edits to callees)
+## clean-cache: drop numba's compiled-function cache (sim_model/_jit.py also does, when a source changes)
 clean-cache:
 	find . -path ./$(VENV) -prune -o -path ./$(LATEST) -prune -o \( -name '*.nbi' -o -name '*.nbc' \) -print -exec rm -f {} +
 
