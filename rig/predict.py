@@ -40,7 +40,7 @@ from rig.atomic import atomic_write_text
 from rig.stats import wilson_interval
 from rig.version import software_version
 from sim_model.executor import Executor, local_executor, model_fingerprint
-from sim_model.launch import LaunchDistribution
+from sim_model.launch import NO_DISTURBANCE, LaunchDistribution, StepDisturbance
 from sim_model.montecarlo import ConditionGait, SurvivalJob, condition_gait, survival_many
 from sim_model.params import WalkerParams
 
@@ -98,6 +98,8 @@ class PredictionRequest:
     min_steps: int
     launch: LaunchDistribution
     label: str = ""
+    disturbance: StepDisturbance = NO_DISTURBANCE
+    """Per-step disturbances the model walks with (none: only the launch can fell it)."""
 
 
 def default_cache_dir() -> Path:
@@ -129,8 +131,11 @@ def cache_key(
     n_trials: int,
     seed: int,
     version: str | None = None,
+    disturbance: StepDisturbance = NO_DISTURBANCE,
 ) -> str:
-    """sha256 of the canonical JSON of everything the prediction depends on."""
+    """sha256 of the canonical JSON of everything the prediction depends on (a
+    disturbance only when there is one, so that the keys of undisturbed predictions stay
+    what they were)."""
     doc = {
         "format": CACHE_FORMAT,
         "params": _floats(dataclasses.asdict(params)),
@@ -141,6 +146,8 @@ def cache_key(
         "version": software_version() if version is None else version,
         "model_source": model_source_hash(),
     }
+    if disturbance.active:
+        doc["disturbance"] = _floats(dataclasses.asdict(disturbance))
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -220,7 +227,9 @@ def compute_many(
         stage(f"limit cycles of {len(reqs)} condition{'s' if len(reqs) != 1 else ''}")
     gaits = executor.map(condition_gait, [r.params for r in reqs])
     jobs = [
-        SurvivalJob(r.params, r.min_steps, n_trials, r.launch, seed, g.centre)
+        SurvivalJob(
+            r.params, r.min_steps, n_trials, r.launch, seed, g.centre, disturbance=r.disturbance
+        )  # fmt: skip
         for r, g in zip(reqs, gaits, strict=True)
     ]
     if stage:
@@ -278,7 +287,10 @@ def predict_many(
     noise.
     """
     reqs = [it if isinstance(it, PredictionRequest) else PredictionRequest(*it) for it in items]
-    keys = [cache_key(r.params, r.min_steps, r.launch, n_trials, seed) for r in reqs]
+    keys = [
+        cache_key(r.params, r.min_steps, r.launch, n_trials, seed, disturbance=r.disturbance)
+        for r in reqs
+    ]
     root = Path(cache_dir or default_cache_dir())
     out: list[Prediction | None] = [None] * len(reqs)
     if use_cache:

@@ -16,7 +16,7 @@ from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
 from drivers.virtual.truth import VirtualTruth
 from rig.yamlcheck import ProblemsError
-from sim_model.launch import LaunchDistribution
+from sim_model.launch import NO_DISTURBANCE, LaunchDistribution, StepDisturbance
 from sim_model.params import STEP_TIMEOUT_MAX_S, WalkerParams, preset
 
 ORDERS = ("sequential", "randomized-blocks")
@@ -140,6 +140,8 @@ class Protocol:
     """Monte Carlo size of the model's prediction, per condition."""
     model_calibration: str | None = field(default=None, kw_only=True)
     """``model.calibration``: a ``rig calibrate`` file the predictions also use (absolute)."""
+    model_disturbance: StepDisturbance = field(default=NO_DISTURBANCE, kw_only=True)
+    """``model.disturbance``: the per-step disturbance the model's predictions walk with."""
     realism: Realism
     faults: FaultPlan
     truth: VirtualTruth = field(default_factory=VirtualTruth)
@@ -211,6 +213,11 @@ class Protocol:
             "model": {
                 "trials": self.model_trials,
                 **({"calibration": self.model_calibration} if self.model_calibration else {}),
+                **(
+                    {"disturbance": dataclasses.asdict(self.model_disturbance)}
+                    if self.model_disturbance.active
+                    else {}
+                ),
             },
             "virtual": dataclasses.asdict(self.realism),
             "faults": dataclasses.asdict(self.faults),

@@ -252,9 +252,14 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
     # --- model ---
     model_trials: Any = 2000
     calibration: str | None = None
+    disturbance = NO_DISTURBANCE
     model_keys = (
-        r.mapping(get("model"), "model", ("trials", "calibration")) if "model" in top else {}
+        r.mapping(get("model"), "model", ("trials", "calibration", "disturbance"))
+        if "model" in top
+        else {}
     )
+    if model_keys and "disturbance" in model_keys:
+        disturbance = _read_disturbance(r, model_keys["disturbance"][1], "model.disturbance")
     if model_keys is None:
         model_trials = BAD
     elif "trials" in model_keys:
@@ -321,6 +326,7 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
         launch_spread=spread,
         model_trials=model_trials,
         model_calibration=calibration,
+        model_disturbance=disturbance,
         realism=realism,
         faults=faults,
         truth=truth,
@@ -366,13 +372,19 @@ def _read_truth(r: Reader, node: Node) -> VirtualTruth | None:
             launch = LaunchDistribution(**r.section(lkeys, specs, f"{path}.launch"))
     disturbance = NO_DISTURBANCE
     if dist_node is not None:
-        specs = {k: Spec(unit=unit_of(k), lo=0.0, hi=hi) for k, hi in DISTURBANCE_SIGMAS.items()}
-        dkeys = r.mapping(dist_node, f"{path}.disturbance", tuple(specs))
-        if dkeys is not None:
-            disturbance = StepDisturbance(**r.section(dkeys, specs, f"{path}.disturbance"))
+        disturbance = _read_disturbance(r, dist_node, f"{path}.disturbance")
     if len(r.problems) > n0:
         return None
     return VirtualTruth(walker=tuple(walker.items()), launch=launch, disturbance=disturbance)
+
+
+def _read_disturbance(r: Reader, node: Node, path: str) -> StepDisturbance:
+    """A ``disturbance:`` mapping (``model:``'s, or a virtual truth's)."""
+    specs = {k: Spec(unit=unit_of(k), lo=0.0, hi=hi) for k, hi in DISTURBANCE_SIGMAS.items()}
+    keys = r.mapping(node, path, tuple(specs))
+    if keys is None:
+        return NO_DISTURBANCE
+    return StepDisturbance(**r.section(keys, specs, path))
 
 
 def _read_dataclass(r: Reader, node: Node | None, path: str, cls: type) -> Any:

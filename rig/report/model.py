@@ -33,6 +33,7 @@ def requests(protocol: Protocol) -> list[PredictionRequest]:
             min_steps=protocol.success.min_steps,
             launch=protocol.launch,
             label=shown[c.index],
+            disturbance=protocol.model_disturbance,
         )
         for c in protocol.conditions
     ]

@@ -170,3 +170,41 @@ def test_predict_many_in_order_with_the_cache(tmp_path, counted):
     alone = predict(MODEL1, 4, SPREADS["small"], 10, seed=0, workers=1, use_cache=False)
     assert alone == out[1]
     assert np.all(np.array(out[1].steps_reached) <= 4)
+
+
+def test_a_disturbed_prediction_has_its_own_key_and_falls_later(tmp_path):
+    """``model: {disturbance: ...}``: the model walks with per-step disturbances, so its
+    falls spread past the launch; the cache keeps it apart from the undisturbed one
+    (whose key stays what it was)."""
+    from rig.protocol import parse_protocol
+    from sim_model.launch import StepDisturbance
+
+    kick = StepDisturbance(0.15, 0.3)
+    assert cache_key(MODEL2, 8, WIDE, 100, 0, version="1") != cache_key(
+        MODEL2, 8, WIDE, 100, 0, version="1", disturbance=kick
+    )
+    assert cache_key(MODEL2, 8, WIDE, 100, 0, version="1") == cache_key(
+        MODEL2, 8, WIDE, 100, 0, version="1", disturbance=StepDisturbance()
+    )
+    small = SPREADS["small"]
+    quiet, rough = predict_many(
+        [PredictionRequest(MODEL2, 12, small), PredictionRequest(MODEL2, 12, small, "", kick)],
+        n_trials=200, seed=2, workers=1, cache_dir=tmp_path, show_progress=False,
+    )  # fmt: skip
+    assert rough.p_success < quiet.p_success
+    late = lambda p: sum(2 <= k < 12 for k in p.steps_reached)  # noqa: E731
+    assert late(rough) > late(quiet)
+    text = """
+name: d
+robot: {preset: model2}
+conditions: {list: [{m_c: 0.05}]}
+repetitions: 1
+model: {trials: 10, disturbance: {sigma_dtheta_1_rad_s: 0.15, sigma_dtheta_2_rad_s: 0.3}}
+"""
+    p = parse_protocol(text)
+    assert p.model_disturbance == kick
+    assert p.resolved()["model"]["disturbance"] == {"sigma_dtheta_1_rad_s": 0.15,
+                                                    "sigma_dtheta_2_rad_s": 0.3}  # fmt: skip
+    from rig.protocol import protocol_from_resolved
+
+    assert protocol_from_resolved(p.resolved()) == p
