@@ -232,7 +232,7 @@ def test_unknown_nested_key_suggests_the_nearest(write):
 
 def test_unknown_key_without_a_near_one_lists_the_valid_keys(write):
     assert problems(write(BASE + "model: {zzz: 1}\n")) == [
-        "p.yaml:6: model.zzz: unknown key; valid keys: trials, calibration"
+        "p.yaml:6: model.zzz: unknown key; valid keys: trials, calibration, disturbance"
     ]
 
 
@@ -635,7 +635,7 @@ BAD_FILES = [
     (BASE.replace("[0.10, 0.17]", "[0.10, 0.17, -0.1]"),
      "p.yaml:4: conditions.grid.l_6[2]: -0.1 is below 0.0 m"),
     (BASE + "model: {zzz: 1}\n",
-     "p.yaml:6: model.zzz: unknown key; valid keys: trials, calibration"),
+     "p.yaml:6: model.zzz: unknown key; valid keys: trials, calibration, disturbance"),
     (BASE + "controller: {A: big}\n",
      "p.yaml:6: controller.A: expected a number in m, got the string 'big'"),
     (BASE.replace("{preset: model2}", "{preset: model2, m_l: 4.0}"),
