@@ -30,15 +30,15 @@ ROOT = HERE.parent
 
 #: Per-script arguments: short settings, said in each script's own JSON.
 ARGS: dict[str, list[str]] = {
-    # 500 agreement launches per preset, not the script's 2000 (the README's figure): the
+    # 400 agreement launches per preset, not the script's 2000 (the README's figure): the
     # rtol 1e-9 path alone took over 7 minutes for 2 x 2000 on the shared 2 cores
-    "mc_speed.py": ["--launches", "30", "--runs", "3", "--agreement-launches", "500"],
+    "mc_speed.py": ["--launches", "20", "--runs", "3", "--agreement-launches", "400"],
     # a quarter of the issue's 1k / 4k / 16k (the script's default), the same 16x range
-    "growth.py": ["--launches", "250,1000,4000"],
-    # Tables II-III and the variants' gaits; the l_6 sweeps took 200 s of the 10 minutes
+    "growth.py": ["--launches", "250,1000,4000", "--repeats", "2"],
+    # Tables II-III (both readings) only: the sweeps and variants took 250 s of the 10 minutes
     "paper_comparison.py": ["--quick", "--markdown", str(ROOT / "out" / "paper_comparison.md")],
-    "can_loop.py": ["--seconds", "5"],
-    "dashboard_jitter.py": ["--seconds", "4"],
+    "can_loop.py": ["--seconds", "4"],
+    "dashboard_jitter.py": ["--seconds", "3"],
     "recording_cost.py": ["--messages", "10000"],
 }
 #: Seconds a script may take before it is stopped (and recorded as timed out).

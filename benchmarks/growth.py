@@ -79,6 +79,9 @@ def main() -> int:
     prediction = curve(args.launches, times, 1, f"one run per size, local pool of {workers}")
     rtimes = []
     with tempfile.TemporaryDirectory() as tmp:
+        warm = make_session(Path(tmp) / "warm", {1: ["s", "f"], 2: ["s"]})
+        # one warm-up for all sizes (imports, fonts, the first figure)
+        make_report(warm, ReportOptions(out=Path(tmp) / "rw", model=False, show_progress=False))
         for n in args.trials:
             print(f"growth: report of {n} trials", file=sys.stderr, flush=True)
             first, second = n // 2, n - n // 2  # the demo's two conditions, 2/3 successes
@@ -86,13 +89,13 @@ def main() -> int:
                         2: [("f" if i % 3 == 1 else "s") for i in range(second)]}  # fmt: skip
             session = make_session(Path(tmp) / f"s{n}", outcomes)
             runs = []
-            for i in range(args.repeats + 1):  # the first is a warm-up (imports, fonts)
+            for i in range(args.repeats):
                 t = time.perf_counter()
                 make_report(session, ReportOptions(out=Path(tmp) / f"r{n}-{i}", model=False,
                                                    show_progress=False))  # fmt: skip
                 runs.append(time.perf_counter() - t)
-            rtimes.append(statistics.median(runs[1:]))
-    report = curve(args.trials, rtimes, args.repeats, "median of the runs after a warm-up")
+            rtimes.append(statistics.median(runs))
+    report = curve(args.trials, rtimes, args.repeats, "median of the runs after one warm-up")
     print(json.dumps({"benchmark": "growth", "prediction_vs_launches": prediction,
                       "report_vs_trials": report}))  # fmt: skip
     return 0

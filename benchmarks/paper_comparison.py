@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from sim_model.gait import NoGaitError, find_limit_cycle
-from sim_model.params import MODEL1, MODEL2, WalkerParams
+from sim_model.params import MODEL1, MODEL1_B, MODEL2, MODEL2_B, WalkerParams
 from sim_model.sweep import continue_cycle, sweep_grid, trend_sign
 
 PAPER = {
@@ -60,11 +60,13 @@ def gait_row(p: WalkerParams, base: WalkerParams | None = None) -> dict:
     }
 
 
-def tables(base1: WalkerParams, base2: WalkerParams) -> dict:
+def tables(base1: WalkerParams, base2: WalkerParams, reading: str = "") -> dict:
+    """Tables II-III's rows for one reading of Table I (``reading``: "" for Table I's, or
+    a suffix such as " (reading B)")."""
     out = {}
     for A in (0.08, 0.10):
         for name, p in (("Model 1", base1), ("Model 2", base2)):
-            out[f"{name}, A={A}"] = gait_row(p.replace(A_m=A))
+            out[f"{name}{reading}, A={A}"] = gait_row(p.replace(A_m=A))
     return out
 
 
@@ -111,7 +113,7 @@ def markdown(res: dict) -> str:
     lines.append("|---|---|---|---|---|---|---|---|---|")
     for key, row in res["tables"].items():
         name, A = key.split(", A=")
-        ps, pe, psr = PAPER[(name, float(A))]
+        ps, pe, psr = PAPER[(name.replace(" (reading B)", ""), float(A))]
         if row["walks"]:
             lines.append(
                 f"| {name} | {A} | {ps} | {fmt(row['speed_m_s'])} | {pe} | "
@@ -151,6 +153,8 @@ def markdown(res: dict) -> str:
         "speed trend at theta_c 0.79 / 1.18 (m_c 0.2) |"
     )
     lines.append("|---|---|---|---|---|---|")
+    if not res["variants"]:
+        lines.append("| not run (`--quick`) | | | | | |")
     for name, v in res["variants"].items():
         m1, m2 = v["model1"], v["model2"]
         if not (m1["walks"] and m2["walks"]):
@@ -173,7 +177,7 @@ def main() -> int:
     ap.add_argument(
         "--quick",
         action="store_true",
-        help="Tables II-III and the variants' gaits, no l_6 sweeps (python -m benchmarks)",
+        help="Tables II-III only, no sweeps or variants (python -m benchmarks)",
     )
     ap.add_argument("--markdown", default="out/paper_comparison.md")
     args = ap.parse_args()
@@ -182,20 +186,18 @@ def main() -> int:
     # trend table comes from the full run
     masses = [0.05, 0.1, 0.2, 0.3]
     l6 = [0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25]
-    res = {"quick": args.quick, "tables": tables(MODEL1, MODEL2)}
+    both = {**tables(MODEL1, MODEL2), **tables(MODEL1_B, MODEL2_B, " (reading B)")}
+    res = {"quick": args.quick, "tables": both}
     res["section_seconds"] = {"tables": round(time.perf_counter() - t0, 1)}
     print("tables done", file=sys.stderr)
     res["trends"] = {} if args.quick else trends(MODEL1, masses, l6)
     res["section_seconds"]["trends"] = round(time.perf_counter() - t0, 1)
     print("trends done", file=sys.stderr)
     res["variants"] = {}
-    for name, change in VARIANTS.items():
+    for name, change in () if args.quick else VARIANTS.items():
         b1, b2 = MODEL1.replace(**change), MODEL2.replace(**change)
-        if args.quick:
-            signs = ["not run (--quick)"]
-        else:
-            branches = sweep_grid([0.2], [0.0, 0.05, 0.1, 0.15], (0.79, 1.18), base=b1)
-            signs = [trend_sign(br, "speed_m_s") for br in branches]
+        branches = sweep_grid([0.2], [0.0, 0.05, 0.1, 0.15], (0.79, 1.18), base=b1)
+        signs = [trend_sign(br, "speed_m_s") for br in branches]
         res["variants"][name] = {
             "model1": gait_row(b1, MODEL1),
             "model2": gait_row(b2, MODEL2),

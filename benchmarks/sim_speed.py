@@ -92,7 +92,7 @@ def walk_paper(params, start: GaitState, n_steps: int, rtol: float, atol: float)
     periods, nfevs = [], []
     for _ in range(n_steps):
         t, y, nfev, p = paper_step(params, state, rtol, atol)
-        _, q_new, qd_new = heel_strike(y[:N_Q].copy(), y[N_Q : 2 * N_Q].copy(), p)
+        _, q_new, qd_new = heel_strike(y[:N_Q].copy(), y[N_Q : 2 * N_Q].copy(), p, t)
         state = GaitState.from_full_state(q_new, qd_new, t if params.stance_rule == "finish" else 0)
         periods.append(t)
         nfevs.append(nfev)
