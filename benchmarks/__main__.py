@@ -156,6 +156,27 @@ def scripts(only: list[str]) -> list[Path]:
     return found
 
 
+#: What each compile process calls once: numba compiles (or loads from its cache) the
+#: model's two hot paths, in parallel, before any script is timed.
+WARM_UP = (
+    "from benchmarks.can_loop import lockstep_walk; lockstep_walk(0.3, 0)",
+    "from sim_model.montecarlo import survival, launch_centre; from sim_model.params import "
+    "MODEL2; c = launch_centre(MODEL2); survival(MODEL2, 2, 4, seed=0, workers=1, centre=c); "
+    "survival(MODEL2, 2, 2, seed=0, workers=1, centre=c, exact=True)",
+)
+
+
+def compile_model() -> dict:
+    """The model's compiled code, built (or loaded) once, by two processes at once: a
+    fresh clone spends 1-2 minutes here that the scripts would otherwise spend one by
+    one, inside their timings."""
+    start = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for code in WARM_UP]  # fmt: skip
+    errors = [p.communicate()[1][-500:] for p in procs if p.wait() != 0]
+    return {"wall_s": round(time.perf_counter() - start, 1), "ok": not errors, "errors": errors}
+
+
 def run(script: Path) -> dict:
     argv = [sys.executable, str(script), *ARGS.get(script.name, [])]
     timeout = TIMEOUT_S.get(script.name, DEFAULT_TIMEOUT_S)
@@ -185,6 +206,9 @@ def main(argv: list[str]) -> int:
     todo = scripts(argv)
     doc: dict = {"machine": machine(), "versions": versions(), "scripts": {}}
     start = time.perf_counter()
+    print("benchmarks: compiling the model (two processes) ...", file=sys.stderr, flush=True)
+    doc["compile"] = compile_model()
+    print(f"benchmarks: compiled in {doc['compile']['wall_s']} s", file=sys.stderr, flush=True)
     for s in todo:
         print(f"benchmarks: {s.name} ...", file=sys.stderr, flush=True)
         entry = run(s)
