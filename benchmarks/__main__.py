@@ -10,8 +10,8 @@ stdout is one JSON object, kept whole in results.json beside the machine (cpu co
 model, load average and a plain Python loop's speed before and after), the package
 versions, each script's wall time and exit status, and ``summary``: every target, met or
 missed by how much. The model is compiled first, by two processes at once (``compile``,
-inside the total; a fresh clone spends 1-2 minutes there). A script that fails or times out is recorded as such with the tail of
-its stderr; the others still run. ``python -m benchmarks NAME ...`` reruns some scripts
+inside the total; a fresh clone spends 1-2 minutes there). A script that fails or times
+out is recorded as such with the tail of its stderr; the others still run. ``python -m benchmarks NAME ...`` reruns some scripts
 and merges them into an existing results.json (``runs`` lists every run, its scripts,
 wall time and machine load).
 """
