@@ -11,9 +11,9 @@ model, load average and a plain Python loop's speed before and after), the packa
 versions, each script's wall time and exit status, and ``summary``: every target, met or
 missed by how much. The model is compiled first, by two processes at once (``compile``,
 inside the total; a fresh clone spends 1-2 minutes there). A script that fails or times
-out is recorded as such with the tail of its stderr; the others still run. ``python -m benchmarks NAME ...`` reruns some scripts
-and merges them into an existing results.json (``runs`` lists every run, its scripts,
-wall time and machine load).
+out is recorded as such with the tail of its stderr; the others still run.
+``python -m benchmarks NAME ...`` reruns some scripts and merges them into an existing
+results.json (``runs`` lists every run, its scripts, wall time and machine load).
 """
 
 from __future__ import annotations
