@@ -91,6 +91,13 @@ def new_stance_rate(p, tau_s):
     return swing_trajectory(tau_s, p[P_LMAX], p[P_A], p[P_T])[1]
 
 
+def _new_stance_rate_of(params: WalkerParams, tau_s: float) -> float:
+    """``new_stance_rate`` from the dataclass, without packing the parameter array."""
+    if params.impact_rule != "keep_stance_rate" or params.stance_rule == "hold":
+        return 0.0
+    return swing_trajectory(tau_s, params.l_2max_m, params.A_m, params.T_set_s)[1]
+
+
 @dataclass(frozen=True)
 class GaitState:
     """The state just after a heel strike (legs relabelled): the Poincare section.
@@ -153,7 +160,7 @@ class GaitState:
             ]
         )
         w1, w2 = self.dtheta_1_rad_s, self.dtheta_2_rad_s
-        ld1 = new_stance_rate(params.to_array(), self.tau0_s)
+        ld1 = _new_stance_rate_of(params, self.tau0_s)
         vx1 = R * w1
         vhx = vx1 + r1 * math.cos(th1) * w1 + ld1 * math.sin(th1)
         vhz = -r1 * math.sin(th1) * w1 + ld1 * math.cos(th1)

@@ -5,19 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 
 from rig.cli.common import Executing, console
-
-
-def _wilson(k: int, n: int) -> tuple[float, float]:
-    from scipy.stats import binomtest
-
-    if n == 0:
-        return math.nan, math.nan
-    ci = binomtest(k, n).proportion_ci(0.95, method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def cmd_calibrate(args) -> int:
@@ -30,6 +20,7 @@ def cmd_calibrate(args) -> int:
         write_calibration,
     )
     from rig.report.model import predictions
+    from rig.stats import wilson_interval
     from sim_model.params import IMPACT_RULES
 
     fit = tuple(f.strip() for f in args.fit.split(",") if f.strip())
@@ -60,7 +51,7 @@ def cmd_calibrate(args) -> int:
     rows = []
     for c in protocol.conditions:
         k, m = obs.get(c.index, (0, 0))
-        lo, hi = _wilson(k, m)
+        lo, hi = wilson_interval(k, m)
         pn, pc = nominal[c.index], calibrated[c.index]
         rows.append({
             "condition": c.index, "label": c.label, "observed_successes": k, "trials": m,
