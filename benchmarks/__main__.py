@@ -35,8 +35,9 @@ ARGS: dict[str, list[str]] = {
     # 400 agreement launches per preset, not the script's 2000 (the README's figure): the
     # rtol 1e-9 path alone took over 7 minutes for 2 x 2000 on the shared 2 cores
     "mc_speed.py": ["--launches", "20", "--runs", "3", "--agreement-launches", "400"],
-    # a quarter of the 1k / 4k / 16k (the script's default), the same 16x range
-    "growth.py": ["--launches", "250,1000,4000", "--repeats", "2"],
+    # a quarter of the 1k / 4k / 16k (the script's default), the same 16x range;
+    # one report per session size after the warm-up
+    "growth.py": ["--launches", "250,1000,4000", "--repeats", "1"],
     # Tables II-III (both readings) only: the sweeps and variants took 250 s of the 10 minutes
     "paper_comparison.py": ["--quick", "--markdown", str(ROOT / "out" / "paper_comparison.md")],
     "can_loop.py": ["--seconds", "4"],
@@ -159,12 +160,19 @@ def scripts(only: list[str]) -> list[Path]:
 
 
 #: What each compile process calls once: numba compiles (or loads from its cache) the
-#: model's two hot paths, in parallel, before any script is timed.
+#: model's hot paths, split so that the two processes share little work: the rtol 1e-9
+#: path (the limit cycle, ``exact=True``) and then the virtual robot (its launch centre
+#: reused, so it adds only the plant), against the Monte Carlo's outcome path alone
+#: (launched from the default guess, which needs no limit cycle).
 WARM_UP = (
-    "from benchmarks.can_loop import lockstep_walk; lockstep_walk(0.3, 0)",
     "from sim_model.montecarlo import survival, launch_centre; from sim_model.params import "
-    "MODEL2; c = launch_centre(MODEL2); survival(MODEL2, 2, 4, seed=0, workers=1, centre=c); "
-    "survival(MODEL2, 2, 2, seed=0, workers=1, centre=c, exact=True)",
+    "MODEL2; c = launch_centre(MODEL2); survival(MODEL2, 2, 2, seed=0, workers=1, centre=c, "
+    "exact=True); import drivers.virtual.board as b; b.launch_centre = lambda p: c; "
+    "from benchmarks.can_loop import lockstep_walk; lockstep_walk(0.3, 0)",
+    "import dataclasses; from sim_model.gait import DEFAULT_GUESS; from sim_model.montecarlo "
+    "import survival; from sim_model.params import MODEL2 as P; c = dataclasses.replace("
+    "DEFAULT_GUESS, l_1_m=P.l_2max_m, tau0_s=P.T_set_s); survival(P, 2, 4, seed=0, workers=1, "
+    "centre=c)",
 )
 
 

@@ -18,7 +18,7 @@ around ``launch_centre(params)`` with ``SPREADS["nominal"]``, launch i drawn fro
     steps (complete steps only): ``StepRecord.nfev`` of ``simulate`` against the outcome
     path's own count.
 (c) agreement: the steps reached (capped at 8) by ``--agreement-launches`` launches on
-    both paths (``--workers`` processes for the exact one), every disagreement listed.
+    both paths (``--workers`` processes each), every disagreement listed.
 
 Progress goes to stderr.
 """
@@ -121,7 +121,9 @@ def agreement(params, n: int, workers: int, progress: Progress, name: str) -> di
         params, n, True, workers, lambda d, t: progress.update(task, completed=d)
     )
     progress.update(task, description=f"{name}: agreement, outcome path", completed=0)
-    fast, wall_fast, _ = run(params, n, False, 1, lambda d, t: progress.update(task, completed=d))
+    fast, wall_fast, _ = run(
+        params, n, False, workers, lambda d, t: progress.update(task, completed=d)
+    )
     differ = np.flatnonzero(exact.steps_reached != fast.steps_reached)
     return {
         "launches": n,
@@ -134,7 +136,7 @@ def agreement(params, n: int, workers: int, progress: Progress, name: str) -> di
         "p_success_outcome": fast.p_success,
         "failures_exact": dict(sorted(exact.failures.items())),
         "failures_outcome": dict(sorted(fast.failures.items())),
-        "wall_s": {f"exact_{workers}_workers": wall_exact, "outcome_1_worker": wall_fast},
+        "wall_s": {"workers": workers, "exact": wall_exact, "outcome": wall_fast},
     }
 
 

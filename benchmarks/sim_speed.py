@@ -41,7 +41,7 @@ from sim_model.params import MODEL1, MODEL2
 
 N_FAST = 20
 N_REF = 20
-N_PLAIN = 10
+N_PLAIN = 5
 FAST_REPEATS = 7
 REF_REPEATS = 2
 RHS_CALLS = 2000
