@@ -15,6 +15,16 @@ the model otherwise assumes:
   of a standard deviation under-covers at 20-40 launches). Sensor noise (IMU-grade,
   ~1e-3 rad, 1e-2 rad/s) is left in: it is two orders below the launch's scatter.
 
+- ``disturbance``: the per-step disturbance, from every recorded heel strike: the
+  measured change of the legs' rates against the impact law's (``rig.strikes``); the
+  residuals' standard deviations, less the sensor noise's share, are the Gaussian rate
+  changes ``sim_model.launch.StepDisturbance`` adds after each impact (profile-likelihood
+  intervals of the residuals' sd, carried through the same subtraction). Their means are
+  reported too (``strike_mean_*``): far from zero, the walker's parameters or the impact
+  law are off, which the disturbance cannot absorb. The two impact laws are compared by
+  how well each predicts the strikes (``Residuals.log_likelihood``), which with hundreds
+  of strikes tells them apart where the success rates cannot.
+
 A quantity counts as pinned down when its 95 % interval is narrower than the launch's
 estimated scatter in that coordinate (for a mean offset: about 16 launches or more; for
 a sigma, its own estimate: about 8). Anything else is reported as not pinned down, with its
@@ -41,11 +51,11 @@ from rig.atomic import atomic_write_text
 from rig.errors import EXIT_USAGE, RigError
 from rig.protocol import Protocol, protocol_from_resolved
 from rig.session import Session, load_session
-from sim_model.launch import LaunchDistribution
+from sim_model.launch import LaunchDistribution, StepDisturbance
 from sim_model.params import IMPACT_RULES
 
 #: What ``--fit`` can estimate today.
-FITTABLE = ("launch",)
+FITTABLE = ("launch", "disturbance")
 #: The launch coordinates, as (GaitState field, LaunchDistribution mean, sigma).
 LAUNCH_COORDS = (
     ("theta_1_rad", "mean_theta_1_rad", "sigma_theta_1_rad"),
@@ -54,6 +64,10 @@ LAUNCH_COORDS = (
 )
 #: Fewer launches than this give no launch estimate.
 MIN_LAUNCHES = 5
+#: Fewer heel strikes than this give no disturbance estimate.
+MIN_STRIKES = 10
+#: (StepDisturbance field, residual column): the new stance and the new swing leg.
+KICK_COORDS = (("sigma_dtheta_1_rad_s", 0), ("sigma_dtheta_2_rad_s", 1))
 #: The calibration file's format version.
 FORMAT = 1
 
@@ -97,9 +111,15 @@ class Calibration:
     parameters: dict[str, Estimate] = field(default_factory=dict)
     launch: LaunchDistribution | None = None
     impact_rule: str = "lock"
-    method: str = "profile likelihood (Gaussian launches), 95 %"
+    method: str = "profile likelihood, 95 %"
     held_out: tuple[int, ...] = ()
     n_launches: int = 0
+    disturbance: StepDisturbance | None = None
+    n_strikes: int = 0
+    strike_log_likelihood: dict[str, float] = field(default_factory=dict)
+    """Impact law -> how well it predicts the recorded strikes (``--fit disturbance``)."""
+    residuals: dict[str, Any] = field(default_factory=dict, repr=False)
+    """Impact law -> its ``rig.strikes.Residuals`` (not written to the file)."""
 
     def to_doc(self) -> dict[str, Any]:
         return {
@@ -111,6 +131,9 @@ class Calibration:
             "n_launches": self.n_launches,
             "impact_rule": self.impact_rule,
             "launch": dataclasses.asdict(self.launch) if self.launch else None,
+            "n_strikes": self.n_strikes,
+            "disturbance": dataclasses.asdict(self.disturbance) if self.disturbance else None,
+            "strike_log_likelihood": self.strike_log_likelihood,
             "parameters": {k: v.as_dict() for k, v in self.parameters.items()},
         }
 
@@ -119,19 +142,32 @@ def write_calibration(path: Path, cal: Calibration) -> None:
     atomic_write_text(Path(path), yaml.safe_dump(cal.to_doc(), sort_keys=False))
 
 
+@dataclass(frozen=True)
+class CalibratedModel:
+    """What a calibration file changes in the model's predictions."""
+
+    launch: LaunchDistribution | None
+    disturbance: StepDisturbance | None
+    held_out: tuple[int, ...]
+    impact_rule: str
+
+
 def calibrated_protocol(protocol: Protocol, path: Path) -> tuple[Protocol, tuple[int, ...]]:
-    """``protocol`` with a calibration file's launch and impact law (what ``--calibration``
-    predicts with), and the conditions the calibration held out."""
-    launch, held, rule = read_calibration(path)
-    out = dataclasses.replace(protocol, launch=launch)
-    if rule != out.base_params().impact_rule:
-        out = with_impact_rule(out, rule)
-    return out, held
+    """``protocol`` with a calibration file's launch, disturbance and impact law (what
+    ``--calibration`` predicts with), and the conditions the calibration held out."""
+    m = read_calibration(path)
+    out = protocol
+    if m.launch is not None:
+        out = dataclasses.replace(out, launch=m.launch)
+    if m.disturbance is not None:
+        out = dataclasses.replace(out, model_disturbance=m.disturbance)
+    if m.impact_rule != out.base_params().impact_rule:
+        out = with_impact_rule(out, m.impact_rule)
+    return out, m.held_out
 
 
-def read_calibration(path: Path) -> tuple[LaunchDistribution, tuple[int, ...], str]:
-    """(the calibrated launch, the held-out conditions, the impact law) of a calibration
-    file; CalibrationError (one line) if the file is not one."""
+def read_calibration(path: Path) -> CalibratedModel:
+    """A calibration file's model; CalibrationError (one line) if the file is not one."""
     try:
         doc = yaml.safe_load(Path(path).read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
@@ -139,18 +175,30 @@ def read_calibration(path: Path) -> tuple[LaunchDistribution, tuple[int, ...], s
         raise CalibrationError(
             f"{path}: cannot read the calibration ({why}); write one with rig calibrate -o FILE"
         ) from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT or not doc.get("launch"):
+    if (
+        not isinstance(doc, dict)
+        or doc.get("format") != FORMAT
+        or not (doc.get("launch") or doc.get("disturbance"))
+    ):
         raise CalibrationError(
-            f"{path}: not a calibration with a launch; write one with rig calibrate SESSION -o FILE"
+            f"{path}: not a calibration with a launch or a disturbance; write one with "
+            "rig calibrate SESSION -o FILE"
         )
     try:
         held = tuple(int(c) for c in doc.get("held_out_conditions") or ())
         rule = str(doc.get("impact_rule", "lock"))
         if rule not in IMPACT_RULES:
             raise ValueError(f"impact_rule {rule!r}")
-        return LaunchDistribution(**doc["launch"]), held, rule
+        launch = LaunchDistribution(**doc["launch"]) if doc.get("launch") else None
+        kick = doc.get("disturbance")
+        disturbance = StepDisturbance(**kick) if kick else None
+        if disturbance and min(dataclasses.astuple(disturbance)) < 0:
+            raise ValueError("a negative disturbance sigma")
+        return CalibratedModel(launch, disturbance, held, rule)
     except (TypeError, ValueError) as e:
-        raise CalibrationError(f"{path}: bad launch ({e}); rewrite it with rig calibrate") from None
+        raise CalibrationError(
+            f"{path}: bad launch or disturbance ({e}); rewrite it with rig calibrate"
+        ) from None
 
 
 def session_protocol(session: Session) -> Protocol:
@@ -322,7 +370,83 @@ def calibrate(
         cal.launch, est = estimate_launch(samples, protocol.launch)
         cal.parameters.update(est)
         cal.n_launches = len(samples)
+    if "disturbance" in fit:
+        _fit_disturbance(cal, sessions, protocol, holdout)
+    methods = {
+        "launch": "launch (Gaussian launches)",
+        "disturbance": "disturbance (the strike residuals' sd, less the sensor noise)",
+    }
+    cal.method = "profile likelihood, 95 %: " + "; ".join(methods[f] for f in FITTABLE if f in fit)
     return cal, protocol, sessions
+
+
+def strike_samples_of(
+    sessions: Sequence[Session], protocol: Protocol, holdout: Sequence[int] = ()
+) -> list:
+    """Every measurable heel strike of the sessions' trials outside ``holdout``."""
+    from rig.strikes import strike_samples
+
+    known = {c.index for c in protocol.conditions}
+    out = []
+    for session in sessions:
+        for row in session.trials:
+            if row.condition in holdout or row.condition not in known:
+                continue
+            try:
+                log = session.read(row)
+            except Exception:  # an unreadable trial file adds nothing; the others count
+                continue
+            out.extend(strike_samples(log, row.condition))
+    return out
+
+
+def _fit_disturbance(cal: Calibration, sessions, protocol: Protocol, holdout) -> None:
+    from rig.strikes import residuals
+
+    samples = strike_samples_of(sessions, protocol, holdout)
+    if len(samples) < MIN_STRIKES:
+        raise CalibrationError(
+            f"only {len(samples)} measurable heel strikes (at least {MIN_STRIKES} are needed "
+            "to estimate the disturbance); record more trials"
+        )
+    by_condition = {c.index: c for c in protocol.conditions}
+    res = {}
+    for rule in IMPACT_RULES:
+        p = with_impact_rule(protocol, rule)
+        res[rule] = residuals(samples, lambda c, p=p: p.params_for(by_condition[c]), rule)
+    cal.residuals = res
+    cal.strike_log_likelihood = {rule: r.log_likelihood for rule, r in res.items()}
+    ll = cal.strike_log_likelihood
+    best = max(ll, key=ll.get)
+    if ll[best] - min(ll.values()) >= TOLD_APART_LL:
+        cal.impact_rule = best
+    cal.disturbance, est = estimate_disturbance(res[cal.impact_rule])
+    cal.parameters.update(est)
+    cal.n_strikes = len(samples)
+
+
+def estimate_disturbance(res) -> tuple[StepDisturbance, dict[str, Estimate]]:
+    """The per-step disturbance from one impact law's strike residuals: each column's sd
+    with its profile-likelihood interval, less the sensor noise's variance; its mean."""
+    est: dict[str, Estimate] = {}
+    values = {}
+    for name, j in KICK_COORDS:
+        x = res.r[:, j]
+        (m_lo, m_hi), (s_lo, s_hi) = profile_intervals(x)
+        floor = float(res.floor_var[j])
+
+        def less_noise(sd: float, floor: float = floor) -> float:
+            return math.sqrt(max(sd * sd - floor, 0.0))
+
+        sd = float(x.std(ddof=1))
+        k, k_lo, k_hi = less_noise(sd), less_noise(s_lo), less_noise(s_hi)
+        est[f"kick_{name}"] = Estimate(k, k_lo, k_hi, 0.0, k > 0 and k_hi - k_lo < k)
+        m = float(x.mean())
+        est[f"strike_mean_{name.removeprefix('sigma_')}"] = Estimate(
+            m, m_lo, m_hi, 0.0, m_hi - m_lo < max(sd, 1e-12)
+        )
+        values[name] = k
+    return StepDisturbance(**values), est
 
 
 #: Half the chi-square(1) 95 % point: a log-likelihood difference that tells two impact

@@ -5,6 +5,7 @@
 - an exact two-sample test of the rig's success rate against the model's, and Holm's
   step-down correction over the conditions (statsmodels');
 - the trend of success with the counterweight arm (logistic regression);
+- a predictive check of each condition's step counts against the model's;
 - the survival of steps: per-step failure probability, mean first-passage time and the
   Kaplan-Meier curve, with trials that walked to the track end or to max_steps right-censored;
 - a per-condition summary of the finished trials.
@@ -296,6 +297,68 @@ def logistic_trend(success, l_6_m, m_c_kg) -> TrendFit:
     }
     pooled = _fit_logit(y, {"l_6": l6, "m_c": mc}, "success ~ 1 + l_6 + m_c")
     return TrendFit(per_mass=per_mass, pooled=pooled)
+
+
+# --------------------------------------------------------------------------------------
+# predictive check of step counts
+
+
+@dataclass(frozen=True)
+class PredictiveCheck:
+    """Whether a condition's step counts (heel strikes reached, capped at ``cap``) look
+    like draws from the model's: not only the success rate, the whole distribution.
+
+    Statistic: the G statistic (2 sum obs log(obs / expected)) of the observed counts
+    per step against the model's probabilities (its launches' histogram, half a launch
+    added to every bin so that a count the model never produced is rare, not
+    impossible). Reference: the same statistic of ``replicates`` sessions of the same
+    size drawn from the model (a parametric predictive p-value, with a fixed seed so a
+    report is reproducible); small p: the robot falls at other steps than the model."""
+
+    n: int
+    cap: int
+    observed: tuple[int, ...]
+    """Trials that reached 0, 1, ..., cap heel strikes."""
+    expected: tuple[float, ...]
+    """The model's probability of each."""
+    g_statistic: float
+    p_value: float
+    observed_mean_steps: float
+    model_mean_steps: float
+    replicates: int
+
+
+def predictive_check(
+    observed_steps: Sequence[int],
+    model_steps: Sequence[int],
+    cap: int,
+    replicates: int = 4000,
+    seed: int = 0,
+) -> PredictiveCheck:
+    """``PredictiveCheck`` of ``observed_steps`` against the model's ``model_steps``."""
+    if cap < 1 or replicates < 1:
+        raise ValueError(f"cap {cap} and replicates {replicates} must be at least 1")
+    obs = np.bincount(np.minimum(np.asarray(observed_steps, dtype=int), cap), minlength=cap + 1)
+    mod = np.bincount(np.minimum(np.asarray(model_steps, dtype=int), cap), minlength=cap + 1)
+    n = int(obs.sum())
+    prob = (mod + 0.5) / (mod.sum() + 0.5 * (cap + 1))
+    mean_obs = float(np.dot(np.arange(cap + 1), obs) / n) if n else math.nan
+    mean_mod = float(np.dot(np.arange(cap + 1), mod) / mod.sum()) if mod.sum() else math.nan
+
+    def g(counts: np.ndarray) -> np.ndarray:
+        counts = np.atleast_2d(counts)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            terms = np.where(counts > 0, counts * np.log(counts / (n * prob)), 0.0)
+        return 2.0 * terms.sum(axis=1)
+
+    if n == 0:
+        return PredictiveCheck(0, cap, tuple(int(x) for x in obs), tuple(prob.tolist()),
+                               math.nan, math.nan, mean_obs, mean_mod, 0)  # fmt: skip
+    g_obs = float(g(obs)[0])
+    sims = np.random.default_rng(seed).multinomial(n, prob, size=replicates)
+    p = (1 + int(np.sum(g(sims) >= g_obs - 1e-9))) / (replicates + 1)
+    return PredictiveCheck(n, cap, tuple(int(x) for x in obs), tuple(prob.tolist()), g_obs, p,
+                           mean_obs, mean_mod, replicates)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------

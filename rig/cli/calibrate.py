@@ -14,6 +14,7 @@ def cmd_calibrate(args) -> int:
     from rig.calibrate import (
         TOLD_APART_LL,
         calibrate,
+        estimate_disturbance,
         log_likelihood,
         observed,
         with_impact_rule,
@@ -24,10 +25,16 @@ def cmd_calibrate(args) -> int:
     from sim_model.params import IMPACT_RULES
 
     fit = tuple(f.strip() for f in args.fit.split(",") if f.strip())
-    with console().status("reading the sessions' launches"):
+    with console().status("reading the sessions' launches and heel strikes"):
         cal, protocol, sessions = calibrate(args.sessions, fit, args.holdout or ())
     n = protocol.model_trials if args.trials is None else args.trials
-    calibrated_protocol = dataclasses.replace(protocol, launch=cal.launch or protocol.launch)
+    calibrated_protocol = dataclasses.replace(
+        protocol,
+        launch=cal.launch or protocol.launch,
+        model_disturbance=cal.disturbance or protocol.model_disturbance,
+    )
+    if cal.impact_rule != protocol.base_params().impact_rule:  # the strikes told the laws apart
+        calibrated_protocol = with_impact_rule(calibrated_protocol, cal.impact_rule)
     obs = observed(sessions)
     fitted = {c.index for c in protocol.conditions if c.index not in cal.held_out}
 
@@ -37,17 +44,24 @@ def cmd_calibrate(args) -> int:
     with Executing(args.scheduler, args.workers) as ex:
         nominal = predictions(protocol, n, show_progress=True, executor=ex)
         calibrated = predictions(calibrated_protocol, n, show_progress=True, executor=ex)
-        # the impact laws compared by likelihood, each with the calibrated launch
+        # the impact laws compared by likelihood, each with the calibrated launch and
+        # disturbance: the success rates', plus the heel strikes' where they were fitted
         by_rule = {cal.impact_rule: ll_of(calibrated)}
         for rule in IMPACT_RULES:
             if rule not in by_rule:
                 other = with_impact_rule(calibrated_protocol, rule)
                 by_rule[rule] = ll_of(predictions(other, n, show_progress=True, executor=ex))
     ll, ll_nominal = ll_of(calibrated), ll_of(nominal)
+    outcomes_by_rule = dict(by_rule)
+    for rule, v in cal.strike_log_likelihood.items():
+        by_rule[rule] += v
     best = max(by_rule, key=by_rule.get)
     told_apart = by_rule[best] - min(by_rule.values()) >= TOLD_APART_LL
     if told_apart and best != cal.impact_rule:
         cal.impact_rule = best
+        if cal.disturbance is not None:  # re-estimated under the law the evidence favours
+            cal.disturbance, est = estimate_disturbance(cal.residuals[best])
+            cal.parameters.update(est)
     rows = []
     for c in protocol.conditions:
         k, m = obs.get(c.index, (0, 0))
@@ -67,9 +81,13 @@ def cmd_calibrate(args) -> int:
             "parameters": {k: v.as_dict() for k, v in cal.parameters.items()},
             "impact_rule": cal.impact_rule,
             "impact_rule_log_likelihood": by_rule,
+            "impact_rule_log_likelihood_outcomes": outcomes_by_rule,
+            "impact_rule_log_likelihood_strikes": cal.strike_log_likelihood,
             "impact_rule_told_apart": told_apart,
             "method": cal.method,
             "n_launches": cal.n_launches,
+            "n_strikes": cal.n_strikes,
+            "disturbance": dataclasses.asdict(cal.disturbance) if cal.disturbance else None,
             "log_likelihood": ll,
             "log_likelihood_nominal": ll_nominal,
             "conditions": rows,
@@ -86,7 +104,12 @@ def _print(cal, rows, ll, ll_nominal, output, by_rule, told_apart) -> None:
     from rich.table import Table
 
     out = console()
-    t = Table(title=f"estimated from {cal.n_launches} launches ({cal.method})")
+    source = " and ".join(
+        f"{n} {what}"
+        for n, what in ((cal.n_launches, "launches"), (cal.n_strikes, "heel strikes"))
+        if n
+    )
+    t = Table(title=f"estimated from {source} ({cal.method})")
     for col in ("quantity", "estimate", "95 % interval", "nominal", "pinned down"):
         t.add_column(col)
     for name, e in cal.parameters.items():
@@ -108,7 +131,8 @@ def _print(cal, rows, ll, ll_nominal, output, by_rule, told_apart) -> None:
     out.print(f"log-likelihood of the fitted conditions: {ll:.2f} calibrated, {ll_nominal:.2f} "
               "nominal")  # fmt: skip
     laws = ", ".join(f"{rule} {v:.2f}" for rule, v in by_rule.items())
-    verdict = f"favours {cal.impact_rule}" if told_apart else "cannot tell them apart"
-    out.print(f"impact laws (calibrated launch): {laws}: the data {verdict}")
+    verdict = f"favour {cal.impact_rule}" if told_apart else "cannot tell them apart"
+    what = "success rates and heel strikes" if cal.strike_log_likelihood else "success rates"
+    out.print(f"impact laws, log-likelihood of the {what}: {laws}: the data {verdict}")
     if output:
         out.print(f"calibration: {output}")

@@ -132,7 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cal.add_argument("sessions", nargs="+", metavar="SESSION", help="session directories")
     cal.add_argument(
-        "--fit", default="launch", help="what to estimate, comma-separated (default launch)"
+        "--fit",
+        default="launch",
+        help="what to estimate, comma-separated: launch, disturbance (default launch)",
     )
     cal.add_argument(
         "--holdout", type=number(int, 1), action="append", metavar="CONDITION",

@@ -28,10 +28,12 @@ from rig.report.model import predictions
 from rig.session import SESSION_FILE, Session, TrialRow, load_session
 from rig.stats import (
     ConditionSummary,
+    PredictiveCheck,
     TrendFit,
     compare_success,
     holm,
     logistic_trend,
+    predictive_check,
     summarize_condition,
 )
 from rig.stats import TrialRow as StatsRow
@@ -126,6 +128,12 @@ class ConditionResult:
     walked)."""
     shown_label: str = ""
     """The label on the pages and figures (``rig.report.labels``)."""
+    steps_observed: tuple[int, ...] = ()
+    """Heel strikes each finished trial reached."""
+    check_nominal: PredictiveCheck | None = None
+    """The step counts against the nominal model's (None without a model)."""
+    check_calibrated: PredictiveCheck | None = None
+    """The step counts against the calibrated model's (None without a calibration)."""
 
     @property
     def has_counterweight(self) -> bool:
@@ -201,6 +209,13 @@ def _stats_row(t: TrialEntry) -> StatsRow:
         step_periods_s=t.desc.periods_s,
         energy_per_step_j=e if math.isfinite(e) else None,
     )
+
+
+def _step_check(observed: tuple[int, ...], pred: Prediction | None) -> PredictiveCheck | None:
+    """The condition's step counts against a model's launches (capped at its min_steps)."""
+    if pred is None or not pred.steps_reached or not observed:
+        return None
+    return predictive_check(observed, pred.steps_reached, pred.min_steps)
 
 
 def _choose_trial(trials: list[TrialEntry], wanted: int | None) -> TrialEntry | None:
@@ -302,8 +317,12 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
                     math.nan if isinstance(c, int) else protocol.params_for(c).total_mass_kg
                 ),
                 max_steps_reached=max((t.row.steps for t in mine if t.finished), default=None),
+                steps_observed=tuple(t.row.steps for t in mine if t.finished),
             )
         )
+    for c in conds:
+        c.check_nominal = _step_check(c.steps_observed, c.prediction)
+        c.check_calibrated = _step_check(c.steps_observed, c.calibrated)
     conds.sort(key=lambda c: c.index)  # condition order, whatever order the trials ran in
     shown = shown_labels((c.index, c.label, c.m_c_kg) for c in conds)
     for c in conds:

@@ -317,11 +317,65 @@ def calibration_table(report: Report) -> Table:
     return Table("calibration", "Nominal and calibrated model", cols, rows, note)
 
 
+def _histogram(check) -> str:
+    """``0:1 2:3 8:16``: how many trials reached each number of heel strikes."""
+    return " ".join(f"{k}:{n}" for k, n in enumerate(check.observed) if n)
+
+
+def step_check_table(report: Report) -> Table:
+    """Each condition's step counts against the model's (and the calibrated model's):
+    the predictive check of ``rig.stats.predictive_check``."""
+    calibrated = report.calibration is not None
+    cols = [
+        Column("label", "condition label"),
+        Column("steps_observed", "trials by heel strikes reached"),
+        Column("observed_mean_steps", "rig mean steps"),
+        Column("nominal_mean_steps", "nominal model mean steps"),
+        Column("nominal_check_p", "nominal check p"),
+    ]
+    if calibrated:
+        cols += [
+            Column("calibrated_mean_steps", "calibrated model mean steps"),
+            Column("calibrated_check_p", "calibrated check p"),
+            Column("held_out", "held out of the fit"),
+        ]
+    rows = []
+    for c in report.conditions:
+        n, k = c.check_nominal, c.check_calibrated
+        first = n or k
+        if first is None:
+            continue
+        rows.append({
+            "label": c.shown_label or c.label,
+            "steps_observed": _histogram(first),
+            "observed_mean_steps": first.observed_mean_steps,
+            "nominal_mean_steps": n.model_mean_steps if n else math.nan,
+            "nominal_check_p": n.p_value if n else math.nan,
+            "calibrated_mean_steps": k.model_mean_steps if k else math.nan,
+            "calibrated_check_p": k.p_value if k else math.nan,
+            "held_out": "held out" if c.held_out else "",
+        })  # fmt: skip
+    cap = next((c.check_nominal or c.check_calibrated for c in report.conditions
+                if c.check_nominal or c.check_calibrated), None)  # fmt: skip
+    note = (
+        "Not only the success rate: the whole distribution of heel strikes reached "
+        f"(capped at {cap.cap if cap else '-'}), against the model's launches. Check p: "
+        "the G statistic of the trials' counts against the model's probabilities, referred "
+        "to sessions of the same size drawn from the model; a small p says the robot falls "
+        "at other steps than the model does, even where the success rates agree."
+    )
+    return Table("step_check", "Step counts against the model", cols, rows, note)
+
+
 def page_tables(report: Report) -> list[Table]:
     extra = [calibration_table(report)] if report.calibration else []
+    checks = [step_check_table(report)] if any(
+        c.check_nominal or c.check_calibrated for c in report.conditions
+    ) else []  # fmt: skip
     return [
         conditions_table(report),
         *extra,
+        *checks,
         outcomes_table(report),
         gait_table(report),
         survival_table(report),

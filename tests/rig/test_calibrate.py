@@ -1,11 +1,15 @@
-"""``rig calibrate`` recovers a virtual robot's hidden launch from its recorded trials.
+"""``rig calibrate`` recovers a virtual robot's hidden launch and per-step disturbance
+from its recorded trials, and tells the impact laws apart by the heel strikes.
 
 The session: Model 2 at two arm lengths, 20 trials each, on a virtual robot whose
-operator launches with twice the nominal scatter and a bias (the truth, stored in
-virtual_truth.yaml, which the calibration never reads). Condition 2 is held out of
-the fit. What a lab relies on: every true value lies in its interval; the calibrated
-prediction for the held-out condition agrees with what the robot did there while the
-nominal one does not; a quantity the data cannot pin down is said to be so.
+operator launches with twice the nominal scatter and a bias, and whose every heel
+strike changes the legs' rates a little (the truth, stored in virtual_truth.yaml, which
+the calibration never reads). Condition 2 is held out of the fit. What a lab relies on:
+every true value lies in its interval; the calibrated prediction for the held-out
+condition agrees with what the robot did there while the nominal one does not; a
+quantity the data cannot pin down is said to be so. A second, smaller session on a
+robot whose impact keeps the landing leg's rate (and that has no disturbance) is told
+apart from the model's locked impact by its strikes.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ TRUTH = {
     "sigma_theta_1_rad": 0.06, "sigma_dtheta_1_rad_s": 0.5, "sigma_dtheta_2_rad_s": 1.0,
     "mean_theta_1_rad": 0.02, "mean_dtheta_1_rad_s": 0.2, "mean_dtheta_2_rad_s": -0.3,
 }  # fmt: skip
+KICKS = {"sigma_dtheta_1_rad_s": 0.05, "sigma_dtheta_2_rad_s": 0.1}
 
 PROTOCOL = f"""
 name: recovery
@@ -48,18 +53,38 @@ model: {{trials: 1000}}
 virtual:
   truth:
     launch: {json.dumps(TRUTH)}
+    disturbance: {json.dumps(KICKS)}
 """
 
 
-@pytest.fixture(scope="module")
-def session(tmp_path_factory) -> Path:
-    protocol = parse_protocol(PROTOCOL, file="recovery.yaml")
-    d = tmp_path_factory.mktemp("cal") / "session"
+def _run(text: str, d: Path) -> Path:
+    protocol = parse_protocol(text, file="recovery.yaml")
     dashboard = LiveDashboard(SinkSpec.off())
     runner = SessionRunner(protocol, VirtualBackend(protocol), d, operator=Operator(auto=True),
                            dashboard=dashboard, software_version="test")  # fmt: skip
     runner.run()
     return d
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    return _run(PROTOCOL, tmp_path_factory.mktemp("cal") / "session")
+
+
+#: The same robot, but its impact keeps the landing leg's telescopic rate; no
+#: disturbance, a small launch scatter (most trials walk all 8 steps); 4 trials.
+KEEP_PROTOCOL = (
+    PROTOCOL.replace("repetitions: 20", "repetitions: 4")
+    .replace("grid: {l_6: [0.17, 0.10]}", "grid: {l_6: [0.17]}")
+    .replace("launch: {spread: nominal}", "launch: {spread: small}")
+    .split("virtual:")[0]
+    + "virtual:\n  truth:\n    impact_rule: keep_stance_rate\n"
+)
+
+
+@pytest.fixture(scope="module")
+def keep_session(tmp_path_factory) -> Path:
+    return _run(KEEP_PROTOCOL, tmp_path_factory.mktemp("cal") / "keep")
 
 
 def _calibrate(capsys, *argv) -> dict:
@@ -73,19 +98,31 @@ def result(session, tmp_path_factory) -> dict:
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = main(["calibrate", str(session), "--holdout", "2", "--json", "--workers", "2",
-                   "-o", str(out / "calibration.yaml")])  # fmt: skip
+                   "--fit", "launch,disturbance", "-o", str(out / "calibration.yaml")])  # fmt: skip
     assert rc == 0
     doc = json.loads(buf.getvalue())
     doc["_file"] = str(out / "calibration.yaml")
     return doc
 
 
-def test_every_true_launch_value_is_inside_its_interval(result) -> None:
+def test_every_true_launch_and_disturbance_value_is_inside_its_interval(result) -> None:
     assert result["method"].startswith("profile likelihood")
     assert result["n_launches"] == 20  # condition 2's 20 launches are held out
     for name, truth in TRUTH.items():
         p = result["parameters"][name]
         assert p["ci_low"] <= truth <= p["ci_high"], (name, truth, p)
+    # every strike of condition 1's trials but a fall's last: 8 per success
+    assert result["n_strikes"] >= 8 * sum(
+        c["observed_successes"] for c in result["conditions"] if not c["held_out"]
+    )
+    for name, truth in KICKS.items():
+        p = result["parameters"][f"kick_{name}"]
+        assert p["ci_low"] <= truth <= p["ci_high"] and p["pinned"], (name, truth, p)
+        assert result["disturbance"][name] == p["estimate"]
+    # the strikes say the model's impact law (the robot's: lock) predicts them
+    strikes = result["impact_rule_log_likelihood_strikes"]
+    assert strikes["lock"] - strikes["keep_stance_rate"] > 20, strikes
+    assert result["impact_rule"] == "lock"
     # the doubled scatter is pinned down and told apart from the nominal one
     for name in ("sigma_theta_1_rad", "sigma_dtheta_2_rad_s"):
         p = result["parameters"][name]
@@ -101,12 +138,30 @@ def test_the_held_out_condition_is_predicted_by_the_calibration_not_the_nominal_
     assert lo <= held["calibrated_p"] <= hi, held
     assert not lo <= held["nominal_p"] <= hi, held
     assert result["log_likelihood"] > result["log_likelihood_nominal"]
-    # the two impact laws, each with the calibrated launch, compared by likelihood
+    # the two impact laws compared by likelihood: the success rates' (each with the
+    # calibrated launch and disturbance) plus the strikes'
     by_rule = result["impact_rule_log_likelihood"]
-    assert set(by_rule) == {"lock", "keep_stance_rate"}
+    outcomes = result["impact_rule_log_likelihood_outcomes"]
+    strikes = result["impact_rule_log_likelihood_strikes"]
+    assert set(by_rule) == set(outcomes) == set(strikes) == {"lock", "keep_stance_rate"}
+    for rule in by_rule:
+        assert by_rule[rule] == pytest.approx(outcomes[rule] + strikes[rule])
     told = abs(by_rule["lock"] - by_rule["keep_stance_rate"]) >= 3.841458820694124 / 2
     assert result["impact_rule_told_apart"] is told
     assert result["impact_rule"] == (max(by_rule, key=by_rule.get) if told else "lock")
+
+
+def test_the_strikes_tell_a_robot_that_keeps_the_landing_rate_apart(keep_session, capsys):
+    """A robot whose impact keeps the landing leg's rate: its strikes favour that law by
+    far, the calibrated model predicts with it, and a robot without disturbances is
+    estimated close to none (the method's own floor: about 0.015 rad/s)."""
+    doc = _calibrate(capsys, str(keep_session), "--fit", "disturbance", "--trials", "200")
+    strikes = doc["impact_rule_log_likelihood_strikes"]
+    assert strikes["keep_stance_rate"] - strikes["lock"] > 20, strikes
+    assert doc["impact_rule"] == "keep_stance_rate" and doc["impact_rule_told_apart"]
+    assert doc["n_launches"] == 0 and doc["n_strikes"] >= 16
+    for name in KICKS:
+        assert doc["parameters"][f"kick_{name}"]["estimate"] < 0.03, doc["parameters"]
 
 
 def test_the_truth_is_never_read(session, result, tmp_path, capsys) -> None:
@@ -114,7 +169,7 @@ def test_the_truth_is_never_read(session, result, tmp_path, capsys) -> None:
     bare = tmp_path / "bare"
     shutil.copytree(session, bare)
     (bare / TRUTH_FILE).unlink()
-    again = _calibrate(capsys, str(bare), "--holdout", "2")
+    again = _calibrate(capsys, str(bare), "--holdout", "2", "--fit", "launch,disturbance")
     assert again["parameters"] == result["parameters"]
     assert [c["calibrated_p"] for c in again["conditions"]] == [
         c["calibrated_p"] for c in result["conditions"]
@@ -171,7 +226,7 @@ def test_profile_interval_of_sigma_covers_at_its_level() -> None:
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["--fit", "actuator"], "--fit actuator: not estimable yet; choose from launch"),
+        (["--fit", "actuator"], "--fit actuator: not estimable yet; choose from launch, "),
         (["--holdout", "9"], "--holdout 9: no such condition"),
     ],
 )
@@ -193,3 +248,14 @@ def test_report_shows_both_models_and_marks_the_held_out_condition(session, resu
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert cells[5] == f"{cond['calibrated_p']:.3f}"  # the same launches as calibrate's
         assert cells[4] == f"{cond['nominal_p']:.3f}"
+    # the step counts' predictive check, against both models, held-out marked
+    section = md[md.index("## Step counts against the model") :].split("\n## ")[0]
+    rows = [r for r in section.splitlines() if r.startswith("| m_c=")]
+    assert len(rows) == 2 and rows[1].rstrip().endswith("| held out |")
+    for row, cond in zip(rows, result["conditions"], strict=True):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        counts = dict(pair.split(":") for pair in cells[1].split())
+        assert sum(int(n) for n in counts.values()) == cond["trials"]
+        assert int(counts.get("8", 0)) == cond["observed_successes"]
+        for p in (cells[4], cells[6]):
+            assert p == "<0.001" or 0.0 < float(p) <= 1.0

@@ -1,0 +1,249 @@
+"""The heel strikes as a robot's log shows them: each strike's measured change of the two
+legs' angular rates against what the impact law predicts from the state just before it.
+
+What is left over (the residual) is what happens at a real heel strike that eq. 10 does
+not know: a foot that lands late or early, an actuator still tracking, a floor that
+gives. ``rig calibrate --fit disturbance`` reads its scatter as the model's per-step
+disturbance (``sim_model.launch.StepDisturbance``: Gaussian rate changes after each
+impact), and its size under each impact law as evidence for the law.
+
+How a strike is measured (``strike_samples``): the board streams the legs' angles and
+rates at a fixed period; the impact is the largest jump of the rates between two
+consecutive samples near the strike's time. The state just before it is the straight
+line through the ``FIT_SAMPLES`` samples before the jump, extrapolated half a sample on
+(so is the state just after it, from the samples after); lines in the sample index, not
+the host's receive times, which jitter. The landing leg's telescopic rate is the host's
+last feed-forward swing rate (eq. 13), which the board's length control tracks: from the
+encoder alone, over a few samples, its noise would swamp the impact's dependence on it.
+
+The sensor noise left in each residual (the lines' intercepts, and the impact map's
+gain on the pre-impact rates) is subtracted from the residual's variance
+(``noise_floor``), so a robot without disturbances is estimated at about zero, not at
+the gyro's noise. The gyro's noise itself comes from the rates' second differences
+between strikes (``rate_noise_var``: 6 sigma^2 for white noise; the motion's own
+curvature over a millisecond is far below it), robustly (median absolute deviation).
+
+A fall trial's last strike is left out: what follows it is the fall, not an impact.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Samples on each side of the impact that the curves are fitted to, and their degree.
+FIT_SAMPLES = 5
+FIT_DEGREE = 1
+#: Where the impact jump is looked for: this long before and after the strike's time (s).
+SEARCH_S = (0.004, 0.008)
+
+
+def _design(x: np.ndarray) -> np.ndarray:
+    return np.vander(x, FIT_DEGREE + 1, increasing=True)
+
+
+_X = np.arange(FIT_SAMPLES, dtype=float)
+_A0 = _design(np.array([FIT_SAMPLES - 0.5]))[0]
+#: The variance of a fitted curve's value half a sample past the last of FIT_SAMPLES
+#: (x = 0..n-1, x0 = n - 0.5), in units of one sample's noise variance.
+EXTRAPOLATION_VARIANCE = float(_A0 @ np.linalg.solve(_design(_X).T @ _design(_X), _A0))
+
+
+@dataclass(frozen=True)
+class StrikeSample:
+    """One heel strike as measured, in the model's labels: leg 1 the stance leg before
+    the impact, leg 2 the landing one (the new stance leg)."""
+
+    trial: int
+    condition: int
+    step_index: int
+    theta_rad: tuple[float, float]
+    """(stance, landing) leg angles at the impact."""
+    length_m: tuple[float, float]
+    """(stance, landing) telescopic lengths l_1, l_2 at the impact."""
+    rate_before_rad_s: tuple[float, float]
+    """(stance, landing) angular rates just before the impact."""
+    landing_length_rate_m_s: float
+    """The landing leg's telescopic rate at the impact (the host's feed-forward)."""
+    rate_after_rad_s: tuple[float, float]
+    """(new stance = landing leg, new swing = old stance leg) rates just after it."""
+    noise_var: float
+    """The trial's gyro noise variance ((rad/s)^2, ``rate_noise_var``)."""
+
+
+def _line_at(y: np.ndarray, x0: float) -> np.ndarray:
+    """Least-squares lines through the columns of ``y`` (rows at x = 0, 1, ...): their
+    values at ``x0``."""
+    A = _design(np.arange(len(y), dtype=float))
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    return _design(np.array([x0]))[0] @ coef
+
+
+#: Samples this close to a strike or the launch are left out of the noise estimate.
+QUIET_S = 0.015
+
+
+def rate_noise_var(t: np.ndarray, w: np.ndarray, busy: Sequence[float]) -> float:
+    """The gyro noise variance of rates ``w`` (rows at times ``t``) from their second
+    differences away from the times ``busy`` (strikes, the launch): 1.4826 MAD / sqrt(6),
+    squared; 0 if there are too few quiet samples."""
+    d2 = w[2:] - 2 * w[1:-1] + w[:-2]
+    tm = t[1:-1]
+    quiet = np.ones(len(tm), dtype=bool)
+    for b in busy:
+        quiet &= np.abs(tm - b) > QUIET_S
+    d2 = d2[quiet]
+    if d2.size < 20:
+        return 0.0
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return float(np.mean((1.4826 * mad) ** 2 / 6.0))
+
+
+def strike_samples(log, condition: int) -> list[StrikeSample]:
+    """Every heel strike of a trial's log that has FIT_SAMPLES clean state samples on
+    both sides (the launch's own jump, a gap in the stream or the end of the record
+    excludes a strike), but a fall trial's last one."""
+    states = log.states
+    n = FIT_SAMPLES
+    if len(states) < 2 * n + 1 or not log.heel_strikes:
+        return []
+    t = np.array([s.t_trial_s for s in states])
+    w = np.array([(s.theta1_dot_rad_s, s.theta2_dot_rad_s) for s in states])
+    th = np.array([(s.theta1_rad, s.theta2_rad) for s in states])
+    ln = np.array([(s.l1_m, s.l2_m) for s in states])
+    dt = float(np.median(np.diff(t)))
+    t_launch = next((e.t_trial_s for e in log.events if e.kind == "launch"), -math.inf)
+    cmd_t = np.array([c.t_trial_s for c in log.commands])
+    strikes = list(log.heel_strikes)
+    if log.result is not None and log.result.outcome == "fall":
+        strikes = strikes[:-1]
+    noise = rate_noise_var(t, w, [t_launch, *(h.t_trial_s for h in log.heel_strikes)])
+    out = []
+    for h in strikes:
+        lo = np.searchsorted(t, h.t_trial_s - SEARCH_S[0])
+        hi = np.searchsorted(t, h.t_trial_s + SEARCH_S[1])
+        lo, hi = max(lo, n), min(hi, len(t) - n + 1)
+        if hi <= lo:
+            continue
+        jumps = np.abs(np.diff(w, axis=0))[lo - 1 : hi - 1].sum(axis=1)
+        k = lo + int(np.argmax(jumps))  # the first sample after the impact
+        window = t[k - n : k + n]
+        if window[0] <= t_launch + dt or window[-1] - window[0] > (2 * n - 1) * dt * 1.5:
+            continue  # the launch inside the window, or samples missing
+        i = np.searchsorted(cmd_t, t[k - 1], side="right") - 1
+        if i < 0:
+            continue
+        cmd = log.commands[i]
+        before_w = _line_at(w[k - n : k], n - 0.5)
+        after_w = _line_at(w[k : k + n], -0.5)
+        angle = (_line_at(th[k - n : k], n - 0.5) + _line_at(th[k : k + n], -0.5)) / 2
+        length = _line_at(ln[k - n : k], n - 0.5)
+        land = h.foot - 1  # physical leg index of the landing leg
+        old = 1 - land
+        vel = cmd.swing_vel_ff_m_s if cmd.stance_leg - 1 == old else 0.0
+        out.append(
+            StrikeSample(
+                trial=log.info.trial,
+                condition=condition,
+                step_index=h.step_index,
+                theta_rad=(float(angle[old]), float(angle[land])),
+                length_m=(float(length[old]), float(length[land])),
+                rate_before_rad_s=(float(before_w[old]), float(before_w[land])),
+                landing_length_rate_m_s=float(vel),
+                rate_after_rad_s=(float(after_w[land]), float(after_w[old])),
+                noise_var=noise,
+            )
+        )
+    return out
+
+
+def pre_impact_state(s: StrikeSample, R_m: float, l_3_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(q, qdot) in the model's coordinates (``sim_model.dynamics``: per leg the foot
+    centre's x, z, the angle and the telescopic length) from a measured strike: the
+    stance foot rolling (x = R theta, z = R), the legs meeting at the hip, the stance
+    leg's length held."""
+    th1, th2 = s.theta_rad
+    l1, l2 = s.length_m
+    w1, w2 = s.rate_before_rad_s
+    dl1, dl2 = 0.0, s.landing_length_rate_m_s
+    r1, r2 = l_3_m + l1, l_3_m + l2
+    x1, z1 = R_m * th1, R_m
+    hx, hz = x1 + r1 * math.sin(th1), z1 + r1 * math.cos(th1)
+    dx1 = R_m * w1
+    dhx = dx1 + dl1 * math.sin(th1) + r1 * math.cos(th1) * w1
+    dhz = dl1 * math.cos(th1) - r1 * math.sin(th1) * w1
+    q = np.array([x1, z1, th1, l1, hx - r2 * math.sin(th2), hz - r2 * math.cos(th2), th2, l2])
+    qd = np.array([
+        dx1, 0.0, w1, dl1,
+        dhx - dl2 * math.sin(th2) - r2 * math.cos(th2) * w2,
+        dhz - dl2 * math.cos(th2) + r2 * math.sin(th2) * w2,
+        w2, dl2,
+    ])  # fmt: skip
+    return q, qd
+
+
+def predicted_after(s: StrikeSample, params, rule: str) -> np.ndarray:
+    """(new stance, new swing) rates that impact law ``rule`` gives for strike ``s``."""
+    from sim_model.dynamics import impact
+
+    q, qd = pre_impact_state(s, params.R_m, params.l_3_m)
+    p = params.to_array()
+    kept = qd[7] if rule == "keep_stance_rate" else 0.0
+    qd_plus = impact(q, qd, p, kept)
+    return np.array([qd_plus[6], qd_plus[2]])
+
+
+def rate_gain(s: StrikeSample, params, rule: str, h: float = 1e-4) -> np.ndarray:
+    """d(rates after) / d(rates before) (2 x 2) of the impact law at strike ``s``."""
+    base = predicted_after(s, params, rule)
+    G = np.empty((2, 2))
+    for j in range(2):
+        r = list(s.rate_before_rad_s)
+        r[j] += h
+        moved = StrikeSample(**{**s.__dict__, "rate_before_rad_s": tuple(r)})
+        G[:, j] = (predicted_after(moved, params, rule) - base) / h
+    return G
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Every strike's measured minus predicted rates under one impact law."""
+
+    rule: str
+    r: np.ndarray
+    """(n, 2): new stance, new swing (rad/s)."""
+    floor_var: np.ndarray
+    """(2,): the sensor noise's share of each column's variance ((rad/s)^2)."""
+
+    @property
+    def log_likelihood(self) -> float:
+        """Gaussian, centred on the law's prediction, each column with its own (maximum
+        likelihood) variance: how well the law predicts the strikes, whatever their
+        scatter."""
+        n = len(self.r)
+        var = np.maximum(np.mean(self.r**2, axis=0), 1e-300)
+        return float(-0.5 * n * np.sum(np.log(2 * math.pi * var) + 1.0))
+
+
+def residuals(samples: Sequence[StrikeSample], params_of, rule: str) -> Residuals:
+    """The residuals of ``samples`` under ``rule``, with ``params_of(condition)`` the
+    nominal walker of each condition."""
+    r = np.array([
+        np.subtract(s.rate_after_rad_s, predicted_after(s, params_of(s.condition), rule))
+        for s in samples
+    ])  # fmt: skip
+    return Residuals(rule, r.reshape(-1, 2), noise_floor(samples, params_of, rule))
+
+
+def noise_floor(samples: Sequence[StrikeSample], params_of, rule: str) -> np.ndarray:
+    """The variance sensor noise alone adds to each residual column: the after-line's
+    intercept, plus the before-line's carried through the impact map's rate gain."""
+    if not samples:
+        return np.zeros(2)
+    noise = float(np.mean([s.noise_var for s in samples]))
+    mid = samples[len(samples) // 2]
+    G = rate_gain(mid, params_of(mid.condition), rule)
+    return EXTRAPOLATION_VARIANCE * noise * (1.0 + np.sum(G**2, axis=1))
