@@ -11,6 +11,72 @@ from rig.cli.common import Executing, console
 
 
 def cmd_calibrate(args) -> int:
+    from rig.calibrate import CalibrationError
+
+    if args.targets and args.sessions:
+        raise CalibrationError(
+            "--targets fits a publication's outcomes, not sessions: give one or the other"
+        )
+    if args.targets:
+        return _targets(args)
+    if not args.sessions:
+        raise CalibrationError("no SESSION: give session directories, or --targets paper")
+    return _sessions(args)
+
+
+def _targets(args) -> int:
+    from rich.progress import Progress
+
+    from rig.targets import check_size, fit_targets, load_targets
+
+    targets = load_targets(args.targets)
+    n = 200 if args.trials is None else args.trials
+    check_size(targets, n)
+    with Executing(args.scheduler, args.workers) as ex:
+        with Progress(console=console(), transient=True) as bar:
+            what = f"{len(targets.grid)} launch and disturbance models"
+            task = bar.add_task(f"{targets.name}: {what} x {len(targets.readings)} readings")
+            doc = fit_targets(targets, n, args.seed, ex,
+                              lambda d, t: bar.update(task, completed=d, total=t))  # fmt: skip
+        doc["executor"] = ex.describe()
+    if args.json:
+        print(json.dumps(doc, default=float))
+        return 0
+    _print_targets(doc)
+    return 0
+
+
+def _print_targets(doc: dict) -> None:
+    from rich.table import Table
+
+    out = console()
+    for reading, r in doc["readings"].items():
+        b = r["best"]
+        t = Table(title=(
+            f"reading {reading} ({' / '.join(r['presets'])}): best shared launch x"
+            f"{b['launch_scale']:g} the nominal spread, stance-rate bias "
+            f"{b['launch_bias_dtheta_1_rad_s']:+g} rad/s, kicks {b['kick_sigma_rad_s']:g} rad/s"
+        ))  # fmt: skip
+        for col in ("claim", "paper", "model", "tolerance", "met"):
+            t.add_column(col)
+        for c in [*r["claims"], *r["gait_claims"]]:
+            t.add_row(c["what"] or c["id"], f"{c['paper']:g}", f"{c['model']:.3f}",
+                      c["tolerance"], "yes" if c["met"] else "NO")  # fmt: skip
+        out.print(t)
+        n = r["points_meeting_every_claim"]
+        none = "" if n else ": none does; the best fit is above"
+        out.print(f"{n} of {doc['grid_points']} launch and disturbance models meet every "
+                  f"outcome claim{none}")  # fmt: skip
+        sep = r["max_separation"]
+        if sep:
+            out.print(f"the most Model 2's claim rises above Model 1's on this grid: "
+                      f"{sep['model2_minus_model1']:+.3f} ({sep['model2']:.3f} against "
+                      f"{sep['model1']:.3f}; the paper: {sep['paper']:+.3f})")  # fmt: skip
+    per = f"{doc['n_trials']} launches per model and grid point, seed {doc['seed']}"
+    out.print(f"the paper's claims favour reading {doc['favoured_reading']} ({per})")
+
+
+def _sessions(args) -> int:
     from rig.calibrate import (
         TOLD_APART_LL,
         calibrate,

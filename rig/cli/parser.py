@@ -130,7 +130,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="estimate what the model does not know (the launch) from recorded sessions, "
         "and predict with it",
     )
-    cal.add_argument("sessions", nargs="+", metavar="SESSION", help="session directories")
+    cal.add_argument("sessions", nargs="*", metavar="SESSION", help="session directories")
+    cal.add_argument(
+        "--targets", metavar="FILE|paper",
+        help="instead of sessions: fit one launch and disturbance, shared by Model 1 and "
+        "Model 2, to a publication's outcomes (paper: section IV; targets/*.yaml)",
+    )  # fmt: skip
+    cal.add_argument("--seed", type=number(int, 0), default=0, help="--targets: Monte Carlo seed")
     cal.add_argument(
         "--fit",
         default="launch",

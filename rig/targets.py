@@ -1,0 +1,339 @@
+"""``rig calibrate --targets FILE|paper``: one launch and disturbance model, shared by the
+conditions a publication compares, fitted to the outcomes it reports.
+
+A targets file (``targets/paper.yaml`` is the paper's section IV and Table II) names:
+
+- ``readings``: pairs of presets (``sim_model.params.READINGS``), each a (Model 1,
+  Model 2) reading of the walker, fitted separately;
+- ``claims``: outcome claims, "model M walked more than K steps with probability P"
+  (``paper``), with ``trials`` (how many launches the claim stands for: its weight in the
+  binomial likelihood) and ``met_if`` (``at_most: x``, ``at_least: x`` or ``between: [a,
+  b]``: the tolerance within which the model meets it);
+- ``gait_claims``: ratios of Model 2's steady gait to Model 1's (``speed_m_s``,
+  ``restored_energy_j``, ``step_period_s``, ``step_length_m``, ``specific_resistance``:
+  ``sim_model.gait.GaitDescriptors``), which the launch does not change:
+  they tell the readings apart;
+- ``search``: the grid of shared launch and disturbance models: the nominal spread's
+  sigmas times ``launch_scale``, a bias ``launch_bias_dtheta_1_rad_s`` on the stance
+  leg's rate, and ``kick_sigma_rad_s`` on both legs' rates at every heel strike.
+
+Every grid point's claims are predicted by the Monte Carlo (the same launches, seeded
+by point, for both models); the best fit is the point of largest likelihood. The result
+says which claims it meets, how many grid points meet all of them, and, where none
+does, the numbers of the closest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from rig.errors import EXIT_USAGE, RigError
+from sim_model.launch import SPREADS, LaunchDistribution, StepDisturbance
+from sim_model.params import PRESETS, READINGS
+
+#: ``--targets NAME`` without a path: the files shipped in the repository's targets/.
+TARGETS_DIR = Path(__file__).resolve().parents[1] / "targets"
+#: Grid points times launches that one run may ask for (about an hour on 2 cores).
+MAX_LAUNCHES = 2_000_000
+RATIOS = ("speed_m_s", "restored_energy_j", "step_period_s", "step_length_m", "specific_resistance")
+
+
+class TargetsError(RigError):
+    def __init__(self, message: str) -> None:
+        super().__init__(message, EXIT_USAGE)
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    low: float = -math.inf
+    high: float = math.inf
+
+    def met(self, x: float) -> bool:
+        return bool(self.low <= x <= self.high)
+
+    def text(self) -> str:
+        if math.isinf(self.low):
+            return f"<= {self.high:g}"
+        if math.isinf(self.high):
+            return f">= {self.low:g}"
+        return f"{self.low:g}..{self.high:g}"
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    what: str
+    model: int
+    """1 or 2: which of a reading's pair."""
+    more_than_steps: int
+    paper: float
+    trials: int
+    met_if: Tolerance
+
+
+@dataclass(frozen=True)
+class GaitClaim:
+    id: str
+    what: str
+    ratio: str
+    paper: float
+    met_if: Tolerance
+
+
+@dataclass(frozen=True)
+class Targets:
+    name: str
+    readings: tuple[str, ...]
+    claims: tuple[Claim, ...]
+    gait_claims: tuple[GaitClaim, ...]
+    launch_scale: tuple[float, ...]
+    launch_bias_dtheta_1_rad_s: tuple[float, ...]
+    kick_sigma_rad_s: tuple[float, ...]
+
+    @property
+    def grid(self) -> list[tuple[float, float, float]]:
+        return list(
+            itertools.product(
+                self.launch_scale, self.launch_bias_dtheta_1_rad_s, self.kick_sigma_rad_s
+            )
+        )
+
+    @property
+    def min_steps(self) -> int:
+        """The Monte Carlo's cap: one more than the largest claim's step count."""
+        return max(c.more_than_steps for c in self.claims) + 1
+
+
+def _tolerance(d: Any, where: str) -> Tolerance:
+    if not isinstance(d, dict) or len(d) != 1:
+        raise TargetsError(f"{where}.met_if: one of at_most, at_least, between")
+    ((kind, v),) = d.items()
+    try:
+        if kind == "at_most":
+            return Tolerance(high=float(v))
+        if kind == "at_least":
+            return Tolerance(low=float(v))
+        if kind == "between":
+            lo, hi = (float(x) for x in v)
+            if lo <= hi:
+                return Tolerance(lo, hi)
+    except (TypeError, ValueError):
+        pass
+    raise TargetsError(f"{where}.met_if: {kind}: {v!r} is not a tolerance (at_most: 0.05, "
+                       "at_least: 0.2 or between: [0.15, 0.35])")  # fmt: skip
+
+
+def _floats(d: dict, key: str, lo: float, hi: float) -> tuple[float, ...]:
+    v = d.get(key)
+    try:
+        out = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        raise TargetsError(f"search.{key}: a list of numbers") from None
+    if not out or any(not lo <= x <= hi for x in out):
+        raise TargetsError(f"search.{key}: 1 or more values in {lo:g}..{hi:g}")
+    return out
+
+
+def load_targets(name_or_path: str) -> Targets:
+    """A targets file by path, or by name in the repository's targets/ (``paper``)."""
+    path = Path(name_or_path)
+    if not path.exists() and (TARGETS_DIR / f"{name_or_path}.yaml").exists():
+        path = TARGETS_DIR / f"{name_or_path}.yaml"
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        shipped = ", ".join(sorted(p.stem for p in TARGETS_DIR.glob("*.yaml")))
+        raise TargetsError(f"--targets {name_or_path}: cannot read it ({e.__class__.__name__}); "
+                           f"give a file or one of: {shipped}") from None  # fmt: skip
+    if not isinstance(doc, dict):
+        raise TargetsError(f"{path}: not a targets file (a mapping with claims and search)")
+    readings = tuple(doc.get("readings") or ())
+    bad = [r for r in readings if r not in READINGS]
+    if not readings or bad:
+        raise TargetsError(f"{path}: readings: choose from {', '.join(READINGS)}")
+    claims = []
+    for i, c in enumerate(doc.get("claims") or ()):
+        where = f"{path}: claims[{i}]"
+        try:
+            claim = Claim(str(c["id"]), str(c.get("what", "")), int(c["model"]),
+                          int(c["more_than_steps"]), float(c["paper"]), int(c["trials"]),
+                          _tolerance(c.get("met_if"), where))  # fmt: skip
+        except (KeyError, TypeError, ValueError) as e:
+            raise TargetsError(f"{where}: needs id, model, more_than_steps, paper, trials, "
+                               f"met_if ({e.__class__.__name__}: {e})") from None  # fmt: skip
+        if claim.model not in (1, 2) or not 0 <= claim.more_than_steps <= 50:
+            raise TargetsError(f"{where}: model 1 or 2, more_than_steps 0..50")
+        if not 0 <= claim.paper <= 1 or not 1 <= claim.trials <= 10_000:
+            raise TargetsError(f"{where}: paper a probability, trials 1..10000")
+        claims.append(claim)
+    if not claims:
+        raise TargetsError(f"{path}: no claims: at least one outcome claim is needed")
+    gait = []
+    for i, c in enumerate(doc.get("gait_claims") or ()):
+        where = f"{path}: gait_claims[{i}]"
+        try:
+            g = GaitClaim(str(c["id"]), str(c.get("what", "")), str(c["ratio"]),
+                          float(c["paper"]), _tolerance(c.get("met_if"), where))  # fmt: skip
+        except (KeyError, TypeError, ValueError) as e:
+            raise TargetsError(f"{where}: needs id, ratio, paper, met_if ({e})") from None
+        if g.ratio not in RATIOS:
+            raise TargetsError(f"{where}: ratio: one of {', '.join(RATIOS)}")
+        gait.append(g)
+    s = doc.get("search")
+    if not isinstance(s, dict):
+        raise TargetsError(f"{path}: search: launch_scale, launch_bias_dtheta_1_rad_s, "
+                           "kick_sigma_rad_s")  # fmt: skip
+    return Targets(
+        name=str(doc.get("name", path.stem)),
+        readings=readings,
+        claims=tuple(claims),
+        gait_claims=tuple(gait),
+        launch_scale=_floats(s, "launch_scale", 0.0, 10.0),
+        launch_bias_dtheta_1_rad_s=_floats(s, "launch_bias_dtheta_1_rad_s", -3.0, 3.0),
+        kick_sigma_rad_s=_floats(s, "kick_sigma_rad_s", 0.0, 2.0),
+    )
+
+
+def shared_model(
+    scale: float, bias: float, kick: float
+) -> tuple[LaunchDistribution, StepDisturbance]:
+    """One grid point's launch and disturbance."""
+    n = SPREADS["nominal"]
+    launch = LaunchDistribution(
+        n.sigma_theta_1_rad * scale, n.sigma_dtheta_1_rad_s * scale,
+        n.sigma_dtheta_2_rad_s * scale, mean_dtheta_1_rad_s=bias,
+    )  # fmt: skip
+    return launch, StepDisturbance(kick, kick)
+
+
+def check_size(targets: Targets, n_trials: int) -> None:
+    """Refuse (one line) a fit over MAX_LAUNCHES, before anything runs."""
+    total = len(targets.grid) * len(targets.readings) * 2 * n_trials
+    if total > MAX_LAUNCHES:
+        raise TargetsError(f"{len(targets.grid)} grid points x {len(targets.readings)} readings "
+                           f"x 2 models x {n_trials} launches = {total:,}: over "
+                           f"{MAX_LAUNCHES:,}; use fewer --trials or a smaller search")  # fmt: skip
+
+
+def _separation(claims: Sequence[Claim], rows) -> dict[str, Any] | None:
+    """Where the grid puts Model 2's claim furthest above Model 1's: the most the two
+    models can be told apart by one shared launch and disturbance (None unless there is
+    one claim per model)."""
+    ones = [i for i, c in enumerate(claims) if c.model == 1]
+    twos = [i for i, c in enumerate(claims) if c.model == 2]
+    if len(ones) != 1 or len(twos) != 1:
+        return None
+    i, j = ones[0], twos[0]
+    point, ps, _ = max(rows, key=lambda row: row[1][j] - row[1][i])
+    need = claims[j].paper - claims[i].paper
+    return {"model2_minus_model1": ps[j] - ps[i], "paper": need, "model1": ps[i],
+            "model2": ps[j], "launch_scale": point[0], "launch_bias_dtheta_1_rad_s": point[1],
+            "kick_sigma_rad_s": point[2]}  # fmt: skip
+
+
+def _log_likelihood(claims: Sequence[Claim], p: Sequence[float]) -> float:
+    from scipy.stats import binom
+
+    total = 0.0
+    for c, x in zip(claims, p, strict=True):
+        total += float(
+            binom.logpmf(round(c.paper * c.trials), c.trials, min(max(x, 1e-6), 1 - 1e-6))
+        )
+    return total
+
+
+def fit_targets(
+    targets: Targets,
+    n_trials: int,
+    seed: int,
+    executor,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Every reading's best shared launch and disturbance, and what it meets (a dict, as
+    ``--json`` prints it)."""
+    from sim_model.montecarlo import SurvivalJob, condition_gait, survival_many
+
+    check_size(targets, n_trials)
+    grid = targets.grid
+    params = {name: PRESETS[name] for r in targets.readings for name in READINGS[r]}
+    names = list(params)
+    gaits = dict(zip(names, executor.map(condition_gait, [params[n] for n in names]), strict=True))
+    jobs, where = [], []
+    for r in targets.readings:
+        for g, (scale, bias, kick) in enumerate(grid):
+            launch, dist = shared_model(scale, bias, kick)
+            for m, name in enumerate(READINGS[r], start=1):
+                # the same launches for both models: one operator, seeded by the point
+                job = SurvivalJob(params[name], targets.min_steps, n_trials, launch, seed + g,
+                                  gaits[name].centre, disturbance=dist)  # fmt: skip
+                jobs.append(job)
+                where.append((r, g, m))
+    results = survival_many(jobs, executor, progress=progress)
+    p_more: dict[tuple[str, int, int], np.ndarray] = {}
+    for (r, g, m), res in zip(where, results, strict=True):
+        p_more[(r, g, m)] = np.asarray(res.steps_reached)
+    out: dict[str, Any] = {"targets": targets.name, "n_trials": n_trials, "seed": seed,
+                           "grid_points": len(grid), "readings": {}}  # fmt: skip
+    for r in targets.readings:
+        rows = []
+        for g, point in enumerate(grid):
+            ps = [
+                float(np.mean(p_more[(r, g, c.model)] > c.more_than_steps)) for c in targets.claims
+            ]
+            rows.append((point, ps, _log_likelihood(targets.claims, ps)))
+        best_point, best_p, best_ll = max(rows, key=lambda row: row[2])
+        sep = _separation(targets.claims, rows)
+        meeting = [
+            row for row in rows
+            if all(c.met_if.met(x) for c, x in zip(targets.claims, row[1], strict=True))
+        ]  # fmt: skip
+        m1, m2 = (gaits[n] for n in READINGS[r])
+        gait_rows = []
+        for gc in targets.gait_claims:
+            ratio = (
+                getattr(m2.gait, gc.ratio) / getattr(m1.gait, gc.ratio)
+                if m1.walks and m2.walks
+                else math.nan
+            )
+            gait_rows.append({"id": gc.id, "what": gc.what, "paper": gc.paper, "model": ratio,
+                              "tolerance": gc.met_if.text(),
+                              "met": gc.met_if.met(ratio)})  # fmt: skip
+        scale, bias, kick = best_point
+        out["readings"][r] = {
+            "presets": list(READINGS[r]),
+            "best": {
+                "launch_scale": scale,
+                "launch_bias_dtheta_1_rad_s": bias,
+                "kick_sigma_rad_s": kick,
+                "log_likelihood": best_ll,
+                "launch": dataclasses.asdict(shared_model(*best_point)[0]),
+            },  # fmt: skip
+            "claims": [
+                {
+                    "id": c.id,
+                    "what": c.what,
+                    "paper": c.paper,
+                    "model": x,
+                    "tolerance": c.met_if.text(),
+                    "met": c.met_if.met(x),
+                }
+                for c, x in zip(targets.claims, best_p, strict=True)
+            ],  # fmt: skip
+            "gait_claims": gait_rows,
+            "points_meeting_every_claim": len(meeting),
+            "max_separation": sep,
+            "stable": [bool(m1.stable), bool(m2.stable)],
+        }
+    lls = {r: v["best"]["log_likelihood"] for r, v in out["readings"].items()}
+    gait_met = {r: sum(g["met"] for g in v["gait_claims"]) for r, v in out["readings"].items()}
+    out["favoured_reading"] = max(lls, key=lambda r: (gait_met[r], lls[r]))
+    return out
