@@ -12,6 +12,7 @@ import yaml
 
 from drivers.virtual.faults import FaultPlan
 from drivers.virtual.realism import Realism
+from drivers.virtual.truth import VirtualTruth
 from rig.cli import main
 from rig.protocol import (
     FIELDS,
@@ -517,8 +518,12 @@ faults: {drop: 0.01, bounce: 1, reset_at_s: 2.5}
 
 @pytest.mark.parametrize("path", [*SHIPPED, "FULL"], ids=lambda p: getattr(p, "name", p))
 def test_resolved_round_trip_is_exact(path, write):
+    """Everything but a virtual robot's hidden truth, which session.yaml never holds
+    (the session keeps it in virtual_truth.yaml)."""
     p = load_protocol(write(FULL) if path == "FULL" else path)
     d = p.resolved()
+    assert "truth" not in yaml.safe_dump(d)
+    p = dataclasses.replace(p, truth=VirtualTruth())
     assert protocol_from_resolved(d) == p
     # through session.yaml: plain YAML types only (safe_dump refuses anything else)
     back = yaml.safe_load(yaml.safe_dump(d, sort_keys=False))
