@@ -258,26 +258,43 @@ def launch_sample(log, centre) -> tuple[float, float, float] | None:
     return (th - centre.theta_1_rad, w1 - centre.dtheta_1_rad_s, w2 - centre.dtheta_2_rad_s)
 
 
-def launch_samples(
-    sessions: Sequence[Session], protocol: Protocol, holdout: Sequence[int] = ()
-) -> list[LaunchSample]:
-    """Every recorded launch of the sessions' trials outside ``holdout`` conditions."""
-    from sim_model.montecarlo import launch_centre
-
-    centres = {c.index: launch_centre(protocol.params_for(c)) for c in protocol.conditions}
-    out = []
+def trial_logs(sessions: Sequence[Session], protocol: Protocol, holdout: Sequence[int] = ()):
+    """(row, log) of every readable trial of the sessions outside ``holdout`` conditions:
+    each trial file read once, whatever the fits take from it."""
+    known = {c.index for c in protocol.conditions}
     for session in sessions:
         for row in session.trials:
-            if row.condition in holdout or row.condition not in centres:
+            if row.condition in holdout or row.condition not in known:
                 continue
             try:
                 log = session.read(row)
             except Exception:  # an unreadable trial file adds nothing; the others count
                 continue
+            yield row, log
+
+
+def read_samples(
+    sessions: Sequence[Session], protocol: Protocol, holdout: Sequence[int], fit: Sequence[str]
+) -> tuple[list[LaunchSample], list]:
+    """The recorded launches (if ``launch`` is fitted) and measurable heel strikes (if
+    ``disturbance`` is), in one pass over the trial files."""
+    from rig.strikes import strike_samples
+    from sim_model.montecarlo import launch_centre
+
+    centres = (
+        {c.index: launch_centre(protocol.params_for(c)) for c in protocol.conditions}
+        if "launch" in fit
+        else {}
+    )
+    launches, strikes = [], []
+    for row, log in trial_logs(sessions, protocol, holdout):
+        if centres:
             off = launch_sample(log, centres[row.condition])
             if off is not None:
-                out.append(LaunchSample(row.trial, row.condition, off))
-    return out
+                launches.append(LaunchSample(row.trial, row.condition, off))
+        if "disturbance" in fit:
+            strikes.extend(strike_samples(log, row.condition))
+    return launches, strikes
 
 
 #: chi-square(1) at 95 %: the likelihood-ratio cut of every interval.
@@ -365,13 +382,13 @@ def calibrate(
         impact_rule=protocol.base_params().impact_rule,
         held_out=tuple(sorted(set(holdout))),
     )
+    launches, strikes = read_samples(sessions, protocol, holdout, fit)
     if "launch" in fit:
-        samples = launch_samples(sessions, protocol, holdout)
-        cal.launch, est = estimate_launch(samples, protocol.launch)
+        cal.launch, est = estimate_launch(launches, protocol.launch)
         cal.parameters.update(est)
-        cal.n_launches = len(samples)
+        cal.n_launches = len(launches)
     if "disturbance" in fit:
-        _fit_disturbance(cal, sessions, protocol, holdout)
+        _fit_disturbance(cal, strikes, protocol)
     methods = {
         "launch": "launch (Gaussian launches)",
         "disturbance": "disturbance (the strike residuals' sd, less the sensor noise)",
@@ -380,40 +397,18 @@ def calibrate(
     return cal, protocol, sessions
 
 
-def strike_samples_of(
-    sessions: Sequence[Session], protocol: Protocol, holdout: Sequence[int] = ()
-) -> list:
-    """Every measurable heel strike of the sessions' trials outside ``holdout``."""
-    from rig.strikes import strike_samples
-
-    known = {c.index for c in protocol.conditions}
-    out = []
-    for session in sessions:
-        for row in session.trials:
-            if row.condition in holdout or row.condition not in known:
-                continue
-            try:
-                log = session.read(row)
-            except Exception:  # an unreadable trial file adds nothing; the others count
-                continue
-            out.extend(strike_samples(log, row.condition))
-    return out
-
-
-def _fit_disturbance(cal: Calibration, sessions, protocol: Protocol, holdout) -> None:
+def _fit_disturbance(cal: Calibration, samples: list, protocol: Protocol) -> None:
     from rig.strikes import residuals
 
-    samples = strike_samples_of(sessions, protocol, holdout)
     if len(samples) < MIN_STRIKES:
         raise CalibrationError(
             f"only {len(samples)} measurable heel strikes (at least {MIN_STRIKES} are needed "
             "to estimate the disturbance); record more trials"
         )
-    by_condition = {c.index: c for c in protocol.conditions}
     res = {}
     for rule in IMPACT_RULES:
         p = with_impact_rule(protocol, rule)
-        res[rule] = residuals(samples, lambda c, p=p: p.params_for(by_condition[c]), rule)
+        res[rule] = residuals(samples, {c.index: p.params_for(c) for c in p.conditions})
     cal.residuals = res
     cal.strike_log_likelihood = {rule: r.log_likelihood for rule, r in res.items()}
     ll = cal.strike_log_likelihood

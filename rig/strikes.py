@@ -28,8 +28,9 @@ A fall trial's last strike is left out: what follows it is the fall, not an impa
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -185,26 +186,26 @@ def pre_impact_state(s: StrikeSample, R_m: float, l_3_m: float) -> tuple[np.ndar
     return q, qd
 
 
-def predicted_after(s: StrikeSample, params, rule: str) -> np.ndarray:
-    """(new stance, new swing) rates that impact law ``rule`` gives for strike ``s``."""
+def predicted_after(s: StrikeSample, params) -> np.ndarray:
+    """(new stance, new swing) rates that the walker's impact law (``params.impact_rule``)
+    gives for strike ``s``."""
     from sim_model.dynamics import impact
 
     q, qd = pre_impact_state(s, params.R_m, params.l_3_m)
-    p = params.to_array()
-    kept = qd[7] if rule == "keep_stance_rate" else 0.0
-    qd_plus = impact(q, qd, p, kept)
+    kept = qd[7] if params.impact_rule == "keep_stance_rate" else 0.0
+    qd_plus = impact(q, qd, params.to_array(), kept)
     return np.array([qd_plus[6], qd_plus[2]])
 
 
-def rate_gain(s: StrikeSample, params, rule: str, h: float = 1e-4) -> np.ndarray:
+def rate_gain(s: StrikeSample, params, h: float = 1e-4) -> np.ndarray:
     """d(rates after) / d(rates before) (2 x 2) of the impact law at strike ``s``."""
-    base = predicted_after(s, params, rule)
+    base = predicted_after(s, params)
     G = np.empty((2, 2))
     for j in range(2):
         r = list(s.rate_before_rad_s)
         r[j] += h
-        moved = StrikeSample(**{**s.__dict__, "rate_before_rad_s": tuple(r)})
-        G[:, j] = (predicted_after(moved, params, rule) - base) / h
+        moved = dataclasses.replace(s, rate_before_rad_s=tuple(r))
+        G[:, j] = (predicted_after(moved, params) - base) / h
     return G
 
 
@@ -228,22 +229,23 @@ class Residuals:
         return float(-0.5 * n * np.sum(np.log(2 * math.pi * var) + 1.0))
 
 
-def residuals(samples: Sequence[StrikeSample], params_of, rule: str) -> Residuals:
-    """The residuals of ``samples`` under ``rule``, with ``params_of(condition)`` the
-    nominal walker of each condition."""
+def residuals(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> Residuals:
+    """The residuals of ``samples`` (at least one) against ``walkers`` (condition -> the
+    nominal walker, all under one impact law)."""
     r = np.array([
-        np.subtract(s.rate_after_rad_s, predicted_after(s, params_of(s.condition), rule))
+        np.subtract(s.rate_after_rad_s, predicted_after(s, walkers[s.condition]))
         for s in samples
     ])  # fmt: skip
-    return Residuals(rule, r.reshape(-1, 2), noise_floor(samples, params_of, rule))
+    rule = walkers[samples[0].condition].impact_rule
+    return Residuals(rule, r.reshape(-1, 2), noise_floor(samples, walkers))
 
 
-def noise_floor(samples: Sequence[StrikeSample], params_of, rule: str) -> np.ndarray:
+def noise_floor(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> np.ndarray:
     """The variance sensor noise alone adds to each residual column: the after-line's
     intercept, plus the before-line's carried through the impact map's rate gain."""
     if not samples:
         return np.zeros(2)
     noise = float(np.mean([s.noise_var for s in samples]))
     mid = samples[len(samples) // 2]
-    G = rate_gain(mid, params_of(mid.condition), rule)
+    G = rate_gain(mid, walkers[mid.condition])
     return EXTRAPOLATION_VARIANCE * noise * (1.0 + np.sum(G**2, axis=1))

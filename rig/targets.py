@@ -278,16 +278,16 @@ def fit_targets(
                 jobs.append(job)
                 where.append((r, g, m))
     results = survival_many(jobs, executor, progress=progress)
-    p_more: dict[tuple[str, int, int], np.ndarray] = {}
+    steps: dict[tuple[str, int, int], np.ndarray] = {}
     for (r, g, m), res in zip(where, results, strict=True):
-        p_more[(r, g, m)] = np.asarray(res.steps_reached)
+        steps[(r, g, m)] = np.asarray(res.steps_reached)
     out: dict[str, Any] = {"targets": targets.name, "n_trials": n_trials, "seed": seed,
                            "grid_points": len(grid), "readings": {}}  # fmt: skip
     for r in targets.readings:
         rows = []
         for g, point in enumerate(grid):
             ps = [
-                float(np.mean(p_more[(r, g, c.model)] > c.more_than_steps)) for c in targets.claims
+                float(np.mean(steps[(r, g, c.model)] > c.more_than_steps)) for c in targets.claims
             ]
             rows.append((point, ps, _log_likelihood(targets.claims, ps)))
         best_point, best_p, best_ll = max(rows, key=lambda row: row[2])
