@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import subprocess
 
+    from drivers.virtual.truth import VirtualTruth
     from sim_model.params import WalkerParams
 
 #: The command watchdog unless ``strict``: the board is a program on a host that stalls
@@ -52,6 +53,11 @@ class VirtualBoardOptions:
     """``--realism`` items, applied over the tolerant (or strict) defaults."""
     launch_spread: str = "nominal"
     """The launch distribution around the launch centre (``sim_model.launch.SPREADS``)."""
+    truth: VirtualTruth | None = None
+    """The robot's hidden truth (``drivers.virtual.truth``): what it is that the host and
+    the model do not know. Its launch, if it has one, replaces ``launch_spread``'s."""
+    truth_source: str = ""
+    """Where the truth came from (a file), named in the ready line; not its values."""
 
 
 def run_virtual_board(options: VirtualBoardOptions) -> int:
@@ -101,6 +107,7 @@ def run_virtual_board(options: VirtualBoardOptions) -> int:
             faults=faults,
             launch=SPREADS[options.launch_spread],
             seed=options.seed,
+            truth=options.truth,
         )
         print(f"slcan: {port.path}", flush=True)
         print(_ready_line(options, realism, port.path), file=sys.stderr, flush=True)
@@ -136,8 +143,12 @@ def _ready_line(options: VirtualBoardOptions, realism, path: str) -> str:
             f"a simulation on a host that is not real-time: {timing}; "
             "--strict for the design's 20 ms and 1 kHz"
         )
+    hidden = ""
+    if options.truth is not None and not options.truth.empty:
+        hidden = f", a hidden truth from {options.truth_source or 'the caller'}"
     return (
-        f"virtual board ({options.preset}, seed {options.seed}; {timing}) ready on {path}; "
+        f"virtual board ({options.preset}, seed {options.seed}{hidden}; {timing}) "
+        f"ready on {path}; "
         f"connect with: rig run PROTOCOL --backend slcan --channel {path}  (Ctrl-C to stop)"
     )
 

@@ -230,5 +230,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="nominal",
         help="launch distribution around the launch centre (default nominal)",
     )
+    vb.add_argument(
+        "--truth",
+        metavar="FILE",
+        help="a hidden truth the host does not know: a protocol's virtual.truth, or a "
+        "session's virtual_truth.yaml (its launch replaces --launch-spread)",
+    )
     vb.set_defaults(func=cmd_virtual_board)
     return ap

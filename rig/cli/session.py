@@ -26,10 +26,11 @@ def cmd_virtual_board(args) -> int:
     """The virtual robot out of process (``drivers.virtual.serve``)."""
     from drivers.virtual.serve import ServeError, VirtualBoardOptions, run_virtual_board
 
+    truth = read_truth_file(Path(args.truth)) if args.truth else None
     options = VirtualBoardOptions(
         params=walker_params(args), preset=args.preset, seed=args.seed, strict=args.strict,
         inject=tuple(args.inject or ()), realism=tuple(args.realism or ()),
-        launch_spread=args.launch_spread,
+        launch_spread=args.launch_spread, truth=truth, truth_source=args.truth or "",
     )  # fmt: skip
     try:
         return run_virtual_board(options)
@@ -37,6 +38,43 @@ def cmd_virtual_board(args) -> int:
         raise RigError(str(e), EXIT_USAGE) from None
     except ServeError as e:
         raise RigError(str(e)) from None
+
+
+def read_truth_file(path: Path):
+    """A virtual robot's hidden truth from ``path``: a protocol's ``virtual.truth`` (checked
+    as ``rig run`` checks it) or a session's virtual_truth.yaml. RigError (exit 2, one
+    line) if it is neither or holds no truth."""
+    import yaml
+
+    from drivers.virtual.truth import VirtualTruth
+    from rig.protocol import ProtocolError, load_protocol
+
+    def bad(why: str) -> RigError:
+        return RigError(f"--truth {path}: {why}", EXIT_USAGE)
+
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except OSError as e:
+        raise bad(e.strerror or "cannot be read") from None
+    except yaml.YAMLError as e:
+        raise bad(f"not YAML ({str(e).splitlines()[0]})") from None
+    if isinstance(doc, dict) and "conditions" in doc:
+        try:
+            truth = load_protocol(path).truth
+        except ProtocolError as e:
+            first = str(e.problems[0]).removeprefix(f"{path}:")
+            raise bad(
+                f"{len(e.problems)} problem(s) (rig validate lists them), the first: {first}"
+            ) from None
+    else:
+        try:
+            truth = VirtualTruth.from_doc(doc if isinstance(doc, dict) else {"": doc})
+        except (KeyError, TypeError, ValueError) as e:
+            msg = e.args[0] if e.args else type(e).__name__
+            raise bad(f"not a protocol nor a virtual_truth.yaml ({msg})") from None
+    if truth.empty:
+        raise bad("holds no truth (walker parameters, launch: or disturbance:)")
+    return truth
 
 
 def cmd_run(args) -> int:

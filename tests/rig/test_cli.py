@@ -94,6 +94,74 @@ def test_bad_virtual_board_arguments_are_one_line_and_exit_2(capsys, argv, messa
     assert err.startswith("rig virtual-board: error: "), err
 
 
+def _served_board(monkeypatch, capsys, *argv):
+    """Run ``rig virtual-board --slcan ARGV`` up to the real-time loop (not into it):
+    the board it built and the ready line it printed."""
+    import types
+
+    import drivers.virtual.board as board_mod
+    import drivers.virtual.realtime as realtime
+
+    built = []
+
+    class Spy(board_mod.VirtualBoard):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self)
+
+    done = types.SimpleNamespace(ticks=0, late_p99_s=0.0, late_max_s=0.0, resyncs=0)
+    monkeypatch.setattr(realtime, "warm_up", lambda *args, **kwargs: 0)
+    monkeypatch.setattr(realtime, "run_realtime", lambda *args, **kwargs: done)
+    monkeypatch.setattr(board_mod, "VirtualBoard", Spy)
+    assert main(["virtual-board", "--slcan", *argv]) == 0
+    (board,) = built
+    return board, capsys.readouterr().err
+
+
+def test_a_virtual_board_carries_a_protocols_hidden_truth(monkeypatch, capsys):
+    from rig.protocol import load_protocol
+
+    path = Path(__file__).parents[2] / "protocols" / "virtual_paper_lab.yaml"
+    truth = load_protocol(path).truth
+    assert truth.launch is not None and truth.disturbance.active
+    board, err = _served_board(monkeypatch, capsys, "--truth", str(path))
+    assert board.truth == truth
+    assert board.launch_distribution == truth.launch  # not --launch-spread's
+    assert board.plant.disturbance == truth.disturbance
+    assert f"a hidden truth from {path}" in err
+    assert "sigma" not in err  # named, never shown
+
+
+def test_a_virtual_board_takes_a_sessions_truth_file_over_its_nominal_walker(
+    monkeypatch, capsys, tmp_path
+):
+    (tmp_path / "virtual_truth.yaml").write_text("R: 0.46\n")
+    board, _ = _served_board(monkeypatch, capsys, "--truth", str(tmp_path / "virtual_truth.yaml"))
+    assert board.params.R_m == 0.5  # the firmware's walker, as the host knows it
+    assert board.plant_params.R_m == 0.46  # the robot's
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (None, "No such file or directory"),
+        ("nonsense_parameter: 1\n", "not a protocol nor a virtual_truth.yaml"),
+        ("[1, 2\n", "not YAML"),
+        ("launch: {sigma_theta_1_rad: 0.1, wobble: 2}\n", "not a protocol nor a virtual_truth"),
+        ((Path(__file__).parents[2] / "protocols" / "demo.yaml").read_text(), "holds no truth"),
+        ("name: x\nconditions: [{l_6: 0.1}]\n", "problem(s) (rig validate lists them), the first"),
+    ],
+)
+def test_a_bad_truth_file_is_one_line_and_exit_2(capsys, tmp_path, text, message):
+    path = tmp_path / "truth.yaml"
+    if text is not None:
+        path.write_text(text)
+    assert main(["virtual-board", "--slcan", "--truth", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert err.startswith(f"rig virtual-board: error: --truth {path}: "), err
+
+
 def test_a_virtual_board_without_a_pseudo_terminal_is_one_line_and_exit_1(capsys, monkeypatch):
     import drivers.virtual.realtime as realtime
     import drivers.virtual.slcan as slcan
