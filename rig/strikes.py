@@ -10,9 +10,10 @@ impact), and its size under each impact law as evidence for the law.
 How a strike is measured (``strike_samples``): the board streams the legs' angles and
 rates at a fixed period; the impact is the largest jump of the rates between two
 consecutive samples near the strike's time. The state just before it is the straight
-line through the ``FIT_SAMPLES`` samples before the jump, extrapolated half a sample on
-(so is the state just after it, from the samples after); lines in the sample index, not
-the host's receive times, which jitter. The landing leg's telescopic rate is the host's
+line through the ``FIT_SAMPLES`` samples before the jump, extrapolated half a sample on;
+the rates just after it, the line through the samples after, at the first of them
+(``AFTER_X``: why there); lines in the sample index, not the host's receive times,
+which jitter. The landing leg's telescopic rate is the host's
 last feed-forward swing rate (eq. 13), which the board's length control tracks: from the
 encoder alone, over a few samples, its noise would swamp the impact's dependence on it.
 
@@ -46,11 +47,29 @@ def _design(x: np.ndarray) -> np.ndarray:
     return np.vander(x, FIT_DEGREE + 1, increasing=True)
 
 
-_X = np.arange(FIT_SAMPLES, dtype=float)
-_A0 = _design(np.array([FIT_SAMPLES - 0.5]))[0]
-#: The variance of a fitted curve's value half a sample past the last of FIT_SAMPLES
-#: (x = 0..n-1, x0 = n - 0.5), in units of one sample's noise variance.
-EXTRAPOLATION_VARIANCE = float(_A0 @ np.linalg.solve(_design(_X).T @ _design(_X), _A0))
+#: Where the curves are read, in sample index: the one before the impact half a sample
+#: past its last sample (the impact falls anywhere within a sample), the one after it at
+#: its first sample. The rates after the impact bend within a sample or two of it (the
+#: board's new forces act from its next period, through the actuator's lag), so a line
+#: through them read back half a sample overshoots. Measured against the plant's true
+#: post-impact rates (ideal virtual robot): the new swing leg's +0.026 rad/s read at -0.5,
+#: +0.004 at 0; on the default virtual robot (80 Hz actuator), no disturbance, 96
+#: strikes: its mean residual +0.028 -> +0.0125 rad/s, the disturbance's floor
+#: 0.0027 / 0.0101 -> 0.0 / 0.0088 rad/s.
+BEFORE_X = FIT_SAMPLES - 0.5
+AFTER_X = 0.0
+
+
+def _value_variance(x0: float) -> float:
+    """The variance of a fitted curve's value at ``x0`` (samples at x = 0..n-1), in units
+    of one sample's noise variance."""
+    X = _design(np.arange(FIT_SAMPLES, dtype=float))
+    a = _design(np.array([x0]))[0]
+    return float(a @ np.linalg.solve(X.T @ X, a))
+
+
+BEFORE_VARIANCE = _value_variance(BEFORE_X)
+AFTER_VARIANCE = _value_variance(AFTER_X)
 
 
 @dataclass(frozen=True)
@@ -138,10 +157,10 @@ def strike_samples(log, condition: int) -> list[StrikeSample]:
         if i < 0:
             continue
         cmd = log.commands[i]
-        before_w = _line_at(w[k - n : k], n - 0.5)
-        after_w = _line_at(w[k : k + n], -0.5)
+        before_w = _line_at(w[k - n : k], BEFORE_X)
+        after_w = _line_at(w[k : k + n], AFTER_X)
         angle = (_line_at(th[k - n : k], n - 0.5) + _line_at(th[k : k + n], -0.5)) / 2
-        length = _line_at(ln[k - n : k], n - 0.5)
+        length = _line_at(ln[k - n : k], BEFORE_X)
         land = h.foot - 1  # physical leg index of the landing leg
         old = 1 - land
         vel = cmd.swing_vel_ff_m_s if cmd.stance_leg - 1 == old else 0.0
@@ -161,40 +180,29 @@ def strike_samples(log, condition: int) -> list[StrikeSample]:
     return out
 
 
+def strike_row(s: StrikeSample) -> np.ndarray:
+    """``s`` as a row of ``sim_model.strike_map.STRIKE_COLUMNS``."""
+    return np.array([*s.theta_rad, *s.length_m, *s.rate_before_rad_s, s.landing_length_rate_m_s])
+
+
 def pre_impact_state(s: StrikeSample, R_m: float, l_3_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(q, qdot) in the model's coordinates (``sim_model.dynamics``: per leg the foot
-    centre's x, z, the angle and the telescopic length) from a measured strike: the
-    stance foot rolling (x = R theta, z = R), the legs meeting at the hip, the stance
-    leg's length held."""
-    th1, th2 = s.theta_rad
-    l1, l2 = s.length_m
-    w1, w2 = s.rate_before_rad_s
-    dl1, dl2 = 0.0, s.landing_length_rate_m_s
-    r1, r2 = l_3_m + l1, l_3_m + l2
-    x1, z1 = R_m * th1, R_m
-    hx, hz = x1 + r1 * math.sin(th1), z1 + r1 * math.cos(th1)
-    dx1 = R_m * w1
-    dhx = dx1 + dl1 * math.sin(th1) + r1 * math.cos(th1) * w1
-    dhz = dl1 * math.cos(th1) - r1 * math.sin(th1) * w1
-    q = np.array([x1, z1, th1, l1, hx - r2 * math.sin(th2), hz - r2 * math.cos(th2), th2, l2])
-    qd = np.array([
-        dx1, 0.0, w1, dl1,
-        dhx - dl2 * math.sin(th2) - r2 * math.cos(th2) * w2,
-        dhz - dl2 * math.cos(th2) + r2 * math.sin(th2) * w2,
-        w2, dl2,
-    ])  # fmt: skip
-    return q, qd
+    """(q, qdot) in the model's coordinates from a measured strike
+    (``sim_model.strike_map.pre_impact_state``)."""
+    from sim_model import strike_map
+
+    return strike_map.pre_impact_state(strike_row(s), R_m, l_3_m)
 
 
 def predicted_after(s: StrikeSample, params) -> np.ndarray:
     """(new stance, new swing) rates that the walker's impact law (``params.impact_rule``)
     gives for strike ``s``."""
-    from sim_model.dynamics import impact
+    return _rates_after(strike_row(s)[None, :], params)[0]
 
-    q, qd = pre_impact_state(s, params.R_m, params.l_3_m)
-    kept = qd[7] if params.impact_rule == "keep_stance_rate" else 0.0
-    qd_plus = impact(q, qd, params.to_array(), kept)
-    return np.array([qd_plus[6], qd_plus[2]])
+
+def _rates_after(rows: np.ndarray, params) -> np.ndarray:
+    from sim_model.strike_map import rates_after
+
+    return rates_after(rows, params.to_array(), params.impact_rule == "keep_stance_rate")
 
 
 def rate_gain(s: StrikeSample, params, h: float = 1e-4) -> np.ndarray:
@@ -232,12 +240,15 @@ class Residuals:
 def residuals(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> Residuals:
     """The residuals of ``samples`` (at least one) against ``walkers`` (condition -> the
     nominal walker, all under one impact law)."""
-    r = np.array([
-        np.subtract(s.rate_after_rad_s, predicted_after(s, walkers[s.condition]))
-        for s in samples
-    ])  # fmt: skip
+    rows = np.array([strike_row(s) for s in samples]).reshape(-1, 7)
+    after = np.array([s.rate_after_rad_s for s in samples]).reshape(-1, 2)
+    cond = np.array([s.condition for s in samples])
+    r = np.empty_like(after)
+    for c in np.unique(cond):
+        mine = cond == c
+        r[mine] = after[mine] - _rates_after(rows[mine], walkers[int(c)])
     rule = walkers[samples[0].condition].impact_rule
-    return Residuals(rule, r.reshape(-1, 2), noise_floor(samples, walkers))
+    return Residuals(rule, r, noise_floor(samples, walkers))
 
 
 def noise_floor(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> np.ndarray:
@@ -248,4 +259,4 @@ def noise_floor(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) 
     noise = float(np.mean([s.noise_var for s in samples]))
     mid = samples[len(samples) // 2]
     G = rate_gain(mid, walkers[mid.condition])
-    return EXTRAPOLATION_VARIANCE * noise * (1.0 + np.sum(G**2, axis=1))
+    return noise * (AFTER_VARIANCE + BEFORE_VARIANCE * np.sum(G**2, axis=1))
