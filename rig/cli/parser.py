@@ -6,6 +6,7 @@ import argparse
 
 from rig.cli.calibrate import cmd_calibrate
 from rig.cli.common import MAX_MODEL_TRIALS, Parser, Version, float_list, number, scheduler_address
+from rig.cli.export import add_export_parser
 from rig.cli.model import cmd_predict, cmd_sim, cmd_sweep
 from rig.cli.session import cmd_replay, cmd_report, cmd_run, cmd_validate, cmd_virtual_board
 
@@ -237,4 +238,6 @@ def build_parser() -> argparse.ArgumentParser:
         "session's virtual_truth.yaml (its launch replaces --launch-spread)",
     )
     vb.set_defaults(func=cmd_virtual_board)
+
+    add_export_parser(sub)  # rig/cli/export.py
     return ap
