@@ -27,3 +27,8 @@ order: randomized-blocks
 seed: 7
 launch: {spread: nominal}
 model: {trials: 2000}
+# Each arm length against the shortest, per mass (the trend of Figs. 13-14 as contrasts),
+# Holm-corrected together in the report's "Conditions compared".
+compare:
+  trends:
+    - {vary: l_6, reference: lowest}

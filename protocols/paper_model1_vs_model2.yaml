@@ -25,3 +25,10 @@ order: randomized-blocks
 seed: 2011
 launch: {spread: nominal}        # the hand launch's scatter
 model: {trials: 2000}
+# The paper's hypothesis, stated before its trials: the counterweights make a walk likelier.
+# So Model 2 against Model 1 is one-sided (Boschloo's exact test, never less powerful than
+# Fisher's one-sided); without this section the report still compares them, two-sided.
+compare:
+  pairs:
+    - {a: Model 2 (Table I counterweight), b: Model 1 (no counterweight), alternative: greater}
+report: {equivalence_margin: 0.15}   # rig and model within +-0.15 count as equivalent

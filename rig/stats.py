@@ -2,8 +2,11 @@
 
 - binomial intervals (Wilson, statsmodels'; Jeffreys, with the boundary rule statsmodels
   lacks) of a success rate;
-- an exact two-sample test of the rig's success rate against the model's, and Holm's
-  step-down correction over the conditions (statsmodels');
+- an exact two-sample test of the rig's success rate against the model's (or of two
+  conditions'), and Holm's step-down correction over the conditions (statsmodels');
+- two rates compared: the difference with Newcombe's interval, the conditional odds ratio
+  with its exact interval, the Miettinen-Nurminen score test of a non-zero difference and the
+  equivalence test made of two of them (TOST), and the exact power of Fisher's test;
 - the trend of success with the counterweight arm (logistic regression);
 - a predictive check of each condition's step counts against the model's;
 - the survival of steps: per-step failure probability, mean first-passage time and the
@@ -16,7 +19,7 @@ Trial outcomes are those of ``rig.records``: ``success``, ``fall``, ``abort``. A
 trials are rig faults or the operator, not walking failures: they are counted apart and
 never enter a rate.
 
-One module (about 560 lines): each function is short and pure, and they share the
+One module (about 850 lines): each function is short and pure, and they share the
 outcome rules above; the report's tests check them against statsmodels and scipy here.
 """
 
@@ -87,34 +90,53 @@ def jeffreys_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, 
 
 
 @lru_cache(maxsize=4096)
-def _exact_p(k_obs: int, n_obs: int, k_model: int, n_model: int, method: str) -> float:
-    table = [[k_obs, n_obs - k_obs], [k_model, n_model - k_model]]
+def _exact_p(k1: int, n1: int, k2: int, n2: int, method: str, alternative: str) -> float:
     if method == "fisher":
-        return float(sps.fisher_exact(table, alternative="two-sided").pvalue)
-    if k_obs + k_model in (0, n_obs + n_model):
+        table = [[k1, n1 - k1], [k2, n2 - k2]]  # Fisher's conditions on both margins
+        return float(sps.fisher_exact(table, alternative=alternative).pvalue)
+    if k1 + k2 in (0, n1 + n2):
         # both rates 0 or both 1: no evidence of a difference (scipy returns nan here)
         return 1.0
-    return float(sps.boschloo_exact(table, alternative="two-sided").pvalue)
+    # scipy's unconditional tests take each binomial sample as a column, and "greater" as
+    # p1 > p2 of the columns: the rows' table would fix the successes' and failures' totals
+    table = [[k1, k2], [n1 - k1, n2 - k2]]
+    return float(sps.boschloo_exact(table, alternative=alternative).pvalue)
+
+
+ALTERNATIVES = ("two-sided", "greater", "less")
+"""Of a test of p1 against p2: ``greater`` is the hypothesis p1 > p2."""
 
 
 def compare_success(
-    k_obs: int, n_obs: int, k_model: int, n_model: int, method: str = "boschloo"
+    k_obs: int,
+    n_obs: int,
+    k_model: int,
+    n_model: int,
+    method: str = "fisher",
+    alternative: str = "two-sided",
 ) -> float:
-    """Two-sided exact p-value that the rig's and the model's success rates are equal.
+    """Exact p-value that two binomial success rates are equal (the rig's and the model's,
+    or two conditions'); ``alternative`` ``greater``: the first is the higher.
 
-    Both samples are binomial with their own fixed n (the rig's trials, the Monte Carlo's
-    launches), so Boschloo's unconditional test is the default: it is uniformly more powerful
-    than Fisher's, which conditions on the total successes. Boschloo costs seconds when n_model
-    is in the thousands (results are memoised). nan when either n is 0; 1.0 when both rates are
-    0 or both are 1.
+    Fisher's test conditions on the total successes; Boschloo's is unconditional (each
+    sample's n fixed, as here) and uses Fisher's p as its statistic. One-sided, Boschloo's is
+    uniformly more powerful than Fisher's (its p-value is never larger). Two-sided it is not:
+    scipy doubles the smaller one-sided p, while Fisher's two-sided p sums the tables no more
+    likely than the observed one, so either can be the smaller (16/20 against the model's
+    1772/2000: Boschloo 0.297, Fisher 0.276; one-sided, rig below model, 0.149 against
+    0.190). Boschloo costs seconds when n_model is in the thousands (results are memoised).
+    nan when either n is 0; 1.0 when both rates are 0 or both are 1.
     """
     if method not in ("boschloo", "fisher"):
         raise ValueError(f"method must be 'boschloo' or 'fisher', got {method!r}")
+    if alternative not in ALTERNATIVES:
+        choices = ", ".join(ALTERNATIVES)
+        raise ValueError(f"alternative must be one of {choices}, got {alternative!r}")
     k_obs, n_obs = _check_counts(k_obs, n_obs)
     k_model, n_model = _check_counts(k_model, n_model)
     if n_obs == 0 or n_model == 0:
         return math.nan
-    return _exact_p(k_obs, n_obs, k_model, n_model, method)
+    return _exact_p(k_obs, n_obs, k_model, n_model, method, alternative)
 
 
 def holm(pvalues: Sequence[float], alpha: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
@@ -134,6 +156,243 @@ def holm(pvalues: Sequence[float], alpha: float = 0.05) -> tuple[np.ndarray, np.
         return adjusted, reject
     reject[ok], adjusted[ok], _, _ = multipletests(p[ok], alpha=alpha, method="holm")
     return adjusted, reject
+
+
+# --------------------------------------------------------------------------------------
+# two success rates: difference, odds ratio, equivalence, power
+
+
+def newcombe_difference_interval(
+    k1: int, n1: int, k2: int, n2: int, confidence: float = 0.95
+) -> tuple[float, float]:
+    """Interval of p1 - p2: Newcombe's hybrid score interval (1998, method 10), built from
+    each rate's Wilson interval. Unlike Wald's it stays inside [-1, 1] and keeps its coverage
+    at 0/n and n/n and with unequal n (20 rig trials, 2000 model launches). nan without
+    trials on either side."""
+    k1, n1 = _check_counts(k1, n1)
+    k2, n2 = _check_counts(k2, n2)
+    if n1 == 0 or n2 == 0:
+        return math.nan, math.nan
+    p1, p2 = k1 / n1, k2 / n2
+    l1, u1 = wilson_interval(k1, n1, confidence)
+    l2, u2 = wilson_interval(k2, n2, confidence)
+    d = p1 - p2
+    return (
+        d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
+        d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2),
+    )
+
+
+@dataclass(frozen=True)
+class OddsRatio:
+    """Odds of success of sample 1 over sample 2: the conditional maximum-likelihood
+    estimate (the noncentral hypergeometric's, the one Fisher's test belongs to) with its
+    exact interval (Cornfield's), scipy's ``odds_ratio(kind="conditional")``. A zero cell
+    gives 0 or inf with a one-sided finite bound, not the arbitrary finite number of
+    Haldane's +1/2; nan when the table says nothing (a sample empty, or no success or no
+    failure at all)."""
+
+    estimate: float
+    ci_low: float
+    ci_high: float
+
+
+def odds_ratio(k1: int, n1: int, k2: int, n2: int, confidence: float = 0.95) -> OddsRatio:
+    """``OddsRatio`` of k1/n1 against k2/n2."""
+    from scipy.stats.contingency import odds_ratio as scipy_odds_ratio
+
+    k1, n1 = _check_counts(k1, n1)
+    k2, n2 = _check_counts(k2, n2)
+    _z(confidence)
+    if n1 == 0 or n2 == 0 or k1 + k2 in (0, n1 + n2):
+        return OddsRatio(math.nan, math.nan, math.nan)
+    res = scipy_odds_ratio([[k1, n1 - k1], [k2, n2 - k2]], kind="conditional")
+    ci = res.confidence_interval(confidence_level=confidence)
+    return OddsRatio(float(res.statistic), float(ci.low), float(ci.high))
+
+
+def _restricted_rates(k1: int, n1: int, k2: int, n2: int, delta: float) -> tuple[float, float]:
+    """The maximum-likelihood (p1, p2) under p1 - p2 = delta (Farrington & Manning 1990,
+    the root of their cubic, in the trigonometric form)."""
+    if delta == 0.0:
+        p = (k1 + k2) / (n1 + n2)
+        return p, p
+    t = n2 / n1
+    p1h, p2h = k1 / n1, k2 / n2
+    a = 1.0 + t
+    b = -(1.0 + t + p1h + t * p2h + delta * (t + 2.0))
+    c = delta * delta + delta * (2.0 * p1h + t + 1.0) + p1h + t * p2h
+    d = -p1h * delta * (1.0 + delta)
+    v = b**3 / (27.0 * a**3) - b * c / (6.0 * a * a) + d / (2.0 * a)
+    u = math.copysign(math.sqrt(max(b * b / (9.0 * a * a) - c / (3.0 * a), 0.0)), v)
+    w = (math.pi + math.acos(max(-1.0, min(1.0, v / u**3)))) / 3.0 if u else math.pi / 3.0
+    p1 = min(1.0, max(0.0, 2.0 * u * math.cos(w) - b / (3.0 * a)))
+    p2 = min(1.0, max(0.0, p1 - delta))
+    return p1, p2
+
+
+def score_test_difference(
+    k1: int, n1: int, k2: int, n2: int, delta: float, alternative: str
+) -> float:
+    """p-value of H0: p1 - p2 = delta (one-sided: ``greater``, H1 p1 - p2 > delta; ``less``)
+    by the Miettinen-Nurminen score statistic: the variance at the rates restricted to the
+    null, times N / (N - 1). Good size down to small samples, where Wald's is liberal."""
+    if alternative not in ("greater", "less"):
+        raise ValueError(f"alternative must be 'greater' or 'less', got {alternative!r}")
+    k1, n1 = _check_counts(k1, n1)
+    k2, n2 = _check_counts(k2, n2)
+    if n1 == 0 or n2 == 0:
+        return math.nan
+    r1, r2 = _restricted_rates(k1, n1, k2, n2, delta)
+    var = (r1 * (1.0 - r1) / n1 + r2 * (1.0 - r2) / n2) * (n1 + n2) / (n1 + n2 - 1.0)
+    diff = k1 / n1 - k2 / n2 - delta
+    if var <= 0.0:
+        z = 0.0 if diff == 0.0 else math.copysign(math.inf, diff)
+    else:
+        z = diff / math.sqrt(var)
+    return float(sps.norm.sf(z) if alternative == "greater" else sps.norm.cdf(z))
+
+
+@dataclass(frozen=True)
+class Equivalence:
+    """Two one-sided tests (TOST) that |p1 - p2| < margin: equivalence is shown when both
+    H0 p1 - p2 <= -margin and H0 p1 - p2 >= +margin are rejected, i.e. at level alpha when
+    ``p_value`` (the larger of the two) is below alpha (Schuirmann; each by
+    ``score_test_difference``). Not rejecting the difference shows nothing of the kind."""
+
+    margin: float
+    p_lower: float
+    """Of H0 p1 - p2 <= -margin."""
+    p_upper: float
+    """Of H0 p1 - p2 >= +margin."""
+
+    @property
+    def p_value(self) -> float:
+        return max(self.p_lower, self.p_upper)
+
+
+def tost_equivalence(k1: int, n1: int, k2: int, n2: int, margin: float) -> Equivalence:
+    """``Equivalence`` of k1/n1 and k2/n2 within +-margin (0 < margin < 1)."""
+    if not 0.0 < margin < 1.0:
+        raise ValueError(f"margin must be in (0, 1), got {margin}")
+    return Equivalence(
+        margin=margin,
+        p_lower=score_test_difference(k1, n1, k2, n2, -margin, "greater"),
+        p_upper=score_test_difference(k1, n1, k2, n2, margin, "less"),
+    )
+
+
+def _log_binom_pmf(n: int, p: float) -> np.ndarray:
+    return sps.binom.logpmf(np.arange(n + 1), n, p)
+
+
+def fisher_power(n1: int, n2: int, p1: float, p2: float, alpha: float = 0.05) -> float:
+    """Power of Fisher's two-sided exact test at level alpha (scipy's rule: a table's p sums
+    the tables of its margin no more likely than itself) when the true rates are p1 and p2:
+    computed exactly, summing the binomial probability of every outcome (k1, k2) it rejects.
+
+    The rejection region is made margin by margin (total successes m) from the hypergeometric
+    probabilities, so n2 in the thousands (the model's launches) costs a fraction of a second.
+    """
+    n1, n2 = int(n1), int(n2)
+    if n1 < 1 or n2 < 1:
+        return math.nan
+    if not (0.0 <= p1 <= 1.0 and 0.0 <= p2 <= 1.0):
+        raise ValueError(f"rates must be in [0, 1], got {p1}, {p2}")
+    from scipy.special import gammaln
+
+    def log_choose(n: int, k: np.ndarray) -> np.ndarray:
+        return gammaln(n + 1) - gammaln(k + 1) - gammaln(n - k + 1)
+
+    small, large, ps, pl = (n1, n2, p1, p2) if n1 <= n2 else (n2, n1, p2, p1)
+    x = np.arange(small + 1)
+    log_b_small = _log_binom_pmf(small, ps)
+    log_b_large = _log_binom_pmf(large, pl)
+    n = small + large
+    power = 0.0
+    chunk = max(1, 2_000_000 // ((small + 1) ** 2))
+    for start in range(0, n + 1, chunk):
+        m = np.arange(start, min(n, start + chunk - 1) + 1)
+        y = m[None, :] - x[:, None]  # the large sample's successes, (x, m)
+        ok = (y >= 0) & (y <= large)
+        yc = np.clip(y, 0, large)
+        log_h = log_choose(small, x)[:, None] + log_choose(large, yc) - log_choose(n, m)[None, :]
+        h = np.where(ok, np.exp(log_h), 0.0)
+        # p of each table: the tables of its margin no more likely than it (scipy's 1e-7)
+        le = h[None, :, :] <= h[:, None, :] * (1.0 + 1e-7)
+        pval = np.einsum("ijm,jm->im", le, h)
+        reject = ok & (pval <= alpha)
+        prob = np.exp(log_b_small[:, None] + log_b_large[yc]) * reject
+        power += float(prob.sum())
+    return min(power, 1.0)
+
+
+def power_at_margin(n1: int, n2: int, p2: float, margin: float, alpha: float = 0.05) -> float:
+    """The power Fisher's test had to see a true p1 = p2 +- margin (n1 trials against n2):
+    the smaller of the two directions that stay within [0, 1] (nan if neither does)."""
+    out = [
+        fisher_power(n1, n2, p2 + s * margin, p2, alpha)
+        for s in (-1.0, 1.0)
+        if 0.0 <= p2 + s * margin <= 1.0
+    ]
+    return min(out) if out else math.nan
+
+
+@dataclass(frozen=True)
+class RateComparison:
+    """Sample 1 (k1 of n1) against sample 2: the difference p1 - p2 with its Newcombe
+    interval, the odds ratio with its exact interval, and an exact test's p-value."""
+
+    k1: int
+    n1: int
+    k2: int
+    n2: int
+    difference: float
+    diff_ci_low: float
+    diff_ci_high: float
+    odds: OddsRatio
+    test: str
+    """``fisher`` or ``boschloo``."""
+    alternative: str
+    p_value: float
+
+    @property
+    def rate1(self) -> float:
+        return self.k1 / self.n1 if self.n1 else math.nan
+
+    @property
+    def rate2(self) -> float:
+        return self.k2 / self.n2 if self.n2 else math.nan
+
+
+def compare_rates(
+    k1: int,
+    n1: int,
+    k2: int,
+    n2: int,
+    alternative: str = "two-sided",
+    two_sided_test: str = "fisher",
+    confidence: float = 0.95,
+) -> RateComparison:
+    """``RateComparison`` of two conditions. One-sided (a direction the protocol declared
+    before the trials), Boschloo's test, never less powerful than Fisher's; two-sided,
+    ``two_sided_test`` (Fisher's by default: two-sided, Boschloo's is not uniformly better)."""
+    test = "boschloo" if alternative != "two-sided" else two_sided_test
+    lo, hi = newcombe_difference_interval(k1, n1, k2, n2, confidence)
+    diff = k1 / n1 - k2 / n2 if n1 and n2 else math.nan
+    return RateComparison(
+        k1=int(k1),
+        n1=int(n1),
+        k2=int(k2),
+        n2=int(n2),
+        difference=diff,
+        diff_ci_low=lo,
+        diff_ci_high=hi,
+        odds=odds_ratio(k1, n1, k2, n2, confidence),
+        test=test,
+        alternative=alternative,
+        p_value=compare_success(k1, n1, k2, n2, test, alternative),
+    )
 
 
 # --------------------------------------------------------------------------------------

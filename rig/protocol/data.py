@@ -115,6 +115,55 @@ class Condition:
         return (0.0,) if self.m_c_kg == 0 else (self.m_c_kg, self.l_6_m, self.theta_c_rad)
 
 
+#: ``report.equivalence_margin`` when the protocol gives none: a difference of success
+#: rates below 0.15 (three trials in twenty) is taken as no difference worth a claim.
+DEFAULT_EQUIVALENCE_MARGIN = 0.15
+#: The directions a comparison may declare: ``greater``, the first condition walks more often.
+ALTERNATIVES = ("two-sided", "greater", "less")
+#: ``compare.trends[].reference``: besides a value of the varied parameter.
+TREND_REFERENCES = ("lowest", "highest")
+
+
+@dataclass(frozen=True)
+class ReportSettings:
+    """``report:``: how the post-trial report judges the rig against the model."""
+
+    equivalence_margin: float = DEFAULT_EQUIVALENCE_MARGIN
+    """Success rates closer than this count as equivalent (TOST), in probability (0-1)."""
+
+
+@dataclass(frozen=True)
+class PairComparison:
+    """``compare.pairs[]``: condition ``a`` against condition ``b`` (their labels)."""
+
+    a: str
+    b: str
+    alternative: str = "two-sided"
+    """``greater``: the hypothesis, stated before the trials, that a walks more often."""
+
+
+@dataclass(frozen=True)
+class TrendComparison:
+    """``compare.trends[]``: each level of ``vary`` against the ``reference`` level, among
+    conditions that agree on every other parameter (e.g. each l_6 against the shortest, per
+    mass)."""
+
+    vary: str
+    """A condition parameter as the protocol names it (``l_6``)."""
+    reference: str | float = "lowest"
+    """``lowest``, ``highest`` or one of the values the parameter takes."""
+    alternative: str = "two-sided"
+    """``greater``: each level walks more often than the reference."""
+
+
+@dataclass(frozen=True)
+class Comparisons:
+    """``compare:``: the condition comparisons the report makes (Holm-corrected together)."""
+
+    pairs: tuple[PairComparison, ...] = ()
+    trends: tuple[TrendComparison, ...] = ()
+
+
 @dataclass(frozen=True)
 class Protocol:
     """A validated protocol; build it with ``load_protocol`` or ``protocol_from_resolved``."""
@@ -150,6 +199,15 @@ class Protocol:
     description: str = ""
     source: str | None = None
     """The file it was loaded from."""
+    compare: Comparisons | None = field(default=None, kw_only=True)
+    """``compare:``; None: not given (the report compares Model 2 with Model 1 where both
+    are conditions)."""
+    report: ReportSettings | None = field(default=None, kw_only=True)
+    """``report:``; None: not given (``ReportSettings()``'s defaults)."""
+
+    @property
+    def report_settings(self) -> ReportSettings:
+        return self.report or ReportSettings()
 
     @property
     def n_trials(self) -> int:
@@ -221,8 +279,17 @@ class Protocol:
             },
             "virtual": dataclasses.asdict(self.realism),
             "faults": dataclasses.asdict(self.faults),
+            **({"compare": _compare_resolved(self.compare)} if self.compare else {}),
+            **({"report": dataclasses.asdict(self.report)} if self.report else {}),
             "source": self.source,
         }
+
+
+def _compare_resolved(c: Comparisons) -> dict[str, Any]:
+    return {
+        "pairs": [dataclasses.asdict(p) for p in c.pairs],
+        "trends": [dataclasses.asdict(t) for t in c.trends],
+    }
 
 
 #: About the longest step of this walker (launch transients included), for the warning
@@ -253,6 +320,11 @@ def walker_base_params(
 
 
 __all__ = [
+    "DEFAULT_EQUIVALENCE_MARGIN",
+    "Comparisons",
+    "PairComparison",
+    "ReportSettings",
+    "TrendComparison",
     "MAX_CONDITIONS",
     "MAX_STEPS",
     "MAX_TRIALS",

@@ -29,6 +29,7 @@ from rig.protocol.conditions import (
     walker_values,
 )
 from rig.protocol.data import (
+    ALTERNATIVES,
     MAX_MODEL_TRIALS,
     MAX_NAME_CHARS,
     MAX_REPETITIONS,
@@ -38,11 +39,16 @@ from rig.protocol.data import (
     MAX_TRIALS,
     ORDERS,
     SEED_LIMIT,
+    TREND_REFERENCES,
+    Comparisons,
     Condition,
     Controller,
+    PairComparison,
     Protocol,
     ProtocolError,
+    ReportSettings,
     SuccessCriterion,
+    TrendComparison,
     plural,
     walker_base_params,
 )
@@ -80,6 +86,8 @@ TOP_KEYS = (
     "model",
     "virtual",
     "faults",
+    "compare",
+    "report",
 )
 REQUIRED_TOP = ("name", "robot", "conditions", "repetitions")
 LAUNCH_SIGMAS = ("sigma_theta_1_rad", "sigma_dtheta_1_rad_s", "sigma_dtheta_2_rad_s")
@@ -309,6 +317,12 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
             r.problem(get("robot"), "robot", f"cannot build the walker: {e}")
         else:
             conditions = check_conditions(r, base, raw_conditions, get("robot"))
+
+    # --- the report's settings and comparisons (conditions named by label or number) ---
+    report = _read_report(r, get("report")) if "report" in top else None
+    compare = None
+    if "compare" in top:
+        compare = _read_compare(r, get("compare"), conditions or None)
     if r.problems:
         raise ProtocolError(r.problems)
     return Protocol(
@@ -332,7 +346,117 @@ def build_protocol(node: Node, loader: yaml.SafeLoader, file: str, source: str |
         truth=truth,
         description=description,
         source=source,
+        compare=compare,
+        report=report,
     )
+
+
+def _read_report(r: Reader, node: Node) -> ReportSettings | None:
+    """``report: {equivalence_margin: 0.15}``."""
+    specs = {"equivalence_margin": Spec(lo=0.0, lo_open=True, hi=0.5)}
+    keys = r.mapping(node, "report", tuple(specs))
+    if keys is None:
+        return None
+    n0 = len(r.problems)
+    values = r.section(keys, specs, "report")
+    return ReportSettings(**values) if len(r.problems) == n0 else None
+
+
+def _condition_ref(r: Reader, node: Node, path: str, conditions: list[Condition] | None) -> Any:
+    """A condition named by its label or its number (1-based): its label, or BAD."""
+    v = r.plain(node)
+    if isinstance(v, int) and not isinstance(v, bool):
+        if conditions is not None and not 1 <= v <= len(conditions):
+            r.problem(node, path, f"no condition {v}: the protocol has {len(conditions)}")
+            return BAD
+        return conditions[v - 1].label if conditions else BAD
+    text = r.value(node, path, Spec(kind="str"))
+    if text is BAD or conditions is None:
+        return BAD
+    labels = [c.label for c in conditions]
+    if text not in labels:
+        shown = ", ".join(repr(x) for x in labels[:4]) + (", ..." if len(labels) > 4 else "")
+        r.problem(node, path, f"{text!r} is no condition's label (labels: {shown}; or a number)")
+        return BAD
+    return text
+
+
+def _read_compare(r: Reader, node: Node, conditions: list[Condition] | None) -> Comparisons | None:
+    """``compare: {pairs: [{a, b, alternative}], trends: [{vary, reference, alternative}]}``."""
+    keys = r.mapping(node, "compare", ("pairs", "trends"))
+    if keys is None:
+        return None
+    n0 = len(r.problems)
+    alt_spec = Spec(kind="enum", choices=ALTERNATIVES)
+    pairs, trends = [], []
+    for i, item in enumerate(r.sequence(keys["pairs"][1], "compare.pairs") or ()
+                             if "pairs" in keys else ()):  # fmt: skip
+        path = f"compare.pairs[{i}]"
+        ik = r.mapping(item, path, ("a", "b", "alternative"), ("a", "b"))
+        if ik is None or "a" not in ik or "b" not in ik:
+            continue
+        a = _condition_ref(r, ik["a"][1], f"{path}.a", conditions)
+        b = _condition_ref(r, ik["b"][1], f"{path}.b", conditions)
+        alt = r.value(ik["alternative"][1], f"{path}.alternative", alt_spec) if (
+            "alternative" in ik) else "two-sided"  # fmt: skip
+        if BAD not in (a, b, alt):
+            if a == b:
+                r.problem(item, path, f"compares condition {a!r} with itself")
+            else:
+                pairs.append(PairComparison(a, b, alt))
+    for i, item in enumerate(r.sequence(keys["trends"][1], "compare.trends") or ()
+                             if "trends" in keys else ()):  # fmt: skip
+        path = f"compare.trends[{i}]"
+        ik = r.mapping(item, path, ("vary", "reference", "alternative"), ("vary",))
+        if ik is None or "vary" not in ik:
+            continue
+        vary = r.value(ik["vary"][1], f"{path}.vary", Spec(kind="str"))
+        alt = r.value(ik["alternative"][1], f"{path}.alternative", alt_spec) if (
+            "alternative" in ik) else "two-sided"  # fmt: skip
+        reference: Any = "lowest"
+        if "reference" in ik:
+            rv = r.plain(ik["reference"][1])
+            if isinstance(rv, str):
+                spec = Spec(kind="enum", choices=TREND_REFERENCES)
+                reference = r.value(ik["reference"][1], f"{path}.reference", spec)
+            else:
+                reference = r.value(ik["reference"][1], f"{path}.reference", Spec())
+        if vary is not BAD and vary not in ALIASES:
+            r.problem(ik["vary"][1], f"{path}.vary", f"{vary!r} is not {PARAM_HINT}")
+            vary = BAD
+        if BAD in (vary, alt, reference) or conditions is None:
+            continue
+        levels = sorted({_level(c, vary) for c in conditions if _level(c, vary) is not None})
+        if len(levels) < 2:
+            what = f"one value ({levels[0]:g})" if levels else "no value"
+            r.problem(ik["vary"][1], f"{path}.vary", f"{vary} takes {what} among the "
+                      "conditions (with a counterweight): nothing to compare")  # fmt: skip
+            continue
+        if not isinstance(reference, str) and not any(
+            math.isclose(reference, x, rel_tol=1e-9, abs_tol=1e-12) for x in levels
+        ):
+            r.problem(ik["reference"][1], f"{path}.reference", f"{reference:g} is not one of "
+                      f"{vary}'s values ({', '.join(f'{x:g}' for x in levels)})")  # fmt: skip
+            continue
+        trends.append(TrendComparison(vary, reference, alt))
+    if len(r.problems) > n0:
+        return None
+    return Comparisons(tuple(pairs), tuple(trends))
+
+
+def _level(c: Condition, vary: str) -> float | None:
+    """The condition's value of ``vary`` (an override, or m_c, l_6, theta_c); None where it
+    means nothing (an arm's length or angle without a counterweight) or is not set."""
+    field = ALIASES[vary]
+    if field in ("l_6_m", "theta_c_rad") and c.m_c_kg == 0:
+        return None
+    known = {"m_c_kg": c.m_c_kg, "l_6_m": c.l_6_m, "theta_c_rad": c.theta_c_rad}
+    if field in known:
+        return known[field]
+    for k, v in c.overrides.items():
+        if ALIASES.get(k) == field and isinstance(v, int | float):
+            return float(v)
+    return None
 
 
 def _split_truth(node: Node | None) -> tuple[Node | None, Node | None]:

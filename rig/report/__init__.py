@@ -2,7 +2,8 @@
 
 ``make_report(session_dir, options)`` reads the session, predicts every condition (cached),
 computes the statistics and writes SESSION/report/ (or ``options.out``): index.html
-(self-contained), report.md, conditions.csv, trials.csv (enriched) and the PNG figures.
+(self-contained), report.md, conditions.csv, comparisons.csv, trials.csv (enriched) and the
+PNG figures.
 """
 
 from __future__ import annotations
@@ -11,7 +12,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rig.report.build import Report, ReportError, ReportOptions, build_report
-from rig.report.csvfiles import CONDITION_COLUMNS, write_csvs
+from rig.report.csvfiles import (
+    COMPARISON_COLUMNS,
+    CONDITION_COLUMNS,
+    write_comparisons_csv,
+    write_csvs,
+)
 from rig.report.html import write_html
 from rig.report.markdown import write_markdown
 from rig.report.plots import write_plots
@@ -29,6 +35,7 @@ class ReportFiles:
     figures: tuple[Path, ...]
     warnings: tuple[str, ...]
     report: Report
+    comparisons_csv: Path | None = None
 
 
 def make_report(session_dir: Path, options: ReportOptions | None = None) -> ReportFiles:
@@ -41,6 +48,7 @@ def make_report(session_dir: Path, options: ReportOptions | None = None) -> Repo
     except OSError as e:
         raise ReportError(f"cannot create {out}: {e.strerror}; choose another --out") from None
     cond, trials = write_csvs(report, out)
+    comparisons = write_comparisons_csv(report, out)
     figures, notes = write_plots(report, out)
     warnings = [*report.warnings, *notes]
     html = write_html(report, figures, out, warnings)
@@ -54,10 +62,12 @@ def make_report(session_dir: Path, options: ReportOptions | None = None) -> Repo
         figures=tuple(out / f.name for f in figures),
         warnings=tuple(warnings),
         report=report,
+        comparisons_csv=comparisons,
     )
 
 
 __all__ = [
+    "COMPARISON_COLUMNS",
     "CONDITION_COLUMNS",
     "Report",
     "ReportError",

@@ -1,11 +1,15 @@
 """Assemble the report's content: per-trial descriptors, per-condition statistics, the
 model's predictions and the rig-versus-model tests. No output here, only data.
 
-The rig-versus-model test is Fisher's exact test by default (``--test boschloo`` on request):
-Boschloo's unconditional test is more powerful, but with 2000 model launches it takes ~18 s
-per condition, while Fisher's takes milliseconds and is conservative (it can only miss a
-disagreement, not invent one). Holm's correction runs over the conditions that have a
-p-value; ``agree`` is False where the corrected test rejects at 5 %.
+The rig-versus-model test is Fisher's exact test by default (``--test boschloo`` on request).
+The question is two-sided (does the rig differ from the model?), and two-sided Boschloo's
+test is not uniformly more powerful than Fisher's (scipy doubles its smaller one-sided p);
+with 2000 model launches it also takes ~18 s per condition, Fisher's milliseconds. Holm's
+correction runs over the conditions that have a p-value. Each condition then gets a verdict
+(``rig.report.compare``): differs, equivalent within the protocol's margin (TOST),
+or inconclusive, with the power the session had; ``agree`` (not rejected) is kept in the
+CSV only. Conditions are compared with each other as the protocol's ``compare:`` says (by
+default Model 2 against Model 1), Holm-corrected together.
 
 The logistic trend of success with the arm length l_6 leaves out the trials without a
 counterweight (m_c = 0): their l_6 is whatever the preset or the grid left there, and with
@@ -22,6 +26,13 @@ from typing import Any
 from rig.errors import RigError
 from rig.predict import Prediction
 from rig.protocol import Protocol, protocol_from_resolved
+from rig.report.compare import (
+    PairResult,
+    compare_conditions,
+    planned_pairs,
+    verdict,
+    verdict_numbers,
+)
 from rig.report.descriptors import TrialDescriptors, read_descriptors
 from rig.report.labels import has_counterweight, shown_labels
 from rig.report.model import predictions
@@ -122,7 +133,20 @@ class ConditionResult:
     p_value: float = math.nan
     p_holm: float = math.nan
     agree: bool | None = None
-    """None where there is no test (no finished trial, or no model)."""
+    """Not rejected by the Holm-corrected test (conditions.csv's old column: it does not mean
+    the rates agree); None where there is no test (no finished trial, or no model)."""
+    difference: float = math.nan
+    """Rig rate minus model rate; with its Newcombe 95 % interval."""
+    diff_ci_low: float = math.nan
+    diff_ci_high: float = math.nan
+    tost_p: float = math.nan
+    """TOST p that |difference| >= the equivalence margin."""
+    tost_p_holm: float = math.nan
+    power: float = math.nan
+    """Of the exact test against a difference equal to the margin (``rig.report.compare``)."""
+    verdict: str = ""
+    """``differs``, ``equivalent within ±M``, ``differs, within ±M``, ``inconclusive``; ""
+    without a test (``rig.report.compare``)."""
     max_steps_reached: int | None = None
     """The most heel strikes a finished trial reached; None without one (not 0: nothing
     walked)."""
@@ -172,6 +196,10 @@ class Report:
     warnings: list[str] = field(default_factory=list)
     calibration: str | None = None
     """The calibration file the calibrated predictions came from (None: none)."""
+    comparisons: list[PairResult] = field(default_factory=list)
+    """Conditions against each other (``compare:``, or Model 2 against Model 1)."""
+    equivalence_margin: float = math.nan
+    """The margin of the equivalence tests (the protocol's ``report.equivalence_margin``)."""
 
     @property
     def ci_method(self) -> str:
@@ -248,6 +276,24 @@ def _compare(conds: list[ConditionResult], method: str) -> None:
     for c, adj, rej in zip(conds, adjusted, reject, strict=True):
         c.p_holm = float(adj)
         c.agree = None if math.isnan(c.p_value) else not bool(rej)
+
+
+def _judge_against_model(conds: list[ConditionResult], margin: float, alpha: float) -> None:
+    """Fill each condition's difference, TOST, power and verdict (``agree`` must be set: the
+    exact test's Holm-corrected decision). Holm's correction of the TOST p-values runs over the
+    conditions that have one, as the exact test's does."""
+    for c in conds:
+        p = c.prediction
+        if p is None or c.summary.trials == 0:
+            continue
+        v = verdict_numbers(c.summary.successes, c.summary.trials, p.successes, p.n_trials, margin)
+        c.difference, c.diff_ci_low, c.diff_ci_high = v.difference, v.diff_ci_low, v.diff_ci_high
+        c.tost_p, c.power = v.tost_p, v.power
+    adjusted, reject = holm([c.tost_p for c in conds], alpha)
+    for c, adj, eq in zip(conds, adjusted, reject, strict=True):
+        c.tost_p_holm = float(adj)
+        if not math.isnan(c.p_value):
+            c.verdict = verdict(c.agree is False, bool(eq), margin)
 
 
 def build_report(session_dir: Path, options: ReportOptions | None = None) -> Report:
@@ -328,6 +374,9 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
     for c in conds:
         c.shown_label = shown[c.index]
     _compare(conds, options.test)
+    margin = protocol.report_settings.equivalence_margin
+    _judge_against_model(conds, margin, ALPHA)
+    comparisons = compare_conditions(planned_pairs(protocol), conds, options.test, ALPHA)
     done = [t.row for t in trials if t.finished and has_counterweight(t.row.m_c_kg)]
     trend = logistic_trend(
         [r.outcome == "success" for r in done],
@@ -345,4 +394,6 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
         model_trials=n_model if options.model else 0,
         warnings=warnings,
         calibration=str(calibration) if cal_preds else None,
+        comparisons=comparisons,
+        equivalence_margin=margin,
     )

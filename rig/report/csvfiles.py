@@ -1,6 +1,11 @@
-"""The report's CSV files: conditions.csv (one row per condition, CONDITION_COLUMNS first)
-and trials.csv enriched with each trial's gait descriptors. The pages' tables
+"""The report's CSV files: conditions.csv (one row per condition, CONDITION_COLUMNS first),
+comparisons.csv (one row per comparison between two conditions, COMPARISON_COLUMNS) and
+trials.csv enriched with each trial's gait descriptors. The pages' tables
 (``rig.report.tables``) show the same rows, so pages and files agree.
+
+conditions.csv's ``verdict`` (differs, equivalent, inconclusive: ``rig.report.compare``)
+replaced ``agree`` among the first columns; ``agree`` ("not rejected", which is not
+agreement) stays among the extras for the scripts that read it by name.
 
 Conditions without a counterweight (m_c = 0): the CSV files keep the numbers and the
 protocol's label, by choice: they are the parameters the model ran with, and trials.csv
@@ -38,13 +43,21 @@ CONDITION_COLUMNS: tuple[str, ...] = (
     "model_ci_low",
     "model_ci_high",
     "p_value",
-    "agree",
+    "verdict",
     "mean_steps",
     "mean_speed_m_s",
     "mean_stride_m",
 )
 CONDITION_EXTRAS: tuple[str, ...] = (
     "label",
+    "difference",
+    "diff_ci_low",
+    "diff_ci_high",
+    "equivalence_margin",
+    "tost_p",
+    "tost_p_holm",
+    "power",
+    "agree",
     "aborted",
     "falls",
     "ci_method",
@@ -81,6 +94,30 @@ CONDITION_EXTRAS: tuple[str, ...] = (
     "model_no_gait_reason",
     "fall_reasons",
     "abort_reasons",
+)
+#: comparisons.csv: condition a against condition b (difference a - b, odds of a over b).
+COMPARISON_COLUMNS: tuple[str, ...] = (
+    "a",
+    "b",
+    "label_a",
+    "label_b",
+    "source",
+    "trials_a",
+    "successes_a",
+    "rate_a",
+    "trials_b",
+    "successes_b",
+    "rate_b",
+    "difference",
+    "diff_ci_low",
+    "diff_ci_high",
+    "odds_ratio",
+    "or_ci_low",
+    "or_ci_high",
+    "test",
+    "alternative",
+    "p_value",
+    "p_holm",
 )
 #: trials.csv as the report writes it: the session's columns, then these.
 TRIAL_EXTRAS: tuple[str, ...] = (
@@ -132,11 +169,19 @@ def condition_record(c: ConditionResult, report: Report) -> dict[str, Any]:
         "model_ci_low": p.ci_low if p else NAN,
         "model_ci_high": p.ci_high if p else NAN,
         "p_value": c.p_value,
-        "agree": c.agree,
+        "verdict": c.verdict,
         "mean_steps": s.steps_mean,
         "mean_speed_m_s": s.speed_mean_m_s,
         "mean_stride_m": s.stride_mean_m,
         "label": c.label,
+        "difference": c.difference,
+        "diff_ci_low": c.diff_ci_low,
+        "diff_ci_high": c.diff_ci_high,
+        "equivalence_margin": report.equivalence_margin if p else NAN,
+        "tost_p": c.tost_p,
+        "tost_p_holm": c.tost_p_holm,
+        "power": c.power,
+        "agree": c.agree,
         "aborted": s.aborted,
         "falls": s.falls,
         "ci_method": report.ci_method,
@@ -180,6 +225,37 @@ def condition_records(report: Report) -> list[dict[str, Any]]:
     return [condition_record(c, report) for c in report.conditions]
 
 
+def comparison_records(report: Report) -> list[dict[str, Any]]:
+    """One comparisons.csv row per comparison between conditions, as values."""
+    out = []
+    for r in report.comparisons:
+        st = r.stats
+        out.append({
+            "a": r.plan.a,
+            "b": r.plan.b,
+            "label_a": r.label_a,
+            "label_b": r.label_b,
+            "source": r.plan.source,
+            "trials_a": st.n1,
+            "successes_a": st.k1,
+            "rate_a": st.rate1,
+            "trials_b": st.n2,
+            "successes_b": st.k2,
+            "rate_b": st.rate2,
+            "difference": st.difference,
+            "diff_ci_low": st.diff_ci_low,
+            "diff_ci_high": st.diff_ci_high,
+            "odds_ratio": st.odds.estimate,
+            "or_ci_low": st.odds.ci_low,
+            "or_ci_high": st.odds.ci_high,
+            "test": st.test,
+            "alternative": st.alternative,
+            "p_value": st.p_value,
+            "p_holm": r.p_holm,
+        })  # fmt: skip
+    return out
+
+
 def trial_records(report: Report) -> list[dict[str, str]]:
     """The enriched trials.csv rows, as CSV text (the session's cells kept as they were)."""
     out = []
@@ -208,6 +284,13 @@ def csv_string(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> str:
     for r in rows:
         w.writerow({k: v if isinstance(v, str) else csv_text(v) for k, v in r.items()})
     return buf.getvalue()
+
+
+def write_comparisons_csv(report: Report, out: Path) -> Path:
+    """comparisons.csv in ``out`` (its header alone when nothing is compared)."""
+    path = out / "comparisons.csv"
+    path.write_text(csv_string(COMPARISON_COLUMNS, comparison_records(report)), encoding="utf-8")
+    return path
 
 
 def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:

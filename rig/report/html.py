@@ -56,7 +56,7 @@ def table_html(table: Table) -> str:
     head = "".join(f"<th>{escape(c.header)}</th>" for c in table.columns)
     body = []
     for row in table.rows:
-        disagree = table.csv_cells and row.get("agree") is False
+        disagree = table.csv_cells and str(row.get("verdict", "")).startswith("differs")
         cls = ' class="disagree"' if disagree else ""
         cells = "".join(_cell(table, row, c) for c in table.columns)
         body.append(f"<tr{cls}>{cells}</tr>")
@@ -101,8 +101,8 @@ def render(report: Report, figures: list[Figure], out: Path, warnings: list[str]
     parts.extend(_img(out, f) for f in figures[1:])
     parts.append(f"<details><summary>All trials</summary>{table_html(tables[-1])}</details>")
     parts.append(
-        '<p class="note">Files: conditions.csv and trials.csv (full precision) next to this '
-        "page; report.md references the same PNG files.</p>"
+        '<p class="note">Files: conditions.csv, comparisons.csv and trials.csv (full '
+        "precision) next to this page; report.md references the same PNG files.</p>"
     )
     parts.append("</body></html>\n")
     return "\n".join(parts)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rig.report.build import Report
-from rig.report.csvfiles import CONDITION_COLUMNS, condition_records
+from rig.report.csvfiles import CONDITION_COLUMNS, comparison_records, condition_records
 from rig.report.fmt import DASH, display
 from rig.report.labels import NO_COUNTERWEIGHT_NOTE
 from rig.stats import LogisticFit
@@ -88,8 +88,10 @@ def conditions_table(report: Report) -> Table:
         f"Success: at least {report.protocol.success.min_steps} heel strikes. Rates over "
         f"finished trials (aborts excluded); {ci} 95 % intervals. Model: "
         f"{report.model_trials} Monte Carlo launches per condition (Wilson 95 %). p: "
-        f"{test}'s exact test, rig against model; agree: Holm-corrected over the conditions "
-        "at 5 % (no: they disagree)."
+        f"{test}'s exact test, rig against model (two-sided). Verdict: differs where that "
+        "test, Holm-corrected over the conditions, rejects at 5 %; equivalent where the "
+        f"equivalence test (TOST) shows the rates within ±{report.equivalence_margin:g}; "
+        "inconclusive where neither (see the power below): not rejecting is not agreeing."
     )
     if not report.options.model:
         note = f"Success: at least {report.protocol.success.min_steps} heel strikes; "
@@ -113,11 +115,85 @@ _HEADERS = {
     "model_ci_low": "model CI low",
     "model_ci_high": "model CI high",
     "p_value": "p",
-    "agree": "agree",
+    "verdict": "verdict",
     "mean_steps": "mean steps",
     "mean_speed_m_s": "speed [m/s]",
     "mean_stride_m": "stride [m]",
 }
+
+
+def model_verdict_table(report: Report) -> Table:
+    """Each condition against the model: the difference, the equivalence test, the power."""
+    margin = report.equivalence_margin
+    cols = [
+        Column("condition", "#"),
+        Column("label", "condition label"),
+        Column("success_rate", "rig rate"),
+        Column("model_p", "model rate"),
+        Column("difference", "rig − model"),
+        Column("diff_ci_low", "CI low"),
+        Column("diff_ci_high", "CI high"),
+        Column("p_value", "exact p"),
+        Column("p_holm", "Holm p"),
+        Column("tost_p", f"TOST p (±{margin:g})"),
+        Column("tost_p_holm", "Holm p", "tost_p"),
+        Column("power", f"power at ±{margin:g}"),
+        Column("verdict", "verdict"),
+    ]
+    source = "the protocol's report.equivalence_margin" if report.protocol.report else (
+        "the default; set report: {equivalence_margin: M} in the protocol")  # fmt: skip
+    note = (
+        "Difference of the success rates with Newcombe's 95 % interval (hybrid score, from "
+        f"the two Wilson intervals). Exact p: {report.options.test.capitalize()}'s two-sided "
+        "test; Holm-corrected over the conditions: differs below 0.05. TOST p: the larger of "
+        f"two one-sided Miettinen-Nurminen score tests of a difference of ±{margin:g} or more "
+        f"(margin {margin:g}: {source}), Holm-corrected: equivalent below 0.05. Power: the "
+        f"chance that Fisher's test (5 %, before Holm) rejects when the true rate is {margin:g} "
+        "above or below the model's (the smaller of the two; exact, over every outcome). "
+        "Inconclusive with a low power: more trials are needed, not a conclusion."
+    )
+    return Table("vs_model", "Rig against model: difference, equivalence, power", cols,
+                 page_rows(report), note)  # fmt: skip
+
+
+def comparisons_table(report: Report) -> Table:
+    """Conditions against each other (comparisons.csv)."""
+    cols = [
+        Column("label_a", "condition a"),
+        Column("label_b", "against b"),
+        Column("source", "why"),
+        Column("successes_a", "a: walks", "trials"),
+        Column("trials_a", "of", "trials"),
+        Column("rate_a", "a rate"),
+        Column("successes_b", "b: walks", "trials"),
+        Column("trials_b", "of", "trials"),
+        Column("rate_b", "b rate"),
+        Column("difference", "a − b"),
+        Column("diff_ci_low", "CI low"),
+        Column("diff_ci_high", "CI high"),
+        Column("odds_ratio", "odds ratio"),
+        Column("or_ci_low", "CI low", "coef"),
+        Column("or_ci_high", "CI high", "coef"),
+        Column("test", "test"),
+        Column("alternative", "hypothesis"),
+        Column("p_value", "p"),
+        Column("p_holm", "Holm p"),
+    ]
+    rows = []
+    for rec in comparison_records(report):
+        alt = {"two-sided": "a ≠ b", "greater": "a > b", "less": "a < b"}[rec["alternative"]]
+        rows.append({**rec, SHOWN: {"alternative": alt}})
+    note = (
+        "Difference of success rates (a − b) with Newcombe's 95 % interval; odds ratio "
+        "(odds of a walk in a over b): conditional maximum likelihood with its exact 95 % "
+        "interval (0 or ∞ where a cell is empty). Test: two-sided, "
+        f"{report.options.test.capitalize()}'s exact test (--test; Fisher's by default); "
+        "one-sided (a direction the "
+        "protocol's compare: declared), Boschloo's, which one-sided is never less powerful "
+        "than Fisher's. Holm p: over the comparisons of this table. Pairs: the protocol's "
+        "compare: section, or Model 2 against Model 1 where both are conditions."
+    )
+    return Table("comparisons", "Conditions compared", cols, rows, note)
 
 
 def gait_table(report: Report) -> Table:
@@ -372,8 +448,11 @@ def page_tables(report: Report) -> list[Table]:
     checks = [step_check_table(report)] if any(
         c.check_nominal or c.check_calibrated for c in report.conditions
     ) else []  # fmt: skip
+    with_model = any(c.verdict for c in report.conditions)
     return [
         conditions_table(report),
+        *([model_verdict_table(report)] if with_model else []),
+        *([comparisons_table(report)] if report.comparisons else []),
         *extra,
         *checks,
         outcomes_table(report),

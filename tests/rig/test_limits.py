@@ -413,7 +413,8 @@ MERGES = "".join(
           "for the tag 'tag:yaml.org,2002:python/object:os.system'"]),
         (BASE + '"a\\nb": 1\n', ["p.yaml:6: a\\nb: unknown key; valid keys: name, description, "
                                  "robot, controller, success, conditions, repetitions, order, "
-                                 "seed, retry_aborted, launch, model, virtual, faults"]),
+                                 "seed, retry_aborted, launch, model, virtual, faults, "
+                                 "compare, report"]),
     ],
     ids=["nul", "nested-500", "tab", "duplicate-key", "elf", "binary", "latin-1", "empty",
          "comment-only", "billion-laughs", "merge-laughs", "recursive-alias", "undefined-alias",

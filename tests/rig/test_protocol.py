@@ -626,7 +626,7 @@ def test_rig_validate_writes_nothing(tmp_path, good):
         assert r.stderr.splitlines() == [
             f"p.yaml:{src.count(chr(10)) + 1}: bogus: unknown key; valid keys: "
             "name, description, robot, controller, success, conditions, repetitions, order, "
-            "seed, retry_aborted, launch, model, virtual, faults"
+            "seed, retry_aborted, launch, model, virtual, faults, compare, report"
         ]
     assert sorted(os.walk(tmp_path)) == before
 
@@ -687,3 +687,93 @@ def test_a_track_too_short_for_min_steps_is_a_warning(write, capsys):
     assert main(["validate", path]) == 0  # legal, so not an error
     err = capsys.readouterr().err
     assert "warning: success.track_length_m: 3 m may end a walk before min_steps 8" in err
+
+
+# --- compare: and report: ----------------------------------------------------------------
+
+SWEEP = """\
+name: t
+robot: {preset: model2}
+conditions:
+  grid: {m_c: [0.05, 0.5], l_6: [0.05, 0.10, 0.17]}
+repetitions: 2
+"""
+
+
+def test_compare_names_conditions_by_label_or_number(write):
+    p = load_protocol(
+        write(
+            SWEEP
+            + """\
+compare:
+  pairs:
+    - {a: 3, b: 1, alternative: greater}
+    - {a: "m_c=0.5 l_6=0.05 theta_c=1.18", b: 1}
+  trends:
+    - {vary: l_6}
+    - {vary: m_c, reference: 0.05, alternative: less}
+report: {equivalence_margin: 0.1}
+"""
+        )
+    )
+    labels = [c.label for c in p.conditions]
+    pairs = [(x.a, x.b, x.alternative) for x in p.compare.pairs]
+    assert pairs == [(labels[2], labels[0], "greater"), (labels[3], labels[0], "two-sided")]
+    assert [(t.vary, t.reference, t.alternative) for t in p.compare.trends] == [
+        ("l_6", "lowest", "two-sided"),
+        ("m_c", 0.05, "less"),
+    ]
+    assert p.report_settings.equivalence_margin == 0.1
+    assert protocol_from_resolved(p.resolved()) == p
+
+
+def test_without_compare_or_report_the_defaults_hold(write):
+    p = load_protocol(write(BASE))
+    assert p.compare is None and p.report is None
+    assert p.report_settings.equivalence_margin == 0.15
+    assert "compare" not in p.resolved() and "report" not in p.resolved()
+
+
+def test_compare_and_report_mistakes_are_one_line_each(write):
+    got = problems(
+        write(
+            SWEEP
+            + """\
+compare:
+  pairs: [{a: 12, b: 1}, {a: nope, b: 1, alternative: bigger}, {a: 1}, {a: 2, b: 2}]
+  trends: [{vary: theta_c}, {vary: l_6, reference: 0.2}, {vary: foo}, {vary: l_6, reference: mid}]
+  other: 1
+report: {equivalence_margin: 0.7}
+"""
+        )
+    )
+    assert got == [
+        "p.yaml:7: compare.pairs[0].a: no condition 12: the protocol has 6",
+        "p.yaml:7: compare.pairs[1].a: 'nope' is no condition's label (labels: "
+        "'m_c=0.05 l_6=0.05 theta_c=1.18', 'm_c=0.05 l_6=0.1 theta_c=1.18', "
+        "'m_c=0.05 l_6=0.17 theta_c=1.18', 'm_c=0.5 l_6=0.05 theta_c=1.18', ...; or a number)",
+        "p.yaml:7: compare.pairs[1].alternative: 'bigger' is not one of two-sided, greater, less",
+        "p.yaml:7: compare.pairs[2]: missing required key 'b'",
+        "p.yaml:7: compare.pairs[3]: compares condition 'm_c=0.05 l_6=0.1 theta_c=1.18' with "
+        "itself",
+        "p.yaml:8: compare.trends[0].vary: theta_c takes one value (1.18) among the conditions "
+        "(with a counterweight): nothing to compare",
+        "p.yaml:8: compare.trends[1].reference: 0.2 is not one of l_6's values (0.05, 0.1, 0.17)",
+        "p.yaml:8: compare.trends[2].vary: 'foo' is not a paper symbol (m_c, l_6, theta_c, m_l, "
+        "R, A, T_set, ...) or a WalkerParams field",
+        "p.yaml:8: compare.trends[3].reference: 'mid' is not one of lowest, highest",
+        "p.yaml:9: compare.other: unknown key; valid keys: pairs, trends",
+        "p.yaml:10: report.equivalence_margin: 0.7 is above 0.5",
+    ]
+
+
+def test_shipped_protocols_compare_what_they_are_for():
+    paper = load_protocol(ROOT / "protocols/paper_model1_vs_model2.yaml")
+    (pair,) = paper.compare.pairs
+    assert (pair.a, pair.b, pair.alternative) == (
+        paper.conditions[1].label,
+        paper.conditions[0].label,
+        "greater",
+    )
+    sweep = load_protocol(ROOT / "protocols/cw_length_sweep.yaml")
+    assert [(t.vary, t.reference) for t in sweep.compare.trends] == [("l_6", "lowest")]

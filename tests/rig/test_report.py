@@ -51,7 +51,7 @@ EXACT_COLUMNS = [
     "model_ci_low",
     "model_ci_high",
     "p_value",
-    "agree",
+    "verdict",
     "mean_steps",
     "mean_speed_m_s",
     "mean_stride_m",
@@ -173,7 +173,9 @@ def test_statistics_match_independent_computations(demo):
             np.mean([t.mean_stride_m for t in done])
         )
     reject = _holm_reject(pvals)
+    # "agree" is kept in the CSV ("not rejected"); the verdict says what the test showed
     assert [r["agree"] for r in rows] == [str(not x) for x in reject]
+    assert [r["verdict"].startswith("differs") for r in rows] == list(reject)
 
 
 def test_survival_censors_track_end_and_max_steps(demo):
@@ -211,7 +213,7 @@ def test_no_model(tmp_path, counted):
     assert main(["report", str(session), "--no-model"]) == 0
     assert counted == []
     rows = read_csv(session / "report" / "conditions.csv")
-    assert all(r["model_p"] == "nan" and r["agree"] == "" for r in rows)
+    assert all(r["model_p"] == "nan" and r["agree"] == "" and r["verdict"] == "" for r in rows)
     assert all(math.isnan(float(r["p_value"])) for r in rows)
 
 
@@ -224,7 +226,7 @@ def test_condition_without_finished_trials(tmp_path):
     for col in ("success_rate", "ci_low", "ci_high", "p_value", "mean_steps"):
         assert r2[col] == "nan"
         assert display_csv(col, r2[col]) == DASH
-    assert r2["agree"] == ""
+    assert r2["agree"] == "" and r2["verdict"] == ""
     html = (session / "report" / "index.html").read_text()
     assert f'data-col="success_rate" data-value="nan">{DASH}</td>' in html
 
@@ -369,7 +371,7 @@ def test_boschloo(tmp_path):
     for r in read_csv(session / "report" / "conditions.csv"):
         n, k = int(r["trials"]), int(r["successes"])
         km, nm = int(r["model_successes"]), int(r["model_trials"])
-        table = [[k, n - k], [km, nm - km]]
+        table = [[k, km], [n - k, nm - km]]  # scipy: each sample a column
         expected = 1.0 if k + km in (0, n + nm) else sps.boschloo_exact(table).pvalue
         assert float(r["p_value"]) == pytest.approx(expected)
         assert r["test"] == "boschloo"
@@ -532,11 +534,13 @@ def test_python_values_are_found_as_words_only():
     assert python_values("nominal launch; info; none of them; financial; Nonesuch; ∞; –") == []
 
 
-@pytest.mark.parametrize("column", ["label", "trials", "agree", "p_value", "mean_speed_m_s"])
+@pytest.mark.parametrize(
+    "column", ["label", "trials", "agree", "verdict", "p_value", "power", "mean_speed_m_s"]
+)
 def test_display_writes_no_python_value(column):
     for missing in (None, "", math.nan, np.float64("nan")):
         assert display(column, missing) == DASH, (column, missing)
-    if column not in ("label", "agree"):
+    if column not in ("label", "agree", "verdict"):
         assert display(column, math.inf) == "∞" and display(column, -math.inf) == "-∞"
 
 

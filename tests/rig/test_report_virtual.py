@@ -61,4 +61,4 @@ def test_report_interval_covers_the_models_success_probability(tmp_path: Path) -
     p_model = float(row["model_p"])
     assert 0.4 < p_model < 0.7
     assert float(row["ci_low"]) <= p_model <= float(row["ci_high"])
-    assert row["agree"] == "True"
+    assert row["verdict"] != "differs"  # 40 trials: not rejected (equivalence needs more)

@@ -59,21 +59,54 @@ def test_intervals_of_no_trials_are_nan_and_bad_counts_raise():
 
 def test_compare_success_is_scipy_on_the_same_table():
     k1, n1, k2, n2 = 3, 12, 30, 50
-    table = [[k1, n1 - k1], [k2, n2 - k2]]
+    rows = [[k1, n1 - k1], [k2, n2 - k2]]
+    # scipy's unconditional tests take the samples as columns
+    columns = [[k1, k2], [n1 - k1, n2 - k2]]
+    assert compare_success(k1, n1, k2, n2, method="boschloo") == pytest.approx(
+        sps.boschloo_exact(columns, alternative="two-sided").pvalue, rel=1e-12
+    )
     assert compare_success(k1, n1, k2, n2) == pytest.approx(
-        sps.boschloo_exact(table, alternative="two-sided").pvalue, rel=1e-12
+        sps.fisher_exact(rows).pvalue, rel=1e-12
     )
-    assert compare_success(k1, n1, k2, n2, method="fisher") == pytest.approx(
-        sps.fisher_exact(table).pvalue, rel=1e-12
-    )
+    for alt in ("greater", "less"):
+        assert compare_success(k1, n1, k2, n2, "boschloo", alt) == pytest.approx(
+            sps.boschloo_exact(columns, alternative=alt).pvalue, rel=1e-12
+        )
+        assert compare_success(k1, n1, k2, n2, "fisher", alt) == pytest.approx(
+            sps.fisher_exact(rows, alternative=alt).pvalue, rel=1e-12
+        )
+
+
+def test_boschloo_fixes_each_samples_n_not_the_success_total():
+    """With the rows' table scipy would fix the total successes and failures instead of the
+    rig's and the model's n: another test, with another p-value (0.045, not 0.036)."""
+    p = compare_success(0, 4, 12, 20, method="boschloo")
+    assert p == pytest.approx(0.036190511655, rel=1e-6)
+    assert p != pytest.approx(sps.boschloo_exact([[0, 4], [12, 8]]).pvalue, rel=1e-3)
+
+
+@pytest.mark.parametrize("k1,n1,k2,n2", [(15, 20, 3, 20), (7, 12, 2, 12), (9, 20, 4, 20)])
+def test_one_sided_boschloo_is_never_above_one_sided_fisher(k1, n1, k2, n2):
+    """The claim that holds: one-sided, Boschloo's p is at most Fisher's."""
+    b = compare_success(k1, n1, k2, n2, "boschloo", "greater")
+    f = compare_success(k1, n1, k2, n2, "fisher", "greater")
+    assert b <= f + 1e-12
+
+
+def test_two_sided_boschloo_can_exceed_fisher():
+    """The claim that does not: scipy's two-sided Boschloo doubles the smaller one-sided p,
+    which can be larger than Fisher's two-sided p (so it is not uniformly more powerful)."""
+    b = compare_success(5, 20, 4, 60, method="boschloo")
+    f = compare_success(5, 20, 4, 60, method="fisher")
+    assert b == pytest.approx(0.04603, abs=1e-4) and f == pytest.approx(0.03895, abs=1e-4)
 
 
 def test_compare_success_disagreement_and_agreement():
     # the rig: 2 of 20 walk; the model: 80 of 100
-    assert compare_success(2, 20, 80, 100) < 0.01
+    assert compare_success(2, 20, 80, 100, method="boschloo") < 0.01
     assert compare_success(2, 20, 80, 100, method="fisher") < 0.01
     # the paper's one fourth against a model at 0.27
-    assert compare_success(5, 20, 27, 100) > 0.5
+    assert compare_success(5, 20, 27, 100, method="boschloo") > 0.5
     assert compare_success(5, 20, 27, 100, method="fisher") > 0.5
 
 
@@ -82,8 +115,11 @@ def test_compare_success_edge_cases():
     assert math.isnan(compare_success(3, 5, 0, 0))
     assert compare_success(10, 10, 40, 40) == 1.0  # both always walk: no difference
     assert compare_success(0, 10, 0, 40) == 1.0
+    assert compare_success(10, 10, 40, 40, method="boschloo", alternative="greater") == 1.0
     with pytest.raises(ValueError):
         compare_success(1, 2, 3, 4, method="chi2")
+    with pytest.raises(ValueError):
+        compare_success(1, 2, 3, 4, alternative="larger")
 
 
 @pytest.mark.parametrize(
