@@ -79,6 +79,14 @@ class _Binner:
         return True
 
 
+def tracking_error_m(c: CommandSample, s: StateSample | None) -> tuple[float, float] | None:
+    """(l1, l2) desired minus measured (m): how far each leg is from its command; None
+    before the trial's first state."""
+    if s is None:
+        return None
+    return c.l1_d_m - s.l1_m, c.l2_d_m - s.l2_m
+
+
 class LiveDashboard:
     """Feeds one Rerun recording per session; with ``SinkSpec.off()`` every call is a no-op.
 
@@ -104,6 +112,7 @@ class LiveDashboard:
         self._tally = Tally()
         self._info: TrialInfo | None = None
         self._contact = ContactTracker(WalkerParams().R_m)
+        self._last_state: StateSample | None = None
         self._health = CanHealth()
         self._health_lock = threading.Lock()
         self.required = required
@@ -198,6 +207,7 @@ class LiveDashboard:
     def begin(self, info: TrialInfo, params: WalkerParams) -> None:
         self._info = info
         self._contact = ContactTracker(params.R_m)
+        self._last_state = None
         with self._health_lock:
             self._health.restart()
         if self.enabled:
@@ -206,6 +216,7 @@ class LiveDashboard:
 
     def state(self, s: StateSample) -> None:
         x = self._contact.state(s)  # every state rolls the foot, drawn or not
+        self._last_state = s  # what the next command is computed from
         if not self.enabled:
             return
         series = self._series_bin.keep(s.t_host_s)
@@ -214,8 +225,10 @@ class LiveDashboard:
             self._queue.append(("state", s, x, series, draw))
 
     def command(self, c: CommandSample) -> None:
+        """Decimated; each kept command carries its tracking error against the state it
+        was computed from (the last one before it), not against a decimated one."""
         if self.enabled and self._command_bin.keep(c.t_host_s):
-            self._queue.append(("command", c))
+            self._queue.append(("command", c, tracking_error_m(c, self._last_state)))
 
     def heel_strike(self, h: HeelStrikeRecord) -> None:
         if self.enabled:

@@ -21,6 +21,9 @@ LEG_COLOURS: dict[int, tuple[int, int, int]] = {1: (255, 140, 0), 2: (30, 144, 2
 #: Lighter shades for the desired (commanded) series of each leg.
 LEG_COLOURS_DESIRED: dict[int, tuple[int, int, int]] = {1: (255, 205, 140), 2: (150, 200, 255)}
 
+#: The 2D views' background (the walker, the tally, the CAN light).
+BACKGROUND: tuple[int, int, int] = (24, 24, 28)
+
 #: Half-span of the drawn foot arc around the leg axis (rad).
 FOOT_HALF_SPAN_RAD = 0.35
 FOOT_POINTS = 15

@@ -1,9 +1,10 @@
 """The dashboard's drawing: every record as Rerun rows, on the worker thread.
 
 ``Painter`` is what ``rig.live.dashboard.LiveDashboard``'s worker thread calls, in the
-order the records came: it keeps the running trial's text, the tally bars, the series
-batches (sent with ``send_columns``), the walker drawn from the measured state
-(``rig.live.drawing``) and the CAN health rows. Entity paths and timelines:
+order the records came: it keeps the running trial's text, the tally chart
+(``rig.live.charts``), the series batches (sent with ``send_columns``, the tracking error
+among them), the walker drawn from the measured state (``rig.live.drawing``) and the CAN
+health (``rig.live.health``: rates, light, table). Entity paths and timelines:
 ``rig/live/paths.py``.
 """
 
@@ -16,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from rig.live import drawing, paths
-from rig.live.drawing import LEG_COLOURS, LEG_COLOURS_DESIRED, Pose
+from rig.live import charts, drawing, health, paths
+from rig.live.drawing import BACKGROUND, LEG_COLOURS, LEG_COLOURS_DESIRED, Pose
 from rig.live.health import Health, frame_label
 from rig.records import (
     CommandSample,
@@ -33,17 +34,51 @@ from sim_model.params import WalkerParams
 HIP_COLOUR = (230, 230, 230)
 GROUND_COLOUR = (140, 140, 140)
 STRIKE_MARKER_SIZE = 5.0
-TALLY_FINISHED_COLOUR = (110, 110, 120)
+HEALTH_MARKER_SIZE = 2.5
 TALLY_SUCCESS_COLOUR = (60, 200, 90)
+TALLY_INTERVAL_COLOUR = (235, 235, 235)
+TALLY_GRID_COLOUR = (90, 90, 100)
+TALLY_GRID_TEXT_COLOUR = (190, 190, 200)
+OK_COLOUR = (40, 170, 70)
+FAULT_COLOUR = (220, 40, 40)
+WAITING_COLOUR = (120, 120, 130)
+LIMIT_COLOUR = (150, 150, 150)
+JITTER_COLOUR = (200, 200, 80)
+#: The CAN light's box (view units): wide and low, so the verdict's label fits on it.
+LIGHT_HALF_SIZE = (4.0, 0.6)
+LIGHT_TEXT_COLOUR = (255, 255, 255)
+
+
+def filled_boxes(mins: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(centres, half sizes, radii) of boxes filled by their own outline (Rerun draws a 2D
+    box as its outline only): an outline half as thick as the box's narrower side, drawn
+    a radius each side of edges pulled in by that radius, covers exactly mins..mins+sizes."""
+    radii = np.minimum(sizes[:, 0], sizes[:, 1]) / 4.0
+    half = np.maximum(sizes / 2.0 - radii[:, None], 0.0)
+    return mins + sizes / 2.0, half, radii
+
+
+def wilson_95(k: int, n: int) -> tuple[float, float]:
+    """The rig's one Wilson interval (rig.stats), imported on first use: statsmodels takes
+    seconds to import, and only the worker thread should wait for it."""
+    from rig.stats import wilson_interval
+
+    return wilson_interval(k, n, 0.95)
 
 
 def tally_table(labels: list[str], tally: dict[str, tuple[int, int]]) -> str:
     """Markdown: one row per condition, numbered as the tally's bars."""
-    rows = ["| bar | condition | ok / done | rate |", "|---|---|---|---|"]
+    rows = [
+        "| bar | condition | ok / done | rate | 95 % Wilson |",
+        "|---|---|---|---|---|",
+    ]
     for k, label in enumerate(labels, 1):
         s, n = tally.get(label, (0, 0))
-        rate = f"{100.0 * s / n:.0f} %" if n else "-"
-        rows.append(f"| {k} | {label} | {s} / {n} | {rate} |")
+        rate, ci = "-", "-"
+        if n:
+            lo, hi = wilson_95(s, n)
+            rate, ci = f"{100.0 * s / n:.0f} %", f"{100.0 * lo:.0f}-{100.0 * hi:.0f} %"
+        rows.append(f"| {k} | {label} | {s} / {n} | {rate} | {ci} |")
     return "\n".join(rows)
 
 
@@ -143,6 +178,11 @@ class Painter:
                 rr.SeriesLines(colors=cd, names=f"leg {leg}: l{leg} desired", widths=1.5),
                 static=True,
             )
+            log(
+                paths.tracking(leg),
+                rr.SeriesLines(colors=c, names=f"leg {leg}: l{leg} desired - measured", widths=2),
+                static=True,
+            )
         for path in (paths.ANGLE_STRIKES, paths.LENGTH_STRIKES):
             log(
                 path,
@@ -151,8 +191,20 @@ class Painter:
                 ),
                 static=True,
             )
-        log(paths.CAN_JITTER, rr.SeriesLines(names="command jitter p99 (ms)"), static=True)
+        jitter = "command jitter p99 (ms)"
+        log(
+            paths.CAN_JITTER,
+            rr.SeriesLines(colors=JITTER_COLOUR, names=jitter, widths=2),
+            rr.SeriesPoints(colors=JITTER_COLOUR, names=jitter, marker_sizes=HEALTH_MARKER_SIZE),
+            static=True,
+        )
+        for path, name in (
+            (paths.CAN_RATE_LOW, f"limit {health.RATE_LOW_FRACTION:g}"),
+            (paths.CAN_RATE_HIGH, f"limit {health.RATE_HIGH_FRACTION:g}"),
+        ):
+            log(path, rr.SeriesLines(colors=LIMIT_COLOUR, names=name, widths=1), static=True)
         self.named = set()
+        self._light("CAN: waiting for the first trial", WAITING_COLOUR)
         if labels:
             self._tally_bars()
         self._status()
@@ -169,6 +221,9 @@ class Painter:
         self.rec.set_time(paths.HOST_TIME, duration=self.last_host)
         for path in (paths.FOOTPRINTS, paths.leg_counterweight(1), paths.leg_counterweight(2)):
             self.rec.log(path, self.rr.Clear(recursive=False))
+        waiting = f"CAN: trial {info.trial}, waiting for frames"
+        self._light(waiting, WAITING_COLOUR)
+        self.rec.log(paths.CAN_STATUS, self.rr.TextDocument(waiting))
         self._status()
 
     def state(self, s: StateSample, contact_x: float, series: bool, draw: bool) -> None:
@@ -184,11 +239,14 @@ class Painter:
             self._at(host, s.t_trial_s)
             self._draw(s, contact_x)
 
-    def command(self, c: CommandSample) -> None:
+    def command(self, c: CommandSample, tracking_m: tuple[float, float] | None = None) -> None:
         host = self._host(c.t_host_s)
         k = self.step_index
         self.series[paths.length_desired(1)].add(host, c.t_trial_s, k, c.l1_d_m)
         self.series[paths.length_desired(2)].add(host, c.t_trial_s, k, c.l2_d_m)
+        if tracking_m is not None:
+            for leg, err_m in zip((1, 2), tracking_m, strict=True):
+                self.series[paths.tracking(leg)].add(host, c.t_trial_s, k, err_m * 1e3)
 
     def heel_strike(self, h: HeelStrikeRecord) -> None:
         rr = self.rr
@@ -234,22 +292,57 @@ class Painter:
             self._status()
 
     def can_health(self, h: Health) -> None:
+        """Periodic frames' rates as fractions of the DBC's (event frames, which have no
+        nominal rate, are counted in the status table), the thresholds, the rejected
+        count, the jitter, the table and the light."""
         rr = self.rr
-        rates, rejected, jitter = h.rates_hz, h.rejected, h.jitter_p99_s
         host = self._host(h.t_host_s)
         self._at(host, self.last_trial)
-        for key, v in rates.items():
+        for key in sorted(h.nominal_hz):
             label = frame_label(key)
-            self._scalar(f"{paths.CAN_RATE}/{paths.can_name(label)}", label, v)
-        for reason, v in rejected.items():
-            self._scalar(f"{paths.CAN_REJECTED}/{paths.can_name(reason)}", f"rejected: {reason}", v)
-        self.rec.log(paths.CAN_JITTER, rr.Scalars(jitter * 1e3))
+            name = f"{label} {h.nominal_hz[key]:g} Hz"
+            self._scalar(f"{paths.CAN_RATE}/{paths.can_name(label)}", name, h.fraction(key))
+        self.rec.log(paths.CAN_RATE_LOW, rr.Scalars(health.RATE_LOW_FRACTION))
+        self.rec.log(paths.CAN_RATE_HIGH, rr.Scalars(health.RATE_HIGH_FRACTION))
+        self.rec.log(paths.CAN_REJECTED, rr.Scalars(float(h.rejected_total)))
+        self.rec.log(paths.CAN_JITTER, rr.Scalars(h.jitter_p99_ms))
+        md = health.health_markdown(h)
+        self.rec.log(paths.CAN_STATUS, rr.TextDocument(md, media_type="text/markdown"))
+        v = health.verdict(h)
+        self._light(v.text, OK_COLOUR if v.ok else FAULT_COLOUR)
+
+    def _light(self, text: str, colour: tuple[int, int, int]) -> None:
+        """The CAN verdict as a filled coloured box (its outline as thick as half the box)
+        with the verdict's text on it."""
+        rr = self.rr
+        w, h = LIGHT_HALF_SIZE
+        self.rec.log(
+            paths.CAN_LIGHT,
+            rr.Boxes2D(centers=[[0.0, 0.0]], half_sizes=[[w, h]], radii=h, colors=[colour]),
+        )
+        self.rec.log(
+            paths.CAN_LIGHT_TEXT,
+            rr.Points2D(
+                [[0.0, 0.0]],
+                radii=0.001,
+                colors=[LIGHT_TEXT_COLOUR],
+                labels=[text],
+                show_labels=True,
+                draw_order=50.0,
+            ),
+        )
 
     def _scalar(self, path: str, name: str, value: float) -> None:
-        """One value of a CAN series, named in the legend the first time it appears."""
+        """One value of a CAN series, named the first time it appears; a line with a dot
+        per window, so the first window shows before there is a line to draw."""
         if path not in self.named:
             self.named.add(path)
-            self.rec.log(path, self.rr.SeriesLines(names=name), static=True)
+            self.rec.log(
+                path,
+                self.rr.SeriesLines(names=name),
+                self.rr.SeriesPoints(names=name, marker_sizes=HEALTH_MARKER_SIZE),
+                static=True,
+            )
         self.rec.log(path, self.rr.Scalars(value))
 
     def end_trial(self, result: TrialResult, tally: dict[str, tuple[int, int]]) -> None:
@@ -324,18 +417,61 @@ class Painter:
         self.rec.log(paths.STATUS, self.rr.TextDocument(text, media_type="text/markdown"))
 
     def _tally_bars(self) -> None:
-        """Bars at x = 1..N (the conditions in session order) and the table naming them."""
+        """The chart (rig.live.charts: bars centred on their labels, Wilson whiskers) and
+        the table naming the bars."""
         rr = self.rr
-        fin = np.array([self.tally.get(k, (0, 0))[1] for k in self.labels], dtype=np.float64)
-        suc = np.array([self.tally.get(k, (0, 0))[0] for k in self.labels], dtype=np.float64)
-        x = np.arange(1, len(self.labels) + 1, dtype=np.float64)
+        chart = charts.tally_chart(self.labels, self.tally, wilson_95)
+        mins, sizes = chart.bar_boxes()
+        view = drawing.to_view
+        centres, half, radii = filled_boxes(mins, sizes)
         self.rec.log(
-            paths.TALLY_FINISHED,
-            rr.BarChart(fin, color=TALLY_FINISHED_COLOUR, abscissa=x, widths=0.8),
+            paths.TALLY_BARS,
+            rr.Boxes2D(
+                centers=view(centres),
+                half_sizes=half,
+                radii=radii,
+                colors=TALLY_SUCCESS_COLOUR,
+                draw_order=10.0,
+            ),
         )
         self.rec.log(
-            paths.TALLY_SUCCESSES,
-            rr.BarChart(suc, color=TALLY_SUCCESS_COLOUR, abscissa=x, widths=0.5),
+            paths.TALLY_INTERVALS,
+            rr.LineStrips2D(
+                [view(w) for w in chart.whiskers()],
+                radii=0.015,
+                colors=TALLY_INTERVAL_COLOUR,
+                draw_order=20.0,
+            ),
+        )
+        self.rec.log(
+            paths.TALLY_LABELS,
+            rr.Points2D(
+                view(chart.label_points()),
+                radii=0.001,
+                colors=TALLY_SUCCESS_COLOUR,
+                labels=[b.label for b in chart.bars],
+                show_labels=True,
+            ),
+        )
+        lines, points, texts = chart.grid()
+        frame = chart.frame()  # in the background's colour: it only holds the margins
+        self.rec.log(
+            paths.TALLY_GRID,
+            rr.LineStrips2D(
+                [view(x) for x in [*lines, frame]],
+                radii=0.006,
+                colors=[TALLY_GRID_COLOUR] * len(lines) + [BACKGROUND],
+            ),
+        )
+        self.rec.log(
+            paths.TALLY_GRID_LABELS,
+            rr.Points2D(
+                view(points),
+                radii=0.001,
+                colors=TALLY_GRID_TEXT_COLOUR,
+                labels=texts,
+                show_labels=True,
+            ),
         )
         table = tally_table(self.labels, self.tally)
         self.rec.log(paths.TALLY_TABLE, rr.TextDocument(table, media_type="text/markdown"))

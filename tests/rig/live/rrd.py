@@ -114,3 +114,17 @@ def host_time_at_trial_starts(path: Path, entity: str) -> tuple[np.ndarray, np.n
     host, trial = sent_times(path, entity)
     starts = np.flatnonzero(np.diff(trial) < 0) + 1
     return host[starts - 1], host[starts]
+
+
+def component_rows(path: Path, entity: str, column: str) -> list:
+    """Every temporal row's value of the component column ending with ``column`` (e.g.
+    "Boxes2D:colors", "TextDocument:text") on ``entity``, in the order sent."""
+    out: list = []
+    for chunk in RrdReader(path).stream():
+        if str(chunk.entity_path) != entity or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        names = [n for n in rb.schema.names if n.endswith(column)]
+        if names:
+            out.extend(rb.column(rb.schema.names.index(names[0])).to_pylist())
+    return out

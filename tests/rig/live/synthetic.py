@@ -29,8 +29,13 @@ from rig.records import (
 )
 from sim_model.params import MODEL2, WalkerParams
 
-STATE_ID = 0x100
-COMMAND_ID = 0x080
+# the DBC's ids, so the health reads the rates against the DBC's
+STATE_ID = 0x160
+ANGLES_ID = 0x170
+COMMAND_ID = 0x140
+HEARTBEAT_ID = 0x030
+HEARTBEAT_EVERY = 50
+"""Samples between heartbeats: 20 Hz at 1 kHz."""
 
 
 def synthetic_trial(
@@ -46,8 +51,14 @@ def synthetic_trial(
     condition: int = 1,
     outcome: str = "success",
     frames: bool = True,
+    rejected_at: tuple[int, ...] = (),
+    heartbeats_dropped: tuple[int, ...] = (),
 ) -> TrialLog:
-    """One trial of ``n_steps`` steps sampled at ``rate_hz``, with every record kind."""
+    """One trial of ``n_steps`` steps sampled at ``rate_hz``, with every record kind.
+
+    The frames: BOARD_STATE, LEG_ANGLES and HOST_CMD per sample, a HEARTBEAT every
+    ``HEARTBEAT_EVERY`` samples except the ``heartbeats_dropped`` (counted from 0), and at
+    each sample index in ``rejected_at`` the BOARD_STATE rejected (``bad_crc``)."""
     p, a, T = params, amplitude_rad, period_s
     lmax = p.l_2max_m
     L = p.l_3_m + lmax
@@ -102,7 +113,12 @@ def synthetic_trial(
         l_d = {stance: lmax, 3 - stance: lmax - p.A_m * math.sin(math.pi * (tau + 0.002) / T)}
         log.commands.append(CommandSample(th_host, t, "TRACK", l_d[1], l_d[2], 0.0, stance))
         if frames:
-            log.frames.append(CanFrame(th_host, "rx", STATE_ID, bytes(8)))
+            status = "bad_crc" if i in rejected_at else "ok"
+            log.frames.append(CanFrame(th_host, "rx", STATE_ID, bytes(8), status))
+            log.frames.append(CanFrame(th_host, "rx", ANGLES_ID, bytes(8)))
+            beat, rest = divmod(i, HEARTBEAT_EVERY)
+            if rest == 0 and beat not in heartbeats_dropped:
+                log.frames.append(CanFrame(th_host, "rx", HEARTBEAT_ID, bytes(8)))
             log.frames.append(CanFrame(th_host + 1e-5 * (i % 7), "tx", COMMAND_ID, bytes(8)))
         next_t = (i + 1) / rate_hz
         if int(next_t // T) != k:  # the swing foot lands between this sample and the next

@@ -1,7 +1,9 @@
 """The dashboard in a real browser: Rerun's bundled web viewer in headless Chromium.
 
 The feeder (``feeder_command``) is ``rig run protocols/demo.yaml --rerun serve`` on the
-virtual robot, paced to real time, serving the dashboard over gRPC. The screenshot goes
+virtual robot, paced to real time, serving the dashboard over gRPC. The test waits until
+both legs' colours show in the walker and in the series, and the CAN light is lit: green,
+since the virtual robot's link is clean. The screenshot goes
 to the test's tmp_path (dashboard.png); with the environment variable ``UPDATE_DOCS=1`` it
 is also copied to docs/dashboard.png, the picture the docs show (otherwise the tracked
 file is left alone, so ``make test`` leaves the worktree clean)::
@@ -34,6 +36,8 @@ VIEWPORT = {"width": 1280, "height": 800}
 #: (SwiftShader): on 2 busy cores one screenshot takes up to ~30 s.
 TIMEOUT_S = 180.0
 SCREENSHOT_TIMEOUT_MS = 60_000
+#: ``rig run`` imports the model and Rerun before it serves: on 2 busy cores, over 30 s.
+FEEDER_START_S = 120.0
 CHROMIUM = shutil.which("chromium")
 
 try:
@@ -47,8 +51,10 @@ pytestmark = [
 ]
 
 # Regions of the 1280 x 800 page (the blueprint's rows: walker, series, status/tally/CAN).
-WALKER_ROWS = (0.04, 0.36)
-SERIES_ROWS = (0.38, 0.68)
+WALKER_ROWS = (0.06, 0.27)
+SERIES_ROWS = (0.30, 0.54)
+#: The CAN light: the third of four columns, the top of the bottom row.
+LIGHT_ROWS, LIGHT_COLUMNS = (0.60, 0.70), (0.46, 0.66)
 
 
 def free_port() -> int:
@@ -94,6 +100,19 @@ def all_drawn(img: np.ndarray, min_px: int = 15) -> dict[str, int]:
     return out
 
 
+def light(img: np.ndarray) -> dict[str, int]:
+    """Pixels of the CAN light's colours in its region: lit once a health window closed."""
+    from rig.live.painter import FAULT_COLOUR, OK_COLOUR
+
+    w = img.shape[1]
+    region = band(img, LIGHT_ROWS)[:, int(LIGHT_COLUMNS[0] * w) : int(LIGHT_COLUMNS[1] * w)]
+    return {"ok": colour_count(region, OK_COLOUR), "fault": colour_count(region, FAULT_COLOUR)}
+
+
+def ready(counts: dict[str, int], lit: dict[str, int]) -> bool:
+    return min(counts.values()) >= 15 and max(lit.values()) >= 2000
+
+
 def stop(proc: subprocess.Popen | None) -> None:
     if proc is not None and proc.poll() is None:
         proc.terminate()
@@ -129,7 +148,7 @@ def test_dashboard_in_headless_chromium(tmp_path):
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
         )
-        wait_listening(grpc_port, feeder)
+        wait_listening(grpc_port, feeder, FEEDER_START_S)
         viewer, _ = start_web_viewer(("127.0.0.1", grpc_port), web_port)
         wait_listening(web_port, viewer)
         page_url = f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_url, safe='')}"
@@ -151,15 +170,16 @@ def test_dashboard_in_headless_chromium(tmp_path):
                 page.goto(page_url, wait_until="load", timeout=30_000)
                 t_end = time.monotonic() + TIMEOUT_S
                 counts: dict[str, int] = {}
+                lit: dict[str, int] = {}
                 while time.monotonic() < t_end:
                     png = page.screenshot(timeout=SCREENSHOT_TIMEOUT_MS)
                     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-                    counts = all_drawn(img)
-                    if min(counts.values()) >= 15:
+                    counts, lit = all_drawn(img), light(img)
+                    if ready(counts, lit):
                         time.sleep(1.0)  # one more second of walking for the picture
                         png = page.screenshot(timeout=SCREENSHOT_TIMEOUT_MS)
                         img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-                        counts = all_drawn(img)
+                        counts, lit = all_drawn(img), light(img)
                         break
                     time.sleep(1.5)
                 save_small_png(png, screenshot)
@@ -171,6 +191,8 @@ def test_dashboard_in_headless_chromium(tmp_path):
         assert min(counts.values()) >= 15, (
             f"leg colours not drawn in both regions after {TIMEOUT_S} s: {counts}; see {screenshot}"
         )
+        # the virtual robot's link is clean: the light is green, never red
+        assert lit["ok"] >= 2000 and lit["fault"] == 0, f"CAN light: {lit}; see {screenshot}"
     finally:
         stop(feeder)
         if viewer is not None:

@@ -11,6 +11,7 @@ from sim_model.params import MODEL1, MODEL2
 from tests.rig.live.rrd import (
     blueprint_count,
     blueprint_values,
+    component_rows,
     host_time_at_trial_starts,
     row_counts,
     scalars,
@@ -39,8 +40,12 @@ def session_rrd(tmp_path_factory):
     path = tmp_path_factory.mktemp("dash") / "session.rrd"
     trials = [
         synthetic_trial(1, 8, t0_host_s=10.0, params=MODEL2, label="model2"),
-        synthetic_trial(2, 5, t0_host_s=20.0, params=MODEL1, label="model1", outcome="fall"),
-    ]
+        # one BOARD_STATE rejected at 1.2 s, the 31st HEARTBEAT (1.5 s) missed
+        synthetic_trial(
+            2, 5, t0_host_s=20.0, params=MODEL1, label="model1", outcome="fall",
+            rejected_at=(1200,), heartbeats_dropped=(30,),
+        ),
+    ]  # fmt: skip
     run_session(path, trials)
     return path, trials
 
@@ -82,7 +87,8 @@ def test_walker_drawing_and_series_are_there(session_rrd):
     # the counterweight is drawn only in the trial with one
     assert counts[paths.leg_counterweight(1)] == pytest.approx(30 * 4.0 + 1, abs=2)
     # one row at the session start, one per finished trial
-    assert counts[paths.TALLY_SUCCESSES] == 3 and counts[paths.TALLY_FINISHED] == 3
+    for entity in (paths.TALLY_BARS, paths.TALLY_INTERVALS, paths.TALLY_LABELS):
+        assert counts[entity] == 3, entity
     assert counts[paths.STATUS] >= 2 + 13
     assert counts[paths.EVENTS] == sum(len(t.events) for t in trials)
     assert counts[paths.CAN_JITTER] > 0
@@ -263,3 +269,121 @@ def test_a_misuse_of_rerun_stops_the_dashboard_instead_of_warning(tmp_path, monk
     assert dash.stopped is not None and "ValueError" in dash.stopped
     [line] = capsys.readouterr().err.splitlines()
     assert line.startswith("dashboard stopped: ValueError: ")
+
+
+def _rgb(packed: int) -> tuple[int, int, int]:
+    return packed >> 24 & 255, packed >> 16 & 255, packed >> 8 & 255
+
+
+def test_the_can_light_is_green_then_red_on_a_rejected_frame_and_a_missed_heartbeat(
+    session_rrd,
+):
+    from rig.live.painter import FAULT_COLOUR, OK_COLOUR, WAITING_COLOUR
+
+    path, _ = session_rrd
+    texts = [t[0] for t in component_rows(path, paths.CAN_LIGHT_TEXT, "Points2D:labels")]
+    colours = [_rgb(c[0]) for c in component_rows(path, paths.CAN_LIGHT, "Boxes2D:colors")]
+    assert len(texts) == len(colours)
+    lit = {WAITING_COLOUR: "waiting", OK_COLOUR: "ok", FAULT_COLOUR: "fault"}
+    runs = [lit[c] for i, c in enumerate(colours) if i == 0 or c != colours[i - 1]]
+    # session, trial 1 (4 s, clean), trial 2: clean until the rejected frame at 1.2 s, red
+    # from then to its end (latched: the heartbeat missed at 1.5 s keeps it so)
+    assert runs == ["waiting", "ok", "waiting", "ok", "fault"]
+    assert texts[0] == "CAN: waiting for the first trial"
+    assert texts[1] == "CAN: trial 1, waiting for frames"
+    assert set(texts[2:9]) == {"CAN OK: 0 rejected, 0 heartbeats missed"}  # 4 s: 7 windows
+    # the last window holds the gap: HEARTBEAT's rate, 0.9 of the DBC's, is named
+    assert texts[-1] == (
+        "CAN FAULT: 1 rejected (bad_crc 1), 1 heartbeat missed, off rate: rx HEARTBEAT"
+    )
+    # the window of the rejected frame, before the heartbeat's gap
+    assert "CAN FAULT: 1 rejected (bad_crc 1), 0 heartbeats missed" in texts
+    status = [r[0] for r in component_rows(path, paths.CAN_STATUS, "TextDocument:text")]
+    assert status[0] == "CAN: trial 1, waiting for frames"
+    assert status[1].startswith("**0 rejected**")  # trial 1's first window
+    assert status[-1].startswith("**1 rejected**")
+    _, rejected = scalars(path, paths.CAN_REJECTED)
+    assert rejected[0] == 0.0 and rejected[-1] == 1.0
+
+
+def test_can_rates_are_fractions_of_the_dbcs_with_their_limits(session_rrd):
+    from rig.live import health
+
+    path, _ = session_rrd
+    names = {"rx_BOARD_STATE", "rx_LEG_ANGLES", "rx_HEARTBEAT", "tx_HOST_CMD"}
+    counts = row_counts(path)
+    assert {k.rsplit("/", 1)[1] for k in counts if k.startswith(paths.CAN_RATE + "/rx")} | {
+        k.rsplit("/", 1)[1] for k in counts if k.startswith(paths.CAN_RATE + "/tx")
+    } == names  # HEEL_STRIKE, an event frame, is in the table only
+    _, beat = scalars(path, f"{paths.CAN_RATE}/rx_HEARTBEAT")
+    # 20 Hz is 1; the window with the missed heartbeat, 9 periods in 0.5 s, is 0.9
+    assert sorted(set(np.round(beat, 6))) == [0.9, 1.0]
+    _, state = scalars(path, f"{paths.CAN_RATE}/rx_BOARD_STATE")
+    np.testing.assert_allclose(state, 1.0, atol=3e-3)  # one rejected of 500: 0.998
+    _, low = scalars(path, paths.CAN_RATE_LOW)
+    _, high = scalars(path, paths.CAN_RATE_HIGH)
+    assert set(low) == {health.RATE_LOW_FRACTION} and set(high) == {health.RATE_HIGH_FRACTION}
+    assert len(low) == len(beat)
+    _, jitter = scalars(path, paths.CAN_JITTER)
+    # the synthetic commands leave 0-60 us late: a p99 of 0.07 ms, to the microsecond
+    np.testing.assert_allclose(jitter, 0.07, atol=1e-9)
+
+
+def test_tracking_error_is_desired_minus_measured_at_the_same_sample(session_rrd):
+    path, trials = session_rrd
+    for leg in (1, 2):
+        t, err_mm = scalars(path, paths.tracking(leg))
+        log = trials[0]
+        want = [
+            1e3 * ((c.l1_d_m - s.l1_m) if leg == 1 else (c.l2_d_m - s.l2_m))
+            for s, c in zip(log.states[::5], log.commands[::5], strict=True)
+        ]
+        np.testing.assert_allclose(err_mm[: len(want)], want, atol=1e-9)
+        np.testing.assert_allclose(t[: len(want)], [c.t_host_s - 10.0 for c in log.commands[::5]])
+        assert np.abs(err_mm).max() > 0.1  # the synthetic command leads by 2 ms
+
+
+def test_the_tally_chart_carries_live_wilson_intervals(session_rrd):
+    from rig.stats import wilson_interval
+
+    path, _ = session_rrd
+    labels = component_rows(path, paths.TALLY_LABELS, "Points2D:labels")
+    # conditions in session order (sorted labels here: model1, model2), after each trial
+    assert labels == [["1: 0/0", "2: 0/0"], ["1: 0/0", "2: 1/1"], ["1: 0/1", "2: 1/1"]]
+    whiskers = component_rows(path, paths.TALLY_INTERVALS, "LineStrips2D:strips")
+    assert [len(w) for w in whiskers] == [0, 1, 2]
+    height = 1.0  # two conditions: the chart's 100 % is 1
+    for strip, (s, n) in zip(whiskers[-1], [(0, 1), (1, 1)], strict=True):
+        ys = sorted(-p[1] for p in strip)  # the view's y points down
+        lo, hi = wilson_interval(s, n, 0.95)
+        assert ys[0] == pytest.approx(lo * height, abs=1e-6)
+        assert ys[-1] == pytest.approx(hi * height, abs=1e-6)
+        assert [p[0] for p in strip[2:4]] == pytest.approx([1.0 + s, 1.0 + s])  # the stem
+    bars = component_rows(path, paths.TALLY_BARS, "Boxes2D:centers")
+    assert [[round(c[0], 6) for c in b] for b in bars] == [[], [2.0], [2.0]]  # 0/1: no bar
+
+
+def test_the_blueprint_reads_the_health_on_fixed_axes_and_keeps_legends_off_the_data():
+    import rerun.blueprint as rrb
+
+    from rig.live import blueprint
+
+    views = {}
+
+    def walk(c):
+        for x in c.contents:
+            if isinstance(x, rrb.Container):
+                walk(x)
+            else:
+                views[str(x.origin)] = x
+
+    walk(blueprint.make_blueprint().root_container)
+    rates, jitter = views[paths.CAN_RATE], views[paths.CAN_JITTER]
+    assert rates.properties["ScalarAxis"].range.as_arrow_array().to_pylist() == [[0.0, 1.3]]
+    assert jitter.properties["ScalarAxis"].range.as_arrow_array().to_pylist() == [[0.0, 2.0]]
+    assert "(ms)" in str(jitter.name) and "1 = nominal" in str(rates.name)
+    for origin in (paths.ANGLE, paths.LENGTH, paths.TRACKING, paths.CAN_RATE, paths.CAN_JITTER):
+        legend = views[origin].properties["PlotLegend"]
+        assert legend.visible.as_arrow_array().to_pylist() == [False], origin
+    assert {paths.TALLY, paths.TALLY_TABLE, paths.CAN_LIGHT, paths.CAN_STATUS} <= set(views)
+    assert type(views[paths.TALLY]).__name__ == "Spatial2DView"

@@ -90,7 +90,7 @@ def test_replaying_a_session_gives_the_same_series(tmp_path, session_dir, trials
             np.testing.assert_allclose(tb, ta, atol=1e-6)
             np.testing.assert_allclose(vb, va, atol=1e-9)
     assert cb[paths.ANGLE_STRIKES] == sum(len(t.heel_strikes) for t in trials)
-    assert cb[paths.TALLY_SUCCESSES] == 1 + 2
+    assert cb[paths.TALLY_BARS] == cb[paths.TALLY_LABELS] == 1 + 2
 
 
 def test_replaying_one_trial_file_in_real_time_keeps_pace(tmp_path, session_dir):

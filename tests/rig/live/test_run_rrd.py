@@ -11,9 +11,11 @@ from rig.cli import main
 from rig.live import paths
 from rig.session import load_session
 from tests.rig.live.rrd import (
+    component_rows,
     host_time_at_trial_starts,
     per_trial,
     row_counts,
+    scalars,
     sent_times,
     verify,
 )
@@ -120,3 +122,31 @@ def test_host_time_increases_across_the_trials_of_a_session(demo_run):
         )
         host, _ = sent_times(rrd, entity)
         assert int(np.count_nonzero(np.diff(host) < 0)) == 0, f"{entity}: not monotonic"
+
+
+def test_the_virtual_robots_link_reads_healthy_against_the_dbc(demo_run):
+    """The virtual robot's link is clean: every health window of every trial says so, in
+    the light and in the table, with each periodic frame at its DBC rate; the tracking
+    error is the controller's lag, a few mm, never the metres a mismatched pairing gives."""
+    from rig.live import health
+
+    rrd, session_dir = demo_run
+    n = len(load_session(session_dir).trials)
+    texts = [t[0] for t in component_rows(rrd, paths.CAN_LIGHT_TEXT, "Points2D:labels")]
+    verdicts = [t for t in texts if not t.startswith("CAN: ")]
+    assert len(texts) - len(verdicts) == 1 + n  # "waiting": the session, then each trial
+    assert verdicts and set(verdicts) == {"CAN OK: 0 rejected, 0 heartbeats missed"}
+    tables = [r[0] for r in component_rows(rrd, paths.CAN_STATUS, "TextDocument:text")]
+    assert all(t.startswith("**0 rejected**") for t in tables if not t.startswith("CAN: "))
+    rates = [k for k in row_counts(rrd) if k.startswith(paths.CAN_RATE + "/") and "limits" not in k]
+    assert sorted(rates) == [
+        f"{paths.CAN_RATE}/{k}"
+        for k in ("rx_BOARD_STATE", "rx_HEARTBEAT", "rx_LEG_ANGLES", "tx_HOST_CMD")
+    ]
+    for entity in rates:
+        _, v = scalars(rrd, entity)
+        assert len(v) == len(verdicts), entity
+        assert np.all((v >= health.RATE_LOW_FRACTION) & (v <= health.RATE_HIGH_FRACTION)), entity
+    for leg in (1, 2):
+        _, err_mm = scalars(rrd, paths.tracking(leg))
+        assert len(err_mm) > 500 and 0.1 < np.abs(err_mm).max() < 50.0
