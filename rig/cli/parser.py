@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from rig.cli.calibrate import cmd_calibrate
+from rig.cli.compare import add_compare_parser
 from rig.cli.common import MAX_MODEL_TRIALS, Parser, Version, float_list, number, scheduler_address
 from rig.cli.export import add_export_parser
 from rig.cli.model import cmd_predict, cmd_sim, cmd_sweep
@@ -240,4 +241,5 @@ def build_parser() -> argparse.ArgumentParser:
     vb.set_defaults(func=cmd_virtual_board)
 
     add_export_parser(sub)  # rig/cli/export.py
+    add_compare_parser(sub)  # rig/cli/compare.py
     return ap
