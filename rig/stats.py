@@ -7,10 +7,12 @@
 - two rates compared: the difference with Newcombe's interval, the conditional odds ratio
   with its exact interval, the Miettinen-Nurminen score test of a non-zero difference and the
   equivalence test made of two of them (TOST), and the exact power of Fisher's test;
-- the trend of success with the counterweight arm (logistic regression);
+- the trend of success with the counterweight arm (logistic regression, Firth-penalized where
+  separation threatens, with profile-likelihood intervals and likelihood-ratio tests);
 - a predictive check of each condition's step counts against the model's;
-- the survival of steps: per-step failure probability, mean first-passage time and the
-  Kaplan-Meier curve, with trials that walked to the track end or to max_steps right-censored;
+- the survival of steps: the launch's failure probability apart from the per-step hazard
+  after it, the walk's mean first-passage time, the Kaplan-Meier curve with its band, with
+  trials that walked to the track end or to max_steps right-censored;
 - a per-condition summary of the finished trials.
 
 statsmodels is imported by the functions that use it (a second of imports).
@@ -26,7 +28,6 @@ outcome rules above; the report's tests check them against statsmodels and scipy
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -398,11 +399,25 @@ def compare_rates(
 # --------------------------------------------------------------------------------------
 # logistic trend of success with the counterweight arm
 
+#: Firth's penalty is used below this many of the rarer outcome per coefficient (Peduzzi et
+#: al. 1996's 10 events per variable): there, separation threatens and ML's estimates are
+#: biased away from zero; it is always used where the ML estimate does not exist.
+FIRTH_BELOW_EVENTS_PER_COEFFICIENT = 10.0
+#: The coefficients' likelihood-ratio (profile) intervals: 95 %.
+TREND_CONFIDENCE = 0.95
+
 
 @dataclass(frozen=True)
 class Coefficient:
     """One logistic-regression coefficient, on the log-odds scale per unit of its variable
-    (``l_6``: per metre, ``m_c``: per kilogram). Intervals and p-values are Wald (z)."""
+    (``l_6``: per metre, ``m_c``: per kilogram, ``m_c*l_6``: per kg m).
+
+    ``ci_low``/``ci_high``: the profile-likelihood 95 % interval, and ``p_value``: the
+    likelihood-ratio test of the coefficient being 0 (both of the penalized likelihood
+    where the fit is Firth's); they hold where Wald's do not (a steep likelihood near
+    separation). ``wald_*`` and ``std_error``: from the (penalized) information at the
+    estimate, for comparison. An interval end is +-inf where the likelihood never falls
+    far enough."""
 
     name: str
     estimate: float
@@ -410,17 +425,24 @@ class Coefficient:
     ci_low: float
     ci_high: float
     p_value: float
+    lr_statistic: float = math.nan
+    wald_ci_low: float = math.nan
+    wald_ci_high: float = math.nan
+    wald_p: float = math.nan
 
 
 @dataclass(frozen=True)
 class LogisticFit:
-    """A binomial GLM (logit link) fit, or why there is none.
+    """A logistic regression (logit link) fit, or why there is none.
 
-    ``status``: ``ok``; ``empty`` (no trials); ``single_value`` (a regressor has fewer than two
-    distinct values, so its slope is not identifiable); ``rank_deficient`` (regressors are
-    collinear); ``separation`` (all successes, all failures, or outcomes perfectly or
-    quasi-perfectly separated by the regressors: the maximum-likelihood estimate does not
-    exist); ``failed`` (the fit itself raised). Coefficients are nan unless ``ok``.
+    ``status``: ``ok`` (fitted); ``empty`` (no trials); ``single_value`` (a regressor has
+    fewer than two distinct values, so its slope is not identifiable); ``rank_deficient``
+    (the design cannot tell the regressors apart); ``failed`` (the iterations did not
+    converge). Coefficients are nan unless ``ok``.
+
+    ``method``: ``ml`` (maximum likelihood) or ``firth`` (Firth's penalized likelihood,
+    Jeffreys prior: where the ML estimate does not exist, ``separated``, or where events are
+    few, see ``FIRTH_BELOW_EVENTS_PER_COEFFICIENT``); ``note`` says why.
     """
 
     formula: str
@@ -429,6 +451,11 @@ class LogisticFit:
     n_trials: int
     successes: int
     coefficients: tuple[Coefficient, ...]
+    method: str = ""
+    separated: bool = False
+    """True: the outcomes are (quasi-)completely separated: no finite ML estimate."""
+    log_likelihood: float = math.nan
+    """At the estimate (penalized where ``firth``)."""
 
     @property
     def ok(self) -> bool:
@@ -443,12 +470,15 @@ class LogisticFit:
 
 @dataclass(frozen=True)
 class TrendFit:
-    """Success against the counterweight arm: one fit per mass and one pooled over masses."""
+    """Success against the counterweight arm: one fit per mass and pooled over masses."""
 
     per_mass: dict[float, LogisticFit]
     """m_c [kg] -> fit of success ~ 1 + l_6."""
     pooled: LogisticFit
     """success ~ 1 + l_6 + m_c over all trials."""
+    moment: LogisticFit | None = None
+    """success ~ 1 + l_6 + m_c + m_c*l_6: the counterweight's static moment about the hip
+    as its own term (its likelihood-ratio test: does the moment matter beyond the two)."""
 
 
 def _nan_fit(formula, names, status, note, y) -> LogisticFit:
@@ -483,7 +513,126 @@ def _separated(X: np.ndarray, y: np.ndarray) -> bool:
     return bool(res.status == 0 and -res.fun > 1e-7 * len(y))
 
 
-def _fit_logit(y: np.ndarray, columns: dict[str, np.ndarray], formula: str) -> LogisticFit:
+def logit_loglik(X: np.ndarray, y: np.ndarray, beta: np.ndarray, firth: bool) -> float:
+    """The log-likelihood at ``beta``; with ``firth``, plus 1/2 log det of the Fisher
+    information (Firth's penalty: the Jeffreys prior)."""
+    eta = X @ beta
+    ll = float(np.sum(y * eta - np.logaddexp(0.0, eta)))
+    if firth:
+        p = 0.5 * (1.0 + np.tanh(0.5 * eta))
+        sign, logdet = np.linalg.slogdet(X.T @ ((p * (1.0 - p))[:, None] * X))
+        ll += 0.5 * logdet if sign > 0 else -math.inf
+    return ll
+
+
+def _score(X: np.ndarray, y: np.ndarray, beta: np.ndarray, firth: bool):
+    """The (penalized) log-likelihood's gradient and the Fisher information at ``beta``.
+    Firth's modified score U* = X'(y - p + h (1/2 - p)), h the hat matrix's diagonal, is
+    the penalized likelihood's exact gradient."""
+    p = 0.5 * (1.0 + np.tanh(0.5 * (X @ beta)))
+    w = p * (1.0 - p)
+    info = X.T @ (w[:, None] * X)
+    resid = y - p
+    if firth:
+        h = w * np.einsum("ij,jk,ik->i", X, np.linalg.inv(info), X)
+        resid = resid + h * (0.5 - p)
+    return X.T @ resid, info
+
+
+def _newton(
+    X: np.ndarray,
+    y: np.ndarray,
+    firth: bool,
+    beta0: np.ndarray,
+    fixed: int | None = None,
+    max_iter: int = 200,
+) -> tuple[np.ndarray, bool]:
+    """Maximise the (penalized) log-likelihood over every coefficient but ``fixed`` (kept at
+    ``beta0``'s value), by Newton's method with step halving. ML: the Fisher information is
+    the Hessian. Firth: the Hessian of the penalized likelihood is the modified score's
+    Jacobian, by central differences (the Fisher information alone converges only linearly
+    where the penalty dominates, e.g. all successes); the Fisher information where that is
+    not negative definite."""
+    beta = beta0.astype(float).copy()
+    free = np.array([i for i in range(X.shape[1]) if i != fixed])
+    ll = logit_loglik(X, y, beta, firth)
+    for _ in range(max_iter):
+        try:
+            full, info = _score(X, y, beta, firth)
+            score = full[free]
+            if np.max(np.abs(score)) < 1e-10:
+                return beta, True
+            hess = info[np.ix_(free, free)]
+            if firth:
+                jac = np.empty((free.size, free.size))
+                for col, i in enumerate(free):
+                    d = 1e-6 * (1.0 + abs(beta[i]))
+                    up, down = beta.copy(), beta.copy()
+                    up[i] += d
+                    down[i] -= d
+                    jac[:, col] = (_score(X, y, up, True)[0] - _score(X, y, down, True)[0])[
+                        free
+                    ] / (2 * d)
+                neg = -0.5 * (jac + jac.T)
+                if np.all(np.linalg.eigvalsh(neg) > 0):
+                    hess = neg
+            step = np.linalg.solve(hess, score)
+        except np.linalg.LinAlgError:
+            return beta, False
+        t = 1.0
+        for _ in range(40):
+            trial = beta.copy()
+            trial[free] += t * step
+            ll_trial = logit_loglik(X, y, trial, firth)
+            if ll_trial >= ll - 1e-12 * max(1.0, abs(ll)):
+                break
+            t *= 0.5
+        beta, ll = trial, ll_trial
+        if np.max(np.abs(t * step)) < 1e-12 * (1.0 + np.max(np.abs(beta))):
+            return beta, True
+    return beta, False
+
+
+def _profile(X, y, firth, beta_hat, j) -> float:
+    """The profile (penalized) log-likelihood of coefficient ``j`` at ``beta_hat[j]``."""
+    beta, _ = _newton(X, y, firth, beta_hat, fixed=j)
+    return logit_loglik(X, y, beta, firth)
+
+
+def _profile_bound(X, y, firth, beta_hat, j, ll_hat, se, direction) -> float:
+    """Where the profile log-likelihood of coefficient ``j`` falls chi2_1(0.95) / 2 below its
+    maximum, on one side (``direction`` +1 or -1); +-inf if it never does."""
+    from scipy.optimize import brentq
+
+    drop = 0.5 * sps.chi2.ppf(TREND_CONFIDENCE, 1)
+    start = beta_hat.copy()
+
+    def f(b: float) -> float:
+        trial = start.copy()
+        trial[j] = b
+        return _profile(X, y, firth, trial, j) - (ll_hat - drop)
+
+    width = se if math.isfinite(se) and se > 0 else 1.0
+    inner = beta_hat[j]
+    for _ in range(40):
+        outer = beta_hat[j] + direction * width
+        if f(outer) < 0.0:
+            lo, hi = sorted((inner, outer))
+            return float(brentq(f, lo, hi, xtol=1e-10 * (1.0 + abs(beta_hat[j])), rtol=1e-12))
+        inner, width = outer, 2.0 * width
+    return direction * math.inf
+
+
+def fit_logistic(
+    y: np.ndarray, columns: dict[str, np.ndarray], formula: str, method: str = "auto"
+) -> LogisticFit:
+    """success ~ 1 + columns. ``method``: ``auto`` (Firth where separation threatens: see
+    ``LogisticFit.method``), ``ml`` or ``firth`` (forced; ``ml`` on separated data gives
+    status ``failed``)."""
+    if method not in ("auto", "ml", "firth"):
+        raise ValueError(f"method {method!r}: use auto, ml or firth")
+    y = np.asarray(y, dtype=float).ravel()
+    columns = {k: np.asarray(v, dtype=float).ravel() for k, v in columns.items()}
     names = ["intercept", *columns]
     if y.size == 0:
         return _nan_fit(formula, names, "empty", "no trials", y)
@@ -497,51 +646,83 @@ def _fit_logit(y: np.ndarray, columns: dict[str, np.ndarray], formula: str) -> L
                 y,
             )
     X = np.column_stack([np.ones(y.size), *columns.values()])
-    if np.linalg.matrix_rank(X) < X.shape[1]:
-        return _nan_fit(formula, names, "rank_deficient", "the regressors are collinear", y)
-    if y.min() == y.max():
-        what = "all successes" if y[0] == 1 else "all failures"
-        return _nan_fit(formula, names, "separation", f"{what}: no finite fit", y)
-    if _separated(X, y):
+    distinct = np.unique(X, axis=0).shape[0]
+    if np.linalg.matrix_rank(X) < X.shape[1] or distinct < X.shape[1]:
         return _nan_fit(
             formula,
             names,
-            "separation",
-            "outcomes are (quasi-)perfectly separated by the regressors: no finite fit",
+            "rank_deficient",
+            f"{distinct} distinct settings cannot tell {X.shape[1]} coefficients apart",
             y,
         )
-    import statsmodels.api as sm
-    from statsmodels.tools.sm_exceptions import PerfectSeparationError, PerfectSeparationWarning
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", PerfectSeparationWarning)
-            res = sm.GLM(y, X, family=sm.families.Binomial()).fit()
-    except (PerfectSeparationError, PerfectSeparationWarning) as e:
-        return _nan_fit(formula, names, "separation", f"statsmodels: {e}", y)
-    except Exception as e:  # noqa: BLE001 - the report must go on; say why
-        return _nan_fit(formula, names, "failed", f"{type(e).__name__}: {e}", y)
-    ci = np.asarray(res.conf_int(0.05))
-    coefs = tuple(
-        Coefficient(
-            name=n,
-            estimate=float(res.params[i]),
-            std_error=float(res.bse[i]),
-            ci_low=float(ci[i, 0]),
-            ci_high=float(ci[i, 1]),
-            p_value=float(res.pvalues[i]),
+    k = int(y.sum())
+    same = y.min() == y.max()
+    separated = bool(same or _separated(X, y))
+    epv = min(k, y.size - k) / X.shape[1]
+    if separated:
+        what = ("all successes" if y[0] == 1 else "all falls") if same else (
+            "outcomes (quasi-)perfectly separated by the regressors")  # fmt: skip
+        note = f"{what}: no ML estimate; Firth-penalized"
+    elif epv < FIRTH_BELOW_EVENTS_PER_COEFFICIENT:
+        note = (
+            f"few events ({min(k, y.size - k)} of the rarer outcome for {X.shape[1]} "
+            "coefficients): Firth-penalized"
         )
-        for i, n in enumerate(names)
-    )
-    return LogisticFit(formula, "ok", "", int(y.size), int(y.sum()), coefs)
+    else:
+        note = ""
+    firth = bool(note) if method == "auto" else method == "firth"
+    if method == "ml" and separated:
+        return _nan_fit(formula, names, "failed", f"{what}: no ML estimate", y)
+    if method != "auto" and not separated:
+        note = "Firth-penalized (requested)" if firth else ""
+    # centred and scaled columns for the iterations; the estimates mapped back exactly
+    centre = np.r_[0.0, X[:, 1:].mean(axis=0)]
+    scale = np.r_[1.0, X[:, 1:].std(axis=0)]
+    Z = np.column_stack([np.ones(y.size), (X[:, 1:] - centre[1:]) / scale[1:]])
+    gamma, converged = _newton(Z, y, firth, np.zeros(X.shape[1]))
+    if not converged or not np.all(np.isfinite(gamma)):
+        return _nan_fit(formula, names, "failed", "the iterations did not converge", y)
+    # beta = T gamma: beta_j = gamma_j / s_j, intercept gamma_0 - sum gamma_j c_j / s_j
+    T = np.diag(1.0 / scale)
+    T[0, 1:] = -centre[1:] / scale[1:]
+    beta_hat = T @ gamma
+    ll_hat = logit_loglik(X, y, beta_hat, firth)
+    p = 0.5 * (1.0 + np.tanh(0.5 * (X @ beta_hat)))
+    cov = np.linalg.inv(X.T @ ((p * (1.0 - p))[:, None] * X))
+    z = _z(TREND_CONFIDENCE)
+    coefs = []
+    for j, name in enumerate(names):
+        se = float(math.sqrt(cov[j, j]))
+        b = float(beta_hat[j])
+        zero = beta_hat.copy()
+        zero[j] = 0.0
+        lr = max(0.0, 2.0 * (ll_hat - _profile(X, y, firth, zero, j)))
+        coefs.append(
+            Coefficient(
+                name=name,
+                estimate=b,
+                std_error=se,
+                ci_low=_profile_bound(X, y, firth, beta_hat, j, ll_hat, se, -1),
+                ci_high=_profile_bound(X, y, firth, beta_hat, j, ll_hat, se, +1),
+                p_value=float(sps.chi2.sf(lr, 1)),
+                lr_statistic=float(lr),
+                wald_ci_low=b - z * se,
+                wald_ci_high=b + z * se,
+                wald_p=float(2.0 * sps.norm.sf(abs(b) / se)),
+            )
+        )
+    return LogisticFit(formula, "ok", note, int(y.size), k, tuple(coefs),
+                       "firth" if firth else "ml", separated, ll_hat)  # fmt: skip
 
 
 def logistic_trend(success, l_6_m, m_c_kg) -> TrendFit:
     """Logistic regression of success (0/1 per finished trial) on the counterweight arm.
 
-    Per mass: success ~ 1 + l_6; pooled: success ~ 1 + l_6 + m_c. Degenerate data give a fit
-    with an explicit ``status`` and nan coefficients, never an exception. Masses are grouped
-    after rounding to 1e-9 kg.
+    Per mass: success ~ 1 + l_6; pooled: success ~ 1 + l_6 + m_c; and with the static
+    moment: success ~ 1 + l_6 + m_c + m_c*l_6. Firth's penalty where separation threatens
+    (``LogisticFit.method``); profile-likelihood intervals and likelihood-ratio tests.
+    Degenerate data give a fit with an explicit ``status`` and nan coefficients, never an
+    exception. Masses are grouped after rounding to 1e-9 kg.
     """
     y = np.asarray(success, dtype=float).ravel()
     l6 = np.asarray(l_6_m, dtype=float).ravel()
@@ -551,11 +732,14 @@ def logistic_trend(success, l_6_m, m_c_kg) -> TrendFit:
     if not np.all((y == 0) | (y == 1)):
         raise ValueError("success must be 0/1 (or bool)")
     per_mass = {
-        float(m): _fit_logit(y[mc == m], {"l_6": l6[mc == m]}, "success ~ 1 + l_6")
+        float(m): fit_logistic(y[mc == m], {"l_6": l6[mc == m]}, "success ~ 1 + l_6")
         for m in np.unique(mc)
     }
-    pooled = _fit_logit(y, {"l_6": l6, "m_c": mc}, "success ~ 1 + l_6 + m_c")
-    return TrendFit(per_mass=per_mass, pooled=pooled)
+    pooled = fit_logistic(y, {"l_6": l6, "m_c": mc}, "success ~ 1 + l_6 + m_c")
+    moment = fit_logistic(
+        y, {"l_6": l6, "m_c": mc, "m_c*l_6": mc * l6}, "success ~ 1 + l_6 + m_c + m_c*l_6"
+    )
+    return TrendFit(per_mass=per_mass, pooled=pooled, moment=moment)
 
 
 # --------------------------------------------------------------------------------------
@@ -628,27 +812,36 @@ def predictive_check(
 class StepSurvival:
     """How long trials keep walking, in steps (heel strikes).
 
-    Constant-hazard (geometric) model: every attempted step fails independently with
-    probability ``hazard``. A trial that fell after reaching k heel strikes attempted k + 1
-    steps (k survived, one failed); a censored trial (track end, max_steps) that reached k
-    attempted k and survived them all. The MLE is failures / attempted steps, and since the
-    likelihood is binomial in form, its interval is the Wilson interval of (failures,
-    attempted steps).
+    The launch apart from the walk: most falls come at the launch (a hand launch outside
+    the gait's basin), so one constant hazard over every step extrapolates them over the
+    whole walk. Hence two parts:
 
-    Mean first-passage time ``mfpt_steps``: the expected number of heel strikes completed
-    before the fall, E[K] with P(K = k) = (1 - h)^k h, i.e. (1 - h) / h = 1/h - 1 (0 when every
-    step fails, inf when none does); its interval maps the hazard's.
+    - launch: ``launch_fail_p`` = trials that fell before their first heel strike / trials
+      observed through it (a trial censored at 0 strikes is not), Wilson interval;
+    - the walk after it: ``step_hazard`` = falls after the first strike / steps attempted
+      after it (a trial that fell after k >= 1 strikes attempted k steps after the first,
+      the last failed; one censored at k >= 1 attempted k - 1 and survived them),
+      Clopper-Pearson (exact binomial) interval, since such falls are few;
+    - ``walking_mfpt_steps``: the mean first-passage time of that walk from the per-step
+      hazard only, (1 - h) / h = the expected heel strikes a walking robot still completes
+      before it falls (inf with no fall after a launch); its interval maps the hazard's.
+
+    ``hazard`` and ``mfpt_steps`` (and ``steps_at_risk``): the older constant hazard over
+    every attempted step, launch included (failures / attempted steps, Wilson), kept for the
+    scripts that read it; it mixes the two parts above.
 
     Kaplan-Meier: ``km_survival[k]`` is S(k) = P(a trial completes at least k steps), for
-    k = ``km_steps`` = 0..max. A fall after k strikes is an event at step k + 1; a censored
-    trial that reached k is at risk up to and including step k. ``km_std_error`` is Greenwood's.
+    integer k = ``km_steps`` = 0..max. A fall after k strikes is an event at step k + 1; a
+    censored trial that reached k is at risk up to and including step k. ``km_std_error``:
+    Greenwood's; ``km_ci_low``/``km_ci_high``: the pointwise log-log (Kalbfleisch-Prentice)
+    band, which stays in [0, 1].
     """
 
     n_trials: int
     failures: int
     censored: int
     steps_at_risk: int
-    """Attempted steps over all trials (the hazard's denominator)."""
+    """Attempted steps over all trials (the constant hazard's denominator)."""
     hazard: float
     hazard_ci_low: float
     hazard_ci_high: float
@@ -661,6 +854,25 @@ class StepSurvival:
     """Trials at risk for step k (k = 0: all trials, by convention)."""
     km_std_error: tuple[float, ...]
     note: str = ""
+    launch_trials: int = 0
+    """Trials observed through the launch (all but those censored at 0 strikes)."""
+    launch_failures: int = 0
+    launch_fail_p: float = math.nan
+    launch_fail_ci_low: float = math.nan
+    launch_fail_ci_high: float = math.nan
+    walking_failures: int = 0
+    """Falls after at least one heel strike."""
+    walking_steps_at_risk: int = 0
+    """Steps attempted after the first heel strike."""
+    step_hazard: float = math.nan
+    step_hazard_ci_low: float = math.nan
+    step_hazard_ci_high: float = math.nan
+    walking_mfpt_steps: float = math.nan
+    walking_mfpt_ci_low: float = math.nan
+    walking_mfpt_ci_high: float = math.nan
+    km_ci_low: tuple[float, ...] = ()
+    km_ci_high: tuple[float, ...] = ()
+    confidence: float = 0.95
 
 
 def _mfpt(h: float) -> float:
@@ -669,11 +881,38 @@ def _mfpt(h: float) -> float:
     return math.inf if h == 0.0 else 1.0 / h - 1.0
 
 
+def clopper_pearson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper-Pearson) binomial interval; (nan, nan) for n = 0."""
+    k, n = _check_counts(k, n)
+    if n == 0:
+        return math.nan, math.nan
+    a = 1.0 - confidence
+    lo = 0.0 if k == 0 else float(sps.beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(sps.beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+def model_step_survival(steps_reached: Sequence[int], min_steps: int) -> StepSurvival:
+    """The model's launches' survival: the Monte Carlo stops a walk at the success cap
+    (``min_steps``), so those that reached it are censored there."""
+    return step_survival(steps_reached, [k < min_steps for k in steps_reached])
+
+
+def _loglog_band(s: float, greenwood: float, z: float) -> tuple[float, float]:
+    """Kalbfleisch-Prentice: log(-log S) +- z sqrt(V) / |log S|, mapped back."""
+    if s >= 1.0 or s <= 0.0 or not math.isfinite(greenwood):
+        return s, s
+    w = z * math.sqrt(greenwood) / abs(math.log(s))
+    return s ** math.exp(w), s ** math.exp(-w)
+
+
 def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
-    """Per-step failure probability, mean first-passage time and Kaplan-Meier curve.
+    """Launch failure, per-step hazard after the launch, mean first-passage time and the
+    Kaplan-Meier curve with its band.
 
     ``steps``: heel strikes each trial reached; ``failed``: True for a fall, False for a trial
-    right-censored at the track end or max_steps (see ``CENSORING_REASONS``).
+    right-censored (track end, max_steps: ``CENSORING_REASONS``; the model's launches at the
+    success cap, min_steps).
     """
     s = np.asarray(steps).ravel()
     f = np.asarray(failed, dtype=bool).ravel()
@@ -685,7 +924,8 @@ def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
     n = int(s.size)
     if n == 0:
         nan = math.nan
-        return StepSurvival(0, 0, 0, 0, nan, nan, nan, nan, nan, nan, (), (), (), (), "no trials")
+        return StepSurvival(0, 0, 0, 0, nan, nan, nan, nan, nan, nan, (), (), (), (), "no trials",
+                            confidence=confidence)  # fmt: skip
     n_fail = int(f.sum())
     at_risk = int(s.sum() + n_fail)
     if at_risk == 0:
@@ -697,11 +937,21 @@ def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
         h = n_fail / at_risk
         lo, hi = wilson_interval(n_fail, at_risk, confidence)
         note = "" if n_fail else "no failures: hazard 0, mean first-passage time infinite"
+    # the launch, then the walk after the first heel strike
+    launch_n = int(np.sum((s > 0) | f))
+    launch_d = int(np.sum((s == 0) & f))
+    l_lo, l_hi = wilson_interval(launch_d, launch_n, confidence)
+    walked = s > 0
+    walk_d = int(np.sum(walked & f))
+    walk_n = int(np.sum(s[walked] - 1 + f[walked]))
+    wh = walk_d / walk_n if walk_n else math.nan
+    w_lo, w_hi = clopper_pearson_interval(walk_d, walk_n, confidence)
     # Kaplan-Meier on event times T = steps + failed
     t = s + f.astype(int)
     t_max = int(t.max())
     km_k = tuple(range(t_max + 1))
-    surv, risk, se = [1.0], [n], [0.0]
+    z = _z(confidence)
+    surv, risk, se, band_lo, band_hi = [1.0], [n], [0.0], [1.0], [1.0]
     cur, greenwood = 1.0, 0.0
     for k in range(1, t_max + 1):
         n_k = int(np.sum(t >= k))
@@ -712,6 +962,9 @@ def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
         surv.append(cur)
         risk.append(n_k)
         se.append(cur * math.sqrt(greenwood) if math.isfinite(greenwood) else 0.0)
+        b_lo, b_hi = _loglog_band(cur, greenwood, z)
+        band_lo.append(b_lo)
+        band_hi.append(b_hi)
     return StepSurvival(
         n_trials=n,
         failures=n_fail,
@@ -728,6 +981,22 @@ def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
         km_at_risk=tuple(risk),
         km_std_error=tuple(se),
         note=note,
+        launch_trials=launch_n,
+        launch_failures=launch_d,
+        launch_fail_p=launch_d / launch_n if launch_n else math.nan,
+        launch_fail_ci_low=l_lo,
+        launch_fail_ci_high=l_hi,
+        walking_failures=walk_d,
+        walking_steps_at_risk=walk_n,
+        step_hazard=wh,
+        step_hazard_ci_low=w_lo,
+        step_hazard_ci_high=w_hi,
+        walking_mfpt_steps=_mfpt(wh),
+        walking_mfpt_ci_low=_mfpt(w_hi),
+        walking_mfpt_ci_high=_mfpt(w_lo),
+        km_ci_low=tuple(band_lo),
+        km_ci_high=tuple(band_hi),
+        confidence=confidence,
     )
 
 

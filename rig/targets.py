@@ -13,6 +13,13 @@ A targets file (``targets/paper.yaml`` is the paper's section IV and Table II) n
   ``restored_energy_j``, ``step_period_s``, ``step_length_m``, ``specific_resistance``:
   ``sim_model.gait.GaitDescriptors``), which the launch does not change:
   they tell the readings apart;
+- ``value_claims`` (``rig report``'s claims table only): one model's steady gait in
+  absolute terms (Tables II and III): ``model`` 1 or 2, ``A_m`` (the controller's amplitude
+  the value is for; omitted: any), ``quantity`` (``QUANTITIES``), ``paper``, ``met_if``
+  (also ``within_percent: 10``, relative to ``paper``);
+- ``trend_claims`` (the report only): the sign of a quantity's change with a parameter
+  (Fig. 13): ``quantity``, ``vary`` (``l_6`` or ``m_c``), ``sign`` (+1 or -1), optionally
+  ``theta_c_rad`` (only conditions at that angle);
 - ``search``: the grid of shared launch and disturbance models: the nominal spread's
   sigmas times ``launch_scale``, a bias ``launch_bias_dtheta_1_rad_s`` on the stance
   leg's rate, and ``kick_sigma_rad_s`` on both legs' rates at every heel strike.
@@ -45,6 +52,10 @@ TARGETS_DIR = Path(__file__).resolve().parents[1] / "targets"
 #: Grid points times launches that one run may ask for (about an hour on 2 cores).
 MAX_LAUNCHES = 2_000_000
 RATIOS = ("speed_m_s", "restored_energy_j", "step_period_s", "step_length_m", "specific_resistance")
+#: What a value or trend claim may be about (``sim_model.gait.GaitDescriptors``' names).
+QUANTITIES = RATIOS
+#: What a trend claim may vary (the counterweight's mass or arm length).
+TREND_VARIES = {"l_6": "l_6_m", "m_c": "m_c_kg"}
 
 
 class TargetsError(RigError):
@@ -90,6 +101,35 @@ class GaitClaim:
 
 
 @dataclass(frozen=True)
+class ValueClaim:
+    """One model's steady-gait quantity as the paper gives it (Tables II and III)."""
+
+    id: str
+    what: str
+    model: int
+    quantity: str
+    paper: float
+    met_if: Tolerance
+    A_m: float | None = None
+    """The controller amplitude the value is for (None: whatever the session's)."""
+
+
+@dataclass(frozen=True)
+class TrendClaim:
+    """The sign of a quantity's change as a counterweight parameter grows (Fig. 13)."""
+
+    id: str
+    what: str
+    quantity: str
+    vary: str
+    """``l_6`` or ``m_c`` (``TREND_VARIES``)."""
+    sign: int
+    """+1: rises, -1: falls."""
+    theta_c_rad: float | None = None
+    """Only conditions at this arm angle (None: every angle)."""
+
+
+@dataclass(frozen=True)
 class Targets:
     name: str
     readings: tuple[str, ...]
@@ -98,6 +138,9 @@ class Targets:
     launch_scale: tuple[float, ...]
     launch_bias_dtheta_1_rad_s: tuple[float, ...]
     kick_sigma_rad_s: tuple[float, ...]
+    value_claims: tuple[ValueClaim, ...] = ()
+    trend_claims: tuple[TrendClaim, ...] = ()
+    source: str = ""
 
     @property
     def grid(self) -> list[tuple[float, float, float]]:
@@ -113,11 +156,15 @@ class Targets:
         return max(c.more_than_steps for c in self.claims) + 1
 
 
-def _tolerance(d: Any, where: str) -> Tolerance:
+def _tolerance(d: Any, where: str, paper: float | None = None) -> Tolerance:
+    """``met_if``; ``within_percent`` (relative to ``paper``) only where a paper value is."""
     if not isinstance(d, dict) or len(d) != 1:
         raise TargetsError(f"{where}.met_if: one of at_most, at_least, between")
     ((kind, v),) = d.items()
     try:
+        if kind == "within_percent" and paper is not None and float(v) >= 0:
+            half = abs(paper) * float(v) / 100
+            return Tolerance(paper - half, paper + half)
         if kind == "at_most":
             return Tolerance(high=float(v))
         if kind == "at_least":
@@ -143,8 +190,10 @@ def _floats(d: dict, key: str, lo: float, hi: float) -> tuple[float, ...]:
     return out
 
 
-def load_targets(name_or_path: str) -> Targets:
-    """A targets file by path, or by name in the repository's targets/ (``paper``)."""
+def load_targets(name_or_path: str, for_fit: bool = True) -> Targets:
+    """A targets file by path, or by name in the repository's targets/ (``paper``).
+    ``for_fit`` False (``rig report``'s claims): readings, outcome claims and the search may
+    be left out, since the report fits nothing."""
     path = Path(name_or_path)
     if not path.exists() and (TARGETS_DIR / f"{name_or_path}.yaml").exists():
         path = TARGETS_DIR / f"{name_or_path}.yaml"
@@ -158,7 +207,7 @@ def load_targets(name_or_path: str) -> Targets:
         raise TargetsError(f"{path}: not a targets file (a mapping with claims and search)")
     readings = tuple(doc.get("readings") or ())
     bad = [r for r in readings if r not in READINGS]
-    if not readings or bad:
+    if (for_fit and not readings) or bad:
         raise TargetsError(f"{path}: readings: choose from {', '.join(READINGS)}")
     claims = []
     for i, c in enumerate(doc.get("claims") or ()):
@@ -175,7 +224,7 @@ def load_targets(name_or_path: str) -> Targets:
         if not 0 <= claim.paper <= 1 or not 1 <= claim.trials <= 10_000:
             raise TargetsError(f"{where}: paper a probability, trials 1..10000")
         claims.append(claim)
-    if not claims:
+    if not claims and for_fit:
         raise TargetsError(f"{path}: no claims: at least one outcome claim is needed")
     gait = []
     for i, c in enumerate(doc.get("gait_claims") or ()):
@@ -188,19 +237,65 @@ def load_targets(name_or_path: str) -> Targets:
         if g.ratio not in RATIOS:
             raise TargetsError(f"{where}: ratio: one of {', '.join(RATIOS)}")
         gait.append(g)
+    values = tuple(_value_claim(c, f"{path}: value_claims[{i}]")
+                   for i, c in enumerate(doc.get("value_claims") or ()))  # fmt: skip
+    trends = tuple(_trend_claim(c, f"{path}: trend_claims[{i}]")
+                   for i, c in enumerate(doc.get("trend_claims") or ()))  # fmt: skip
+    ids = [c.id for c in (*claims, *gait, *values, *trends)]
+    if len(set(ids)) != len(ids):
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        raise TargetsError(f"{path}: claim ids must be unique: {', '.join(dup)}")
     s = doc.get("search")
-    if not isinstance(s, dict):
+    if not isinstance(s, dict) and (for_fit or s is not None):
         raise TargetsError(f"{path}: search: launch_scale, launch_bias_dtheta_1_rad_s, "
                            "kick_sigma_rad_s")  # fmt: skip
+    grid = (
+        (_floats(s, "launch_scale", 0.0, 10.0),
+         _floats(s, "launch_bias_dtheta_1_rad_s", -3.0, 3.0),
+         _floats(s, "kick_sigma_rad_s", 0.0, 2.0))
+        if isinstance(s, dict) else ((), (), ())
+    )  # fmt: skip
     return Targets(
         name=str(doc.get("name", path.stem)),
         readings=readings,
         claims=tuple(claims),
         gait_claims=tuple(gait),
-        launch_scale=_floats(s, "launch_scale", 0.0, 10.0),
-        launch_bias_dtheta_1_rad_s=_floats(s, "launch_bias_dtheta_1_rad_s", -3.0, 3.0),
-        kick_sigma_rad_s=_floats(s, "kick_sigma_rad_s", 0.0, 2.0),
+        launch_scale=grid[0],
+        launch_bias_dtheta_1_rad_s=grid[1],
+        kick_sigma_rad_s=grid[2],
+        value_claims=values,
+        trend_claims=trends,
+        source=str(doc.get("source", "")),
     )
+
+
+def _value_claim(c: Any, where: str) -> ValueClaim:
+    try:
+        paper = float(c["paper"])
+        a = c.get("A_m")
+        v = ValueClaim(str(c["id"]), str(c.get("what", "")), int(c["model"]), str(c["quantity"]),
+                       paper, _tolerance(c.get("met_if"), where, paper),
+                       None if a is None else float(a))  # fmt: skip
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise TargetsError(f"{where}: needs id, model, quantity, paper, met_if "
+                           f"({e.__class__.__name__}: {e})") from None  # fmt: skip
+    if v.model not in (1, 2) or v.quantity not in QUANTITIES:
+        raise TargetsError(f"{where}: model 1 or 2, quantity one of {', '.join(QUANTITIES)}")
+    return v
+
+
+def _trend_claim(c: Any, where: str) -> TrendClaim:
+    try:
+        theta = c.get("theta_c_rad")
+        t = TrendClaim(str(c["id"]), str(c.get("what", "")), str(c["quantity"]), str(c["vary"]),
+                       int(c["sign"]), None if theta is None else float(theta))  # fmt: skip
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise TargetsError(f"{where}: needs id, quantity, vary, sign "
+                           f"({e.__class__.__name__}: {e})") from None  # fmt: skip
+    if t.quantity not in QUANTITIES or t.vary not in TREND_VARIES or t.sign not in (1, -1):
+        raise TargetsError(f"{where}: quantity one of {', '.join(QUANTITIES)}, vary one of "
+                           f"{', '.join(TREND_VARIES)}, sign +1 or -1")  # fmt: skip
+    return t
 
 
 def shared_model(

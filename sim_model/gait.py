@@ -274,3 +274,50 @@ def reach_limit_cycle(params: WalkerParams, walk_steps: int = 20) -> LimitCycle:
     except NoGaitError:
         raise failure from None
     return continue_adaptive(start, params)
+
+
+@dataclass(frozen=True)
+class CycleTrajectory:
+    """A limit cycle's swing phase, fixed point to heel strike, at sample times (model
+    labels: leg 1 the stance leg, leg 2 the swing leg), for phase portraits."""
+
+    t_s: np.ndarray
+    """(n,) from 0 to the step's period."""
+    q: np.ndarray
+    """(n, 8) eq. 1 coordinates."""
+    qd: np.ndarray
+    """(n, 8) their rates."""
+
+    def theta(self, leg: int) -> np.ndarray:
+        return self.q[:, 2 if leg == 1 else 6]
+
+    def dtheta(self, leg: int) -> np.ndarray:
+        return self.qd[:, 2 if leg == 1 else 6]
+
+
+def cycle_trajectory(lc: LimitCycle, n_points: int = 200) -> CycleTrajectory:
+    """The step of ``lc`` from its fixed point, sampled at ``n_points`` even times over its
+    period: the step map keeps only the section, a phase portrait needs the path between.
+    scipy's DOP853 on the model's right-hand side at the step map's tolerances; no events,
+    as the period is known."""
+    from scipy.integrate import solve_ivp
+
+    from sim_model.dynamics import N_Q, N_Y, rhs
+
+    params, start = lc.params, lc.state
+    p = params.to_array(tau0_s=start.tau0_s, l_hold_m=start.l_1_m)
+    q0, qd0 = start.full_state(params)
+    y0 = np.zeros(N_Y)
+    y0[:N_Q], y0[N_Q : 2 * N_Q] = q0, qd0
+
+    def f(t: float, y: np.ndarray) -> np.ndarray:
+        dy = np.empty_like(y)
+        rhs(t, y, p, dy)
+        return dy
+
+    t = np.linspace(0.0, lc.step.period_s, n_points)
+    sol = solve_ivp(f, (0.0, t[-1]), y0, method="DOP853", t_eval=t, rtol=RTOL, atol=ATOL)
+    if not sol.success:
+        raise NoGaitError("integrator", sol.message)
+    y = sol.y.T
+    return CycleTrajectory(t, y[:, :N_Q].copy(), y[:, N_Q : 2 * N_Q].copy())

@@ -1,5 +1,8 @@
-# The paper's claims that a launch and disturbance model can be fitted to
-# (`rig calibrate --targets paper`; the format: rig/targets.py).
+# The paper's claims: those a launch and disturbance model can be fitted to
+# (`rig calibrate --targets paper`: claims, gait_claims), and every claim a session
+# can speak to (`rig report`'s "The paper's claims" table: claims, value_claims,
+# trend_claims). The format: rig/targets.py. A lab adds its own claims in a copy
+# (`rig report --claims FILE`).
 #
 # Section IV: the same operator launched Model 1 (no counterweights) and Model 2
 # (Table I's) by hand; Model 1 "could not walk more than 5 steps", Model 2 walked
@@ -9,7 +12,7 @@
 # Table II: Model 2 / Model 1 walking speed 0.6100 / 0.5523 m/s and restored energy
 # per step; these depend on the reading of Table I, not on the launch.
 name: paper
-source: the paper's section IV and Table II
+source: the paper's section IV, Tables II and III, Fig. 13
 readings: [table_i, b]          # sim_model.params.READINGS: (Model 1, Model 2) preset pairs
 claims:
   - id: model1_at_most_5_steps
@@ -37,6 +40,55 @@ gait_claims:
     ratio: restored_energy_j
     paper: 1.43
     met_if: {between: [1.2, 1.7]}
+# Tables II and III, each value on its own: one model's steady gait at one amplitude A.
+# The paper gives no uncertainty; the tolerances (10 % of the paper's value) are this
+# file's, and set what "equivalent" means in the report. Restored energy: the paper's
+# "restored mechanical energy in one step", the rig's net actuator work per step (the
+# model's restored_energy_j); specific resistance: that energy / (M g step length).
+# Table III's header reads "Model 2 Model 1" but its first column repeats Table II's
+# Model 1 values; read here as Model 1, Model 2 (as README's "The model against the
+# paper" does), so its Model 1 row is probably a copy of Table II's.
+value_claims:
+  - {id: table2_model1_speed, what: "Model 1 walks at 0.5523 m/s (Table II)", model: 1,
+     A_m: 0.08, quantity: speed_m_s, paper: 0.5523, met_if: {within_percent: 10}}
+  - {id: table2_model2_speed, what: "Model 2 walks at 0.6100 m/s (Table II)", model: 2,
+     A_m: 0.08, quantity: speed_m_s, paper: 0.6100, met_if: {within_percent: 10}}
+  - {id: table2_model1_energy, what: "Model 1 restores 0.2076 J per step (Table II)",
+     model: 1, A_m: 0.08, quantity: restored_energy_j, paper: 0.2076,
+     met_if: {within_percent: 10}}
+  - {id: table2_model2_energy, what: "Model 2 restores 0.2960 J per step (Table II)",
+     model: 2, A_m: 0.08, quantity: restored_energy_j, paper: 0.2960,
+     met_if: {within_percent: 10}}
+  - {id: table2_model1_sr, what: "Model 1's specific resistance is 0.1921 (Table II)",
+     model: 1, A_m: 0.08, quantity: specific_resistance, paper: 0.1921,
+     met_if: {within_percent: 10}}
+  - {id: table2_model2_sr, what: "Model 2's specific resistance is 0.1723 (Table II)",
+     model: 2, A_m: 0.08, quantity: specific_resistance, paper: 0.1723,
+     met_if: {within_percent: 10}}
+  - {id: table3_model1_speed, what: "Model 1 walks at 0.5523 m/s (Table III, as Table II)",
+     model: 1, A_m: 0.10, quantity: speed_m_s, paper: 0.5523, met_if: {within_percent: 10}}
+  - {id: table3_model2_speed, what: "Model 2 walks at 0.9358 m/s (Table III)", model: 2,
+     A_m: 0.10, quantity: speed_m_s, paper: 0.9358, met_if: {within_percent: 10}}
+  - {id: table3_model1_energy, what: "Model 1 restores 0.2076 J per step (Table III, as Table II)",
+     model: 1, A_m: 0.10, quantity: restored_energy_j, paper: 0.2076,
+     met_if: {within_percent: 10}}
+  - {id: table3_model2_energy, what: "Model 2 restores 2.9977 J per step (Table III)",
+     model: 2, A_m: 0.10, quantity: restored_energy_j, paper: 2.9977,
+     met_if: {within_percent: 10}}
+  - {id: table3_model1_sr, what: "Model 1's specific resistance is 0.1921 (Table III, as Table II)",
+     model: 1, A_m: 0.10, quantity: specific_resistance, paper: 0.1921,
+     met_if: {within_percent: 10}}
+  - {id: table3_model2_sr, what: "Model 2's specific resistance is 0.1260 (Table III)",
+     model: 2, A_m: 0.10, quantity: specific_resistance, paper: 0.1260,
+     met_if: {within_percent: 10}}
+# Fig. 13 (the experiment): "increasing the counterweight length and mass, the walking
+# speed gets faster", like Fig. 8 (theta_c 1.18 rad). Fig. 14 (stride per period) has no
+# trend stated in the text, and its curves did not survive: no claim is made of it.
+trend_claims:
+  - {id: fig13_speed_rises_with_l6, what: "Speed rises with the arm length l_6 (Fig. 13)",
+     quantity: speed_m_s, vary: l_6, sign: 1, theta_c_rad: 1.18}
+  - {id: fig13_speed_rises_with_m_c, what: "Speed rises with the counterweight mass m_c (Fig. 13)",
+     quantity: speed_m_s, vary: m_c, sign: 1, theta_c_rad: 1.18}
 # The launch and disturbance shared by both models, searched on this grid: the
 # nominal launch spread's sigmas times launch_scale, a bias on the stance leg's rate,
 # and Gaussian changes of both legs' rates at every heel strike.

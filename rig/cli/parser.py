@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 
 from rig.cli.calibrate import cmd_calibrate
-from rig.cli.compare import add_compare_parser
 from rig.cli.common import MAX_MODEL_TRIALS, Parser, Version, float_list, number, scheduler_address
+from rig.cli.compare import add_compare_parser
 from rig.cli.export import add_export_parser
 from rig.cli.model import cmd_predict, cmd_sim, cmd_sweep
 from rig.cli.session import cmd_replay, cmd_report, cmd_run, cmd_validate, cmd_virtual_board
@@ -96,6 +96,12 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-model", action="store_true", help="skip the model predictions")
     rp.add_argument(
         "--calibration", metavar="FILE", help="also predict with this calibration (rig calibrate)"
+    )
+    rp.add_argument(
+        "--claims",
+        metavar="FILE|paper|none",
+        default="paper",
+        help="the claims tested on the session (default paper: targets/paper.yaml; none: skip)",
     )
     executor_args(rp)
     rp.set_defaults(func=cmd_report)

@@ -306,6 +306,7 @@ def cmd_report(args) -> int:
             trial=args.trial,
             model=not args.no_model,
             calibration=Path(args.calibration) if args.calibration else None,
+            claims=args.claims,
             executor=ex,
         )
         return _report(Path(args.session), options)

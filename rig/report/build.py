@@ -26,6 +26,7 @@ from typing import Any
 from rig.errors import RigError
 from rig.predict import Prediction
 from rig.protocol import Protocol, protocol_from_resolved
+from rig.report.claims import ClaimsResult
 from rig.report.compare import (
     PairResult,
     compare_conditions,
@@ -33,12 +34,12 @@ from rig.report.compare import (
     verdict,
     verdict_numbers,
 )
-from rig.report.descriptors import TrialDescriptors, read_descriptors
+from rig.report.descriptors import read_descriptors
 from rig.report.labels import has_counterweight, shown_labels
 from rig.report.model import predictions
-from rig.session import SESSION_FILE, Session, TrialRow, load_session
+from rig.report.results import ConditionResult, TrialEntry
+from rig.session import SESSION_FILE, Session, load_session
 from rig.stats import (
-    ConditionSummary,
     PredictiveCheck,
     TrendFit,
     compare_success,
@@ -98,85 +99,9 @@ class ReportOptions:
     """Runs the model's predictions (default: the local pool, all cores)."""
     calibration: Path | None = None
     """A ``rig calibrate`` file: its model is predicted beside the nominal one."""
-
-
-@dataclass
-class TrialEntry:
-    """One finished trial: its trials.csv row and what its MCAP adds."""
-
-    row: TrialRow
-    desc: TrialDescriptors
-
-    @property
-    def finished(self) -> bool:
-        """A success or a fall (an abort is a rig fault, not a walk)."""
-        return self.row.outcome != "abort"
-
-
-@dataclass
-class ConditionResult:
-    """One condition: the rig's statistics, the model's prediction and their comparison."""
-
-    index: int
-    label: str
-    """The protocol's (conditions.csv, trials.csv)."""
-    m_c_kg: float
-    l_6_m: float
-    theta_c_rad: float
-    summary: ConditionSummary
-    prediction: Prediction | None
-    calibrated: Prediction | None = None
-    """The calibrated model's prediction (``--calibration``), else None."""
-    held_out: bool = False
-    """The calibration left this condition out of its fit."""
-    total_mass_kg: float = math.nan
-    p_value: float = math.nan
-    p_holm: float = math.nan
-    agree: bool | None = None
-    """Not rejected by the Holm-corrected test (conditions.csv's old column: it does not mean
-    the rates agree); None where there is no test (no finished trial, or no model)."""
-    difference: float = math.nan
-    """Rig rate minus model rate; with its Newcombe 95 % interval."""
-    diff_ci_low: float = math.nan
-    diff_ci_high: float = math.nan
-    tost_p: float = math.nan
-    """TOST p that |difference| >= the equivalence margin."""
-    tost_p_holm: float = math.nan
-    power: float = math.nan
-    """Of the exact test against a difference equal to the margin (``rig.report.compare``)."""
-    verdict: str = ""
-    """``differs``, ``equivalent within ±M``, ``differs, within ±M``, ``inconclusive``; ""
-    without a test (``rig.report.compare``)."""
-    max_steps_reached: int | None = None
-    """The most heel strikes a finished trial reached; None without one (not 0: nothing
-    walked)."""
-    shown_label: str = ""
-    """The label on the pages and figures (``rig.report.labels``)."""
-    steps_observed: tuple[int, ...] = ()
-    """Heel strikes each finished trial reached."""
-    check_nominal: PredictiveCheck | None = None
-    """The step counts against the nominal model's (None without a model)."""
-    check_calibrated: PredictiveCheck | None = None
-    """The step counts against the calibrated model's (None without a calibration)."""
-
-    @property
-    def has_counterweight(self) -> bool:
-        """False for m_c = 0, where l_6 and theta_c mean nothing."""
-        return has_counterweight(self.m_c_kg)
-
-    @property
-    def ci(self) -> tuple[float, float]:
-        """The interval the report shows: Jeffreys if it was asked for, else Wilson."""
-        s = self.summary
-        if s.jeffreys_low is not None and s.jeffreys_high is not None:
-            return s.jeffreys_low, s.jeffreys_high
-        return s.ci_low, s.ci_high
-
-    @property
-    def specific_resistance(self) -> float:
-        """Observed energy per step / (M g mean stride), as the model defines it."""
-        s = self.summary
-        return s.energy_per_step_mean_j / (self.total_mass_kg * 9.81 * s.stride_mean_m)
+    claims: str = "paper"
+    """The claims file tested against the session (``rig.report.claims``): a path, a name
+    in targets/ (``paper``), or ``none``."""
 
 
 @dataclass
@@ -200,6 +125,8 @@ class Report:
     """Conditions against each other (``compare:``, or Model 2 against Model 1)."""
     equivalence_margin: float = math.nan
     """The margin of the equivalence tests (the protocol's ``report.equivalence_margin``)."""
+    claims: ClaimsResult | None = None
+    """The claims file's claims tested on this session (None: ``--claims none``)."""
 
     @property
     def ci_method(self) -> str:
@@ -327,7 +254,7 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
         if options.model
         else {}
     )
-    cal_preds, held_out = {}, ()
+    cal_preds, held_out, cal_protocol = {}, (), None
     calibration = options.calibration or protocol.model_calibration
     if calibration is not None and options.model:
         from rig.calibrate import calibrated_protocol
@@ -377,6 +304,7 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
     margin = protocol.report_settings.equivalence_margin
     _judge_against_model(conds, margin, ALPHA)
     comparisons = compare_conditions(planned_pairs(protocol), conds, options.test, ALPHA)
+    claims = _claims(options, protocol, conds, trials, n_model, cal_protocol)
     done = [t.row for t in trials if t.finished and has_counterweight(t.row.m_c_kg)]
     trend = logistic_trend(
         [r.outcome == "success" for r in done],
@@ -396,4 +324,31 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
         calibration=str(calibration) if cal_preds else None,
         comparisons=comparisons,
         equivalence_margin=margin,
+        claims=claims,
     )
+
+
+def _claims(options: ReportOptions, protocol: Protocol, conds, trials, n_model: int,
+            cal_protocol: Protocol | None) -> ClaimsResult | None:  # fmt: skip
+    """The claims file's claims on this session; the model walked past min_steps for the
+    steps claims that count further (cached like every prediction)."""
+    from rig.report.claims import capped_protocol, evaluate_claims, step_caps
+    from rig.targets import TargetsError, load_targets
+
+    if options.claims == "none":
+        return None
+    try:
+        targets = load_targets(options.claims, for_fit=False)
+    except TargetsError as e:
+        msg = str(e).replace("--targets", "--claims")
+        raise ReportError(msg if msg.startswith("--claims") else f"--claims: {msg}",
+                          status=EXIT_BAD_INPUT) from None  # fmt: skip
+    capped: dict[str, dict] = {"nominal": {}, "calibrated": {}}
+    caps = step_caps(targets, protocol) if options.model else {}
+    for which, base in (("nominal", protocol), ("calibrated", cal_protocol)):
+        cut = capped_protocol(base, caps) if base is not None else None
+        if cut is not None:
+            capped[which] = predictions(cut, n_model, options.cache_dir, options.show_progress,
+                                        executor=options.executor)  # fmt: skip
+    return evaluate_claims(targets, protocol, conds, trials, options.jeffreys,
+                           capped["nominal"], capped["calibrated"])  # fmt: skip

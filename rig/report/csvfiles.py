@@ -3,6 +3,11 @@ comparisons.csv (one row per comparison between two conditions, COMPARISON_COLUM
 trials.csv enriched with each trial's gait descriptors. The pages' tables
 (``rig.report.tables``) show the same rows, so pages and files agree.
 
+Survival: ``hazard`` and ``mfpt_steps`` keep their meaning (one constant hazard over every
+attempted step, the launch included), for the scripts that read them; ``launch_fail_p``
+(falls before the first heel strike), ``step_hazard`` (per step after it) and
+``walking_mfpt_steps`` (from ``step_hazard`` only) are the ones the pages show.
+
 conditions.csv's ``verdict`` (differs, equivalent, inconclusive: ``rig.report.compare``)
 replaced ``agree`` among the first columns; ``agree`` ("not rejected", which is not
 agreement) stays among the extras for the scripts that read it by name.
@@ -26,7 +31,7 @@ from typing import Any
 from rig.report.build import ConditionResult, Report
 from rig.report.fmt import csv_text
 from rig.session import COLUMNS as TRIAL_COLUMNS
-from rig.stats import step_survival
+from rig.stats import StepSurvival, model_step_survival
 
 #: conditions.csv: these columns first, in this order (the extras follow).
 CONDITION_COLUMNS: tuple[str, ...] = (
@@ -77,6 +82,19 @@ CONDITION_EXTRAS: tuple[str, ...] = (
     "mfpt_steps",
     "mfpt_ci_low",
     "mfpt_ci_high",
+    "launch_trials",
+    "launch_falls",
+    "launch_fail_p",
+    "launch_fail_ci_low",
+    "launch_fail_ci_high",
+    "walking_falls",
+    "walking_steps_at_risk",
+    "step_hazard",
+    "step_hazard_ci_low",
+    "step_hazard_ci_high",
+    "walking_mfpt_steps",
+    "walking_mfpt_ci_low",
+    "walking_mfpt_ci_high",
     "test",
     "p_holm",
     "model_trials",
@@ -91,6 +109,9 @@ CONDITION_EXTRAS: tuple[str, ...] = (
     "model_max_abs_eig",
     "model_hazard",
     "model_mfpt_steps",
+    "model_launch_fail_p",
+    "model_step_hazard",
+    "model_walking_mfpt_steps",
     "model_no_gait_reason",
     "fall_reasons",
     "abort_reasons",
@@ -139,21 +160,50 @@ def _reasons(d: dict[str, int]) -> str:
     return "; ".join(f"{k} {v}" for k, v in d.items())
 
 
-def _model_survival(c: ConditionResult) -> tuple[float, float]:
-    """The model's per-step failure probability and mean first-passage time, from its
-    launches (those that reached min_steps censored there)."""
+def model_survival(c: ConditionResult) -> StepSurvival | None:
+    """The model's step survival from its launches (those that reached min_steps censored
+    there); None without a prediction that kept its steps."""
     p = c.prediction
     if p is None or not p.steps_reached:
-        return NAN, NAN
-    s = step_survival(p.steps_reached, [k < p.min_steps for k in p.steps_reached])
-    return s.hazard, s.mfpt_steps
+        return None
+    return model_step_survival(p.steps_reached, p.min_steps)
+
+
+def _survival_record(sv: StepSurvival, m: StepSurvival | None) -> dict[str, Any]:
+    """The survival columns: the older constant hazard (launch included, kept for scripts),
+    then the launch apart from the walk after it."""
+    return {
+        "hazard": sv.hazard,
+        "hazard_ci_low": sv.hazard_ci_low,
+        "hazard_ci_high": sv.hazard_ci_high,
+        "mfpt_steps": sv.mfpt_steps,
+        "mfpt_ci_low": sv.mfpt_ci_low,
+        "mfpt_ci_high": sv.mfpt_ci_high,
+        "launch_trials": sv.launch_trials,
+        "launch_falls": sv.launch_failures,
+        "launch_fail_p": sv.launch_fail_p,
+        "launch_fail_ci_low": sv.launch_fail_ci_low,
+        "launch_fail_ci_high": sv.launch_fail_ci_high,
+        "walking_falls": sv.walking_failures,
+        "walking_steps_at_risk": sv.walking_steps_at_risk,
+        "step_hazard": sv.step_hazard,
+        "step_hazard_ci_low": sv.step_hazard_ci_low,
+        "step_hazard_ci_high": sv.step_hazard_ci_high,
+        "walking_mfpt_steps": sv.walking_mfpt_steps,
+        "walking_mfpt_ci_low": sv.walking_mfpt_ci_low,
+        "walking_mfpt_ci_high": sv.walking_mfpt_ci_high,
+        "model_hazard": m.hazard if m else NAN,
+        "model_mfpt_steps": m.mfpt_steps if m else NAN,
+        "model_launch_fail_p": m.launch_fail_p if m else NAN,
+        "model_step_hazard": m.step_hazard if m else NAN,
+        "model_walking_mfpt_steps": m.walking_mfpt_steps if m else NAN,
+    }
 
 
 def condition_record(c: ConditionResult, report: Report) -> dict[str, Any]:
     """One conditions.csv row as values (CONDITION_COLUMNS, then CONDITION_EXTRAS)."""
     s, p, sv = c.summary, c.prediction, c.summary.survival
     lo, hi = c.ci
-    m_h, m_mfpt = _model_survival(c)
     sr = c.specific_resistance if s.stride_mean_m else NAN
     return {
         "condition": c.index,
@@ -195,12 +245,7 @@ def condition_record(c: ConditionResult, report: Report) -> dict[str, Any]:
         "n_periods": s.n_step_periods,
         "energy_per_step_j": s.energy_per_step_mean_j,
         "specific_resistance": sr,
-        "hazard": sv.hazard,
-        "hazard_ci_low": sv.hazard_ci_low,
-        "hazard_ci_high": sv.hazard_ci_high,
-        "mfpt_steps": sv.mfpt_steps,
-        "mfpt_ci_low": sv.mfpt_ci_low,
-        "mfpt_ci_high": sv.mfpt_ci_high,
+        **_survival_record(sv, model_survival(c)),
         "test": report.options.test if p else "",
         "p_holm": c.p_holm,
         "model_trials": p.n_trials if p else 0,
@@ -213,8 +258,6 @@ def condition_record(c: ConditionResult, report: Report) -> dict[str, Any]:
         "model_energy_per_step_j": p.energy_per_step_j if p else NAN,
         "model_specific_resistance": p.specific_resistance if p else NAN,
         "model_max_abs_eig": p.max_abs_eigenvalue if p else NAN,
-        "model_hazard": m_h,
-        "model_mfpt_steps": m_mfpt,
         "model_no_gait_reason": p.no_gait_reason if p else "",
         "fall_reasons": _reasons(s.fall_reasons),
         "abort_reasons": _reasons(s.abort_reasons),
@@ -293,8 +336,17 @@ def write_comparisons_csv(report: Report, out: Path) -> Path:
     return path
 
 
+def write_claims_csv(report: Report, out: Path) -> Path:
+    """claims.csv in ``out``: the page's claims table (its header alone without claims)."""
+    from rig.report.claims import CLAIM_COLUMNS, claim_records
+
+    path = out / "claims.csv"
+    path.write_text(csv_string(CLAIM_COLUMNS, claim_records(report.claims)), encoding="utf-8")
+    return path
+
+
 def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
-    """conditions.csv and trials.csv in ``out``."""
+    """conditions.csv, trials.csv and claims.csv in ``out`` (the first two returned)."""
     cond = out / "conditions.csv"
     cond.write_text(
         csv_string(CONDITION_COLUMNS + CONDITION_EXTRAS, condition_records(report)),
@@ -304,4 +356,5 @@ def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
     trials.write_text(
         csv_string(TRIAL_COLUMNS + TRIAL_EXTRAS, trial_records(report)), encoding="utf-8"
     )
+    write_claims_csv(report, out)
     return cond, trials

@@ -5,7 +5,8 @@
     counterweight a horizontal line (its l_6 means nothing); per condition label when the
     session does not vary l_6;
 (b) mean stride length per condition (Fig. 14 style; error bars: sample sd over trials);
-(c) Kaplan-Meier curves of the steps reached, censored trials marked;
+(c) Kaplan-Meier curves of the steps reached with their 95 % bands, censored trials marked
+    (one panel per condition past four conditions);
 (d) one trial's heel-strike periods, step by step (and its leg lengths, if logged).
 """
 
@@ -15,7 +16,6 @@ import math
 import textwrap
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -24,38 +24,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rig.live.drawing import LEG_COLOURS  # noqa: E402
+from rig.report import gait_plots as g  # noqa: E402
 from rig.report.build import ConditionResult, Report, TrialEntry  # noqa: E402
-from rig.stats import CENSORING_REASONS, step_survival  # noqa: E402
+from rig.report.figstyle import COLOURS, DPI, LEG, STYLE, Figure, varies_l6  # noqa: E402
+from rig.report.figstyle import groups_by_mass as _groups  # noqa: E402
+from rig.report.figstyle import legend_outside as _legend_outside  # noqa: E402
+from rig.stats import CENSORING_REASONS, model_step_survival  # noqa: E402
 from rig.trialfile import TrialFileError
-
-DPI = 110
-STYLE = {
-    "axes.grid": True,
-    "grid.alpha": 0.3,
-    "axes.titlesize": 11,
-    "axes.labelsize": 10,
-    "legend.fontsize": 8,
-    "xtick.labelsize": 9,
-    "ytick.labelsize": 9,
-    "axes.spines.top": False,
-    "axes.spines.right": False,
-    "figure.facecolor": "white",
-    "svg.hashsalt": "walker-rig",
-}
-COLOURS = plt.get_cmap("tab10").colors
-#: Each leg's colour, as on the live dashboard (leg 1 orange, leg 2 blue).
-LEG = {leg: "#{:02x}{:02x}{:02x}".format(*rgb) for leg, rgb in LEG_COLOURS.items()}
-
-
-@dataclass(frozen=True)
-class Figure:
-    """One PNG of the report."""
-
-    name: str
-    """File name in the report folder."""
-    title: str
-    caption: str
 
 
 @contextmanager
@@ -67,19 +42,6 @@ def _figure(path: Path, **kw) -> Iterator[tuple]:
             fig.savefig(path, dpi=DPI, metadata={"Software": None})
         finally:
             plt.close(fig)
-
-
-def _legend_outside(ax, order: list[str] | None = None) -> None:
-    """Right of the axes, so it never hides a point (constrained layout makes room).
-    ``order``: the labels in the order to list them (matplotlib's own order is by kind of
-    artist: lines before error bars)."""
-    handles, labels = ax.get_legend_handles_labels()
-    if order is not None:
-        rank = {label: i for i, label in enumerate(order)}
-        pairs = sorted(zip(handles, labels, strict=True), key=lambda hl: rank.get(hl[1], 1e9))
-        handles, labels = [h for h, _ in pairs], [lab for _, lab in pairs]
-    if handles:
-        ax.legend(handles, labels, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
 
 
 def _legend_above(ax, ncols: int) -> None:
@@ -102,11 +64,6 @@ def _yerr(centre: float, lo: float, hi: float) -> list[list[float]]:
     return [[max(0.0, centre - lo)], [max(0.0, hi - centre)]]
 
 
-def varies_l6(conds: list[ConditionResult]) -> bool:
-    """More than one arm length among the conditions with a counterweight."""
-    return len({round(c.l_6_m, 9) for c in conds if c.has_counterweight}) > 1
-
-
 def plot_success(report: Report, path: Path) -> None:
     """(a) success rate with its interval, observed and model."""
     conds = report.conditions
@@ -123,15 +80,6 @@ def plot_success(report: Report, path: Path) -> None:
         ax.set_ylabel(f"success rate (≥ {report.protocol.success.min_steps} steps)")
         ax.set_title("Success rate: rig (solid, 95 % CI) and model (dashed)")
         _legend_outside(ax, order)
-
-
-def _groups(conds: list[ConditionResult]) -> dict[tuple[float, float], list[ConditionResult]]:
-    """(m_c, theta_c) -> its conditions by l_6 (a line's points left to right); the groups in
-    condition order (the first condition of each), so the legend lists them that way."""
-    out: dict[tuple[float, float], list[ConditionResult]] = {}
-    for c in sorted(conds, key=lambda c: c.index):
-        out.setdefault((c.m_c_kg, c.theta_c_rad), []).append(c)
-    return {k: sorted(cs, key=lambda c: c.l_6_m) for k, cs in out.items()}
 
 
 def _success_by_l6(ax, conds: list[ConditionResult], ci: str) -> list[str]:
@@ -302,86 +250,143 @@ def plot_stride(report: Report, path: Path) -> None:
             ax.legend(loc="best")
 
 
-#: Marker per condition in the survival plot, so coinciding curves stay apart.
+#: Marker per condition in the survival plot, so coinciding curves stay apart in print.
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*")
-#: Horizontal offset between neighbouring conditions' survival curves (in steps).
-DODGE_STEPS = 0.12
+#: Up to this many conditions share one survival axis; past it, one panel each.
+SURVIVAL_ONE_AXIS_MAX = 4
 
 
-def _dodge(i: int, n: int) -> float:
-    """Condition i's horizontal offset: the curves centred on the true step, at most
-    +-0.36 steps apart however many conditions there are."""
-    step = min(DODGE_STEPS, 0.72 / max(1, n - 1))
-    return (i - (n - 1) / 2) * step
+def _censored_steps(report: Report, c: ConditionResult) -> np.ndarray:
+    """Heel strikes reached by the condition's censored trials (track end, max_steps)."""
+    ks = [
+        t.row.steps
+        for t in report.trials
+        if t.row.condition == c.index and t.finished and t.row.reason in CENSORING_REASONS
+    ]
+    return np.asarray(ks, dtype=int)
+
+
+def _draw_km(ax, report: Report, c: ConditionResult, colour, marker, lw: float, z: int,
+             label: str | None, band_label: str | None, band: float = 0.15) -> bool:  # fmt: skip
+    """The rig's Kaplan-Meier step function at integer steps, its log-log band shaded and
+    its censored trials marked |; False if the condition has no finished trial."""
+    sv = c.summary.survival
+    if not sv.n_trials:
+        return False
+    ks = np.asarray(sv.km_steps, dtype=float)
+    ax.step(ks, sv.km_survival, where="post", color=colour, lw=lw, zorder=z, marker=marker,
+            ms=4, markevery=_drops(sv.km_survival), label=label)  # fmt: skip
+    ax.fill_between(ks, sv.km_ci_low, sv.km_ci_high, step="post", color=colour, alpha=band,
+                    lw=0, zorder=z - 1, label=band_label)  # fmt: skip
+    if band < 0.15:  # bands overlap on a shared axis: their edges keep them apart
+        for edge in (sv.km_ci_low, sv.km_ci_high):
+            ax.step(ks, edge, where="post", color=colour, lw=0.7, alpha=0.7, zorder=z - 1)
+    cens = _censored_steps(report, c)
+    if cens.size:
+        surv = np.asarray(sv.km_survival)[np.minimum(cens, len(sv.km_survival) - 1)]
+        ax.plot(cens, surv, "|", color=colour, ms=10, mew=1.5, zorder=z + 1)
+    return True
+
+
+def _draw_model(ax, c: ConditionResult, colour, z: int, label: str | None) -> bool:
+    p = c.prediction
+    if p is None or not p.steps_reached:
+        return False
+    m = model_step_survival(p.steps_reached, p.min_steps)
+    ax.step(np.asarray(m.km_steps, dtype=float), m.km_survival, where="post", ls="--",
+            color=colour, lw=1.3, zorder=z, label=label)  # fmt: skip
+    return True
+
+
+def _survival_axes(ax, min_steps: int, fontsize: float = 8) -> None:
+    ax.axvline(min_steps, color="0.4", ls=":", lw=1)
+    ax.text(min_steps, 1.02, f" success: {min_steps}", fontsize=fontsize, color="0.3")
+    ax.set_ylim(-0.03, 1.1)
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
 
 
 def plot_survival(report: Report, path: Path) -> None:
-    """(c) Kaplan-Meier curves of steps reached, censored trials marked. Conditions with
-    equal S(k) would draw on top of each other, so each curve is shifted by a fraction of a
-    step (``_dodge``), carries its own marker and is drawn slightly transparent, the earlier
-    conditions wider underneath."""
+    """(c) Kaplan-Meier curves of the steps reached, at integer steps with their 95 % band,
+    censored trials marked, the model's dashed. Up to ``SURVIVAL_ONE_AXIS_MAX`` conditions
+    on one axis (markers and widths keep coinciding curves apart); past it one panel per
+    condition with shared axes, since many curves on one axis cannot be told apart."""
+    if len(report.conditions) > SURVIVAL_ONE_AXIS_MAX:
+        _plot_survival_panels(report, path)
+        return
     min_steps = report.protocol.success.min_steps
     n = len(report.conditions)
     with _figure(path, figsize=(9.5, 4.5)) as (fig, ax):
         drawn = False
         for i, c in enumerate(report.conditions):
             colour = COLOURS[i % len(COLOURS)]
-            marker = MARKERS[i % len(MARKERS)]
-            dx = _dodge(i, n)
             lw = 2.6 - 1.2 * i / max(1, n - 1)
-            z = 3 + n - i
-            sv = c.summary.survival
-            if sv.n_trials:
-                ks_km = np.asarray(sv.km_steps, dtype=float) + dx
-                ax.step(
-                    ks_km,
-                    sv.km_survival,
-                    where="post",
-                    color=colour,
-                    lw=lw,
-                    alpha=0.8,
-                    zorder=z,
-                    marker=marker,
-                    ms=4,
-                    markevery=_drops(sv.km_survival),
-                    label=c.shown_label,
-                )
-                done = [
-                    t.row
-                    for t in report.trials
-                    if t.row.condition == c.index
-                    and t.finished
-                    and t.row.reason in CENSORING_REASONS
-                ]
-                ks = np.array([r.steps for r in done], dtype=int)
-                if ks.size:
-                    surv = np.asarray(sv.km_survival)[np.minimum(ks, len(sv.km_survival) - 1)]
-                    ax.plot(ks + dx, surv, "|", color=colour, ms=10, mew=1.5, zorder=z)
-                drawn = True
-            p = c.prediction
-            if p is not None and p.steps_reached:
-                m = step_survival(p.steps_reached, [k < p.min_steps for k in p.steps_reached])
-                ax.step(
-                    np.asarray(m.km_steps, dtype=float) + dx,
-                    m.km_survival,
-                    where="post",
-                    ls=(0, (4, 2 + i)),
-                    color=colour,
-                    lw=1.3,
-                    alpha=0.6,
-                    zorder=z,
-                    label=f"{c.shown_label} (model, to {p.min_steps} steps)",
-                )
-                drawn = True
-        ax.axvline(min_steps, color="0.4", ls=":", lw=1)
-        ax.text(min_steps, 1.02, f" success: {min_steps} steps", fontsize=8, color="0.3")
+            z = 3 + 2 * (n - i)
+            drawn |= _draw_km(ax, report, c, colour, MARKERS[i % len(MARKERS)], lw, z,
+                              c.shown_label, None, 0.15 if n == 1 else 0.07)  # fmt: skip
+            drawn |= _draw_model(ax, c, colour, z, f"{c.shown_label} (model, to {min_steps} "
+                                 "steps)")  # fmt: skip
+        _survival_axes(ax, min_steps)
         if not drawn:
             ax.text(0.5, 0.5, "no finished trials", ha="center", transform=ax.transAxes)
-        ax.set_ylim(-0.03, 1.08)
         ax.set_xlabel("heel strikes (steps) reached")
         ax.set_ylabel("fraction still walking")
-        ax.set_title("Steps reached (Kaplan-Meier; | censored; dashed: model)")
+        ax.set_title("Steps reached (Kaplan-Meier, shaded: 95 % band; | censored; dashed: model)")
         _legend_outside(ax)
+
+
+def _plot_survival_panels(report: Report, path: Path) -> None:
+    """Small multiples: one panel per condition, shared axes, one legend."""
+    min_steps = report.protocol.success.min_steps
+    conds = report.conditions
+    ncols = 3 if len(conds) <= 9 else 4
+    nrows = math.ceil(len(conds) / ncols)
+    size = (2.6 * ncols + 0.6, 2.1 * nrows + 0.9)
+    kw = {"nrows": nrows, "ncols": ncols, "sharex": True, "sharey": True, "squeeze": False}
+    with _figure(path, figsize=size, **kw) as (fig, axes):
+        for ax, c in zip(axes.flat, conds, strict=False):
+            first = ax is axes.flat[0]
+            rig = _draw_km(ax, report, c, COLOURS[0], None, 1.8, 4,
+                           "rig (Kaplan-Meier)" if first else None,
+                           "rig 95 % band (log-log)" if first else None)  # fmt: skip
+            _draw_model(ax, c, COLOURS[1], 5, f"model, to {min_steps} steps" if first else None)
+            _survival_axes(ax, min_steps, fontsize=7)
+            if not rig:
+                ax.text(0.5, 0.5, "no finished trials", ha="center", fontsize=8,
+                        transform=ax.transAxes)  # fmt: skip
+            ax.set_title(_wrap_panel(c.shown_label), fontsize=9)
+        for i, ax in enumerate(axes.flat):
+            if i >= len(conds):
+                ax.set_visible(False)
+            elif i + ncols >= len(conds):  # nothing below it: its own step labels
+                ax.xaxis.set_tick_params(labelbottom=True)
+        top = max((c.summary.survival.km_steps or (0,))[-1] for c in conds)
+        axes.flat[0].set_xlim(-0.4, max(top, min_steps) + 0.6)
+        fig.supxlabel("heel strikes (steps) reached", fontsize=10)
+        fig.supylabel("fraction still walking", fontsize=10)
+        title = "Steps reached per condition (| censored)"
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        if handles:  # the title on top of the legend: both above the panels, apart
+            leg = fig.legend(handles, labels, loc="outside upper center", ncols=3,
+                             frameon=False, title=title, fontsize=9)  # fmt: skip
+            leg.get_title().set_fontsize(11)
+        else:
+            fig.suptitle(title, fontsize=11)
+
+
+def _wrap_panel(label: str) -> str:
+    return "\n".join(textwrap.wrap(label, 34)[:2]) or label
+
+
+def survival_caption(report: Report) -> str:
+    """The survival figure's caption, for one axis or for small multiples."""
+    many = len(report.conditions) > SURVIVAL_ONE_AXIS_MAX
+    return (
+        "Kaplan-Meier survival of the steps reached"
+        + (", one panel per condition (shared axes)" if many else " per condition")
+        + ", at integer steps, shaded: its pointwise 95 % log-log (Greenwood) band; | marks "
+        "trials censored at the track end or max_steps; dashed: the model's launches, "
+        "censored at the success cap."
+    )
 
 
 def _drops(survival) -> list[int]:
@@ -469,8 +474,7 @@ def write_plots(report: Report, out: Path) -> tuple[list[Figure], list[str]]:
         Figure(
             "survival.png",
             "Steps reached",
-            "Kaplan-Meier survival of the steps reached per condition; | marks trials censored "
-            "at the track end or max_steps; dashed: the model's launches.",
+            survival_caption(report),
         )
     )
     if report.chosen is not None:
@@ -487,4 +491,9 @@ def write_plots(report: Report, out: Path) -> tuple[list[Figure], list[str]]:
     else:
         (out / "periods.png").unlink(missing_ok=True)  # a stale one from an earlier report
         notes.append("no trial has per-step data: the heel-strike period plot is left out")
+    g.add(figs, notes, g.phase_portrait(report, out))
+    g.add(figs, notes, g.return_map(report, out))
+    g.add(figs, notes, g.speed_by_l6(report, out))
+    g.add(figs, notes, g.period_histogram(report, out))
+    g.add(figs, notes, g.strobe(report, out))
     return figs, notes

@@ -19,7 +19,7 @@ from rig.report.build import Report
 from rig.report.csvfiles import CONDITION_COLUMNS, comparison_records, condition_records
 from rig.report.fmt import DASH, display
 from rig.report.labels import NO_COUNTERWEIGHT_NOTE
-from rig.stats import LogisticFit
+from rig.stats import FIRTH_BELOW_EVENTS_PER_COEFFICIENT, LogisticFit
 
 # --- page tables --------------------------------------------------------------------------
 
@@ -227,51 +227,80 @@ def gait_table(report: Report) -> Table:
 
 def survival_table(report: Report) -> Table:
     rows = []
-    for c, rec in zip(report.conditions, page_rows(report), strict=True):
-        sv = c.summary.survival
-        rows.append({**rec, "failures": sv.failures, "censored": sv.censored})
+    for rec in page_rows(report):
+        shown = dict(rec[SHOWN])
+        shown["launch_falls"] = f"{rec['launch_falls']} / {rec['launch_trials']}"
+        shown["walking_falls"] = f"{rec['walking_falls']} / {rec['walking_steps_at_risk']}"
+        rows.append({**rec, SHOWN: shown})
     cols = [
         Column("condition", "#"),
         Column("label", "condition label"),
         Column("trials", "trials"),
-        Column("failures", "falls", "trials"),
-        Column("censored", "censored", "trials"),
-        Column("hazard", "P(fail) per step"),
-        Column("hazard_ci_low", "CI low"),
-        Column("hazard_ci_high", "CI high"),
-        Column("mfpt_steps", "MFPT [steps]"),
-        Column("mfpt_ci_low", "CI low"),
-        Column("mfpt_ci_high", "CI high"),
-        Column("model_hazard", "model P(fail)"),
-        Column("model_mfpt_steps", "model MFPT"),
+        Column("launch_falls", "launch falls / trials"),
+        Column("launch_fail_p", "P(launch fall)"),
+        Column("launch_fail_ci_low", "CI low"),
+        Column("launch_fail_ci_high", "CI high"),
+        Column("walking_falls", "falls / steps after"),
+        Column("step_hazard", "P(fall) per step"),
+        Column("step_hazard_ci_low", "CI low"),
+        Column("step_hazard_ci_high", "CI high"),
+        Column("walking_mfpt_steps", "walking MFPT [steps]"),
+        Column("walking_mfpt_ci_low", "CI low"),
+        Column("walking_mfpt_ci_high", "CI high"),
+        Column("model_launch_fail_p", "model P(launch fall)"),
+        Column("model_step_hazard", "model P(fall) per step"),
+        Column("model_walking_mfpt_steps", "model MFPT"),
     ]
     note = (
-        "Constant-hazard model: failures / attempted steps (Wilson 95 %); mean first-passage "
-        "time 1/h − 1 steps. Trials that ended at the track end or max_steps are censored. "
-        "Model: its launches, censored at min_steps."
+        "The launch apart from the walk. Launch: trials that fell before their first heel "
+        "strike (Wilson 95 %). After it: falls per step attempted after the first heel strike "
+        "(Clopper-Pearson exact 95 %); trials that ended at the track end or max_steps are "
+        "censored there. Walking MFPT: the mean first-passage time from that per-step hazard "
+        "only, (1 − h)/h heel strikes before a fall once walking; launch falls are not in it "
+        "(∞: no fall after a launch). Model: its launches, censored at the success cap "
+        f"({report.protocol.success.min_steps} steps). conditions.csv also keeps the older "
+        "constant hazard over every step, the launch included (hazard, mfpt_steps)."
     )
     return Table("survival", "Step survival", cols, rows, note)
 
 
-def _fit_row(name: str, fit: LogisticFit) -> dict[str, Any]:
-    row: dict[str, Any] = {
+#: A trend coefficient's name as the pages show it, with the unit of its slope.
+_COEF_SHOWN = {"l_6": "l_6 [1/m]", "m_c": "m_c [1/kg]", "m_c*l_6": "m_c·l_6 [1/(kg m)]"}
+#: Fits that cannot be made from this design: left out of the table, named in its note.
+_NOT_IDENTIFIABLE = ("empty", "single_value", "rank_deficient")
+
+
+def _method_shown(fit: LogisticFit) -> str:
+    if fit.method == "firth":
+        return "Firth (separation)" if fit.separated else "Firth (few events)"
+    return "ML" if fit.method == "ml" else DASH
+
+
+def _fit_rows(name: str, fit: LogisticFit) -> list[dict[str, Any]]:
+    """One page row per slope of ``fit`` (the intercept left out)."""
+    base: dict[str, Any] = {
         "fit": name,
         "formula": fit.formula,
-        "status": fit.status,
+        "method": _method_shown(fit),
         "n": fit.n_trials,
         "k": fit.successes,
-        "note": fit.note,
+        "note": fit.note if fit.ok else f"{fit.status}: {fit.note}",
     }
-    for coef in ("l_6", "m_c"):
-        try:
-            c = fit.coef(coef)
-        except KeyError:
+    rows = []
+    for c in fit.coefficients:
+        if c.name == "intercept":
             continue
-        row[f"{coef}_est"] = c.estimate
-        row[f"{coef}_lo"] = c.ci_low
-        row[f"{coef}_hi"] = c.ci_high
-        row[f"{coef}_p"] = c.p_value
-    return row
+        rows.append({
+            **base,
+            "coefficient": _COEF_SHOWN.get(c.name, c.name),
+            "estimate": c.estimate,
+            "std_error": c.std_error,
+            "ci_low": c.ci_low,
+            "ci_high": c.ci_high,
+            "lr_p": c.p_value,
+            "wald_p": c.wald_p,
+        })  # fmt: skip
+    return rows
 
 
 def _masses_in_condition_order(report: Report) -> list[float]:
@@ -283,32 +312,59 @@ def _masses_in_condition_order(report: Report) -> list[float]:
     return sorted(fitted, key=lambda m: (first.get(round(m, 9), math.inf), m))
 
 
+def _named_fits(report: Report) -> list[tuple[str, LogisticFit]]:
+    t = report.trend
+    fits = [(f"m_c = {m:g} kg", t.per_mass[m]) for m in _masses_in_condition_order(report)]
+    fits.append(("pooled", t.pooled))
+    if t.moment is not None:
+        fits.append(("pooled + moment", t.moment))
+    return fits
+
+
 def trend_table(report: Report) -> Table:
-    per_mass = report.trend.per_mass
-    rows = [_fit_row(f"m_c = {m:g} kg", per_mass[m]) for m in _masses_in_condition_order(report)]
-    rows.append(_fit_row("pooled", report.trend.pooled))
+    """Every fit the design supports, one row per slope; the others named in the note."""
+    rows, left_out = [], []
+    for name, fit in _named_fits(report):
+        if fit.status in _NOT_IDENTIFIABLE:
+            left_out.append(f"{name} ({fit.note})")
+        else:
+            rows.extend(_fit_rows(name, fit))
     cols = [
         Column("fit", "fit"),
         Column("formula", "model"),
-        Column("status", "status"),
+        Column("method", "method"),
         Column("n", "trials", "trials"),
         Column("k", "successes", "trials"),
-        Column("l_6_est", "l_6 slope [1/m]", "coef"),
-        Column("l_6_lo", "CI low", "coef"),
-        Column("l_6_hi", "CI high", "coef"),
-        Column("l_6_p", "p", "p_value"),
-        Column("m_c_est", "m_c slope [1/kg]", "coef"),
-        Column("m_c_p", "p", "p_value"),
+        Column("coefficient", "slope of"),
+        Column("estimate", "estimate", "coef"),
+        Column("std_error", "SE", "coef"),
+        Column("ci_low", "CI low", "coef"),
+        Column("ci_high", "CI high", "coef"),
+        Column("lr_p", "LR p"),
+        Column("wald_p", "Wald p"),
         Column("note", "note"),
     ]
     note = (
         "Logistic regression of success (finished trials) on the counterweight arm l_6, per "
-        "mass and pooled with the mass; log-odds per unit, Wald 95 % intervals. A status "
-        "other than ok says why there is no fit."
+        "mass, pooled with the mass, and with the counterweight's static moment m_c·l_6 as "
+        "its own term; slopes in log-odds per unit. Method: maximum likelihood, or Firth's "
+        "penalized likelihood (Jeffreys prior) where the ML estimate does not exist "
+        "(separation) or events are few (fewer than "
+        f"{FIRTH_BELOW_EVENTS_PER_COEFFICIENT:g} of the rarer outcome per coefficient). CI: "
+        "profile-likelihood 95 %; LR p: likelihood-ratio test of a zero slope (both of the "
+        "penalized likelihood where Firth's); Wald p for comparison (it errs near separation)."
     )
+    if left_out:
+        note += " Not identifiable from this design, so not shown: " + "; ".join(left_out) + "."
     if any(not c.has_counterweight for c in report.conditions):
         note += " Trials without a counterweight (m_c = 0) are left out: their l_6 means nothing."
     return Table("trend", "Success against counterweight length", cols, rows, note)
+
+
+def trend_tables(report: Report) -> list[Table]:
+    """The trend table, or none where nothing varies (no fit the design supports)."""
+    table = trend_table(report)
+    return [table] if table.rows else []
 
 
 def trials_table(report: Report) -> Table:
@@ -443,6 +499,72 @@ def step_check_table(report: Report) -> Table:
     return Table("step_check", "Step counts against the model", cols, rows, note)
 
 
+def claims_table(report: Report) -> Table:
+    """The claims file's claims tested on this session (claims.csv; ``rig.report.claims``)."""
+    from rig.report.claims import claim_records
+
+    result = report.claims
+    cols = [
+        Column("claim_what", "claim"),
+        Column("claim_conditions", "condition"),
+        Column("claim_quantity", "quantity"),
+        Column("paper_value", "paper"),
+        Column("rig_value", "rig"),
+        Column("rig_ci_low", "CI low"),
+        Column("rig_ci_high", "CI high"),
+        Column("rig_trials", "trials"),
+        Column("model_nominal", "model nominal"),
+        Column("model_calibrated", "model calibrated"),
+        Column("test", "test"),
+        Column("p_value", "p"),
+        Column("p_holm", "Holm p"),
+        Column("tolerance", "tolerance"),
+        Column("equivalence_p", "equivalence p"),
+        Column("equivalence_p_holm", "Holm p", "equivalence_p"),
+        Column("verdict", "verdict"),
+        Column("claim_note", "note"),
+    ]
+    rows = []
+    for rec in claim_records(result):
+        shown, title = {}, {}
+        if rec["claim_kind"] == "trend":
+            shown["paper_value"] = "rises" if rec["paper_value"] > 0 else "falls"
+        elif rec["claim_kind"] == "steps":
+            shown["rig_value"] = (f"{rec['rig_past_steps']}/{rec['rig_trials']} = "
+                                  + display("rig_value", rec["rig_value"]))  # fmt: skip
+        title["claim_what"] = str(rec["claim_id"])
+        rows.append({**rec, SHOWN: shown, TITLE: title})
+    why_absent: dict[str, list[str]] = {}
+    for cid, why in result.absent if result else ():
+        why_absent.setdefault(why, []).append(cid)
+    absent = "; ".join(f"{', '.join(ids)} ({why})" for why, ids in why_absent.items())
+    min_steps = report.protocol.success.min_steps
+    note = (
+        f"Claims: {result.source if result else '-'} (rig report --claims FILE|paper|none). "
+        "Steps are counted as the paper words each claim: more than K heel strikes, "
+        f"whatever the protocol's success criterion (at least {min_steps}); the paper's "
+        "'more than 8 steps' is 9 heel strikes or more. Steps claims: the finished trials' "
+        "share past K with its 95 % interval, the exact two-sided binomial test against the "
+        "paper's probability, and two exact one-sided binomial tests at the tolerance. "
+        "Gait values (Tables II, III): the successful trials' per-trial means (falls are a "
+        "transient, not the steady gait the tables give), their mean with its t interval, "
+        "the one-sample t-test against the paper's value and TOST at the tolerance "
+        "(10 % of the paper's value in paper.yaml: the file's choice, the paper gives no "
+        "uncertainty). Trends (Fig. 13): the slope of the successful trials' values on the "
+        "parameter within groups of conditions equal in everything else, its t interval "
+        "and two-sided t-test. p-values Holm-corrected over the claims shown. Verdict: "
+        "differs (the test rejects the paper's value, or the slope has the other sign), "
+        "equivalent within the tolerance (the equivalence tests reject), same sign (the "
+        "slope is the paper's sign and not zero), inconclusive (neither: not rejecting "
+        "is not agreeing). Model: the steps claims over the model's launches (walked on "
+        "past the success criterion where a claim counts further), the gait values "
+        "from its limit cycle."
+    )
+    if absent:
+        note += f" Not in this session: {absent}."
+    return Table("claims", "The paper's claims", cols, rows, note, csv_cells=True)
+
+
 def page_tables(report: Report) -> list[Table]:
     extra = [calibration_table(report)] if report.calibration else []
     checks = [step_check_table(report)] if any(
@@ -453,11 +575,12 @@ def page_tables(report: Report) -> list[Table]:
         conditions_table(report),
         *([model_verdict_table(report)] if with_model else []),
         *([comparisons_table(report)] if report.comparisons else []),
+        *([claims_table(report)] if report.claims and report.claims.rows else []),
         *extra,
         *checks,
         outcomes_table(report),
         gait_table(report),
         survival_table(report),
-        trend_table(report),
+        *trend_tables(report),
         trials_table(report),
     ]

@@ -208,3 +208,12 @@ def make_session(
         )
         _write_trial(w, info, spec(outcomes[index][rep - 1]))
     return dir
+
+
+PAPER = ROOT / "protocols" / "paper_model1_vs_model2.yaml"
+
+
+def paper_protocol(model_trials: int = 20) -> Protocol:
+    """The paper's Model 1 against Model 2 protocol, with fewer model launches."""
+    text = PAPER.read_text().replace("model: {trials: 2000}", f"model: {{trials: {model_trials}}}")
+    return parse_protocol(text, file="paper.yaml")

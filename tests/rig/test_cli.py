@@ -328,4 +328,6 @@ def test_run_report_writes_the_sessions_report_with_rig_reports_defaults(tmp_pat
     assert [row["label"] for row in rows] == ["walks", "falls"]
     assert all(row["model_p"] not in ("", "nan") for row in rows)  # the model is on
     assert [row["model_trials"] for row in rows] == ["20", "20"]  # the protocol's model.trials
-    assert len(list((tmp_path / "cache").glob("*.json"))) == 2  # 20 launches each, cached
+    # 20 launches each, cached; and the paper's claims' own (a condition is its Model 2,
+    # whose "more than 8 steps" walks the launches to 9)
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 3

@@ -108,7 +108,8 @@ def test_outputs_exist_with_exact_columns(demo, capsys):
 def test_html_is_self_contained(demo):
     html = (demo[0] / "report" / "index.html").read_text()
     srcs = re.findall(r'<img[^>]* src="([^"]*)"', html)
-    assert len(srcs) == 4
+    figures = sorted((demo[0] / "report").glob("*.png"))
+    assert len(srcs) == len(figures) == len(set(srcs)) >= 8  # every figure, each once
     assert all(s.startswith("data:image/png;base64,") for s in srcs)
     assert "<script" not in html and "<link" not in html
     assert not re.search(r'(src|href)="(https?:)?//', html)
@@ -119,7 +120,13 @@ def test_markdown_references_the_pngs(demo):
     out = demo[0] / "report"
     md = (out / "report.md").read_text()
     names = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
-    assert sorted(names) == ["periods.png", "stride.png", "success_rate.png", "survival.png"]
+    # the four figures of every report, and the steady gait's (the demo's synthetic trials
+    # record no commands, so no return map)
+    assert sorted(names) == [
+        "period_histogram.png", "periods.png", "phase_portrait.png", "speed_l6.png",
+        "stride.png", "strobe.png", "success_rate.png", "survival.png",
+    ]  # fmt: skip
+    assert sorted(names) == sorted(p.name for p in out.glob("*.png"))
     assert all((out / n).is_file() for n in names)
     assert "| m_c [kg] |" in md
 
@@ -184,6 +191,42 @@ def test_survival_censors_track_end_and_max_steps(demo):
     r1 = rows[0]
     assert float(r1["hazard"]) == pytest.approx(1 / (3 * 12 + 3 + 1))
     assert float(r1["mfpt_steps"]) == pytest.approx(40 - 1)
+    # the launch apart: no launch fall in 4; then 1 fall in 3 x 11 + 3 steps after the first
+    assert (r1["launch_falls"], r1["launch_trials"], r1["launch_fail_p"]) == ("0", "4", "0.0")
+    ci = sps.binomtest(0, 4).proportion_ci(0.95, method="wilson")
+    assert float(r1["launch_fail_ci_high"]) == pytest.approx(ci.high)
+    assert (r1["walking_falls"], r1["walking_steps_at_risk"]) == ("1", "36")
+    assert float(r1["step_hazard"]) == pytest.approx(1 / 36)
+    exact = sps.binomtest(1, 36).proportion_ci(0.95, method="exact")
+    assert float(r1["step_hazard_ci_low"]) == pytest.approx(exact.low)
+    assert float(r1["step_hazard_ci_high"]) == pytest.approx(exact.high)
+    assert float(r1["walking_mfpt_steps"]) == pytest.approx(35)
+
+
+def _table_cells(html: str, id_: str) -> list[list[str]]:
+    parser = _Tables()
+    parser.feed(html)
+    return parser.tables[id_]
+
+
+def test_survival_table_shows_what_the_csv_holds(shuffled):
+    """Page and file agree: every survival cell is the CSV's number as the page formats it."""
+    from rig.report.tables import survival_table
+
+    files = shuffled
+    table = survival_table(files.report)
+    rows = read_csv(files.conditions_csv)
+    head, *body = _table_cells(files.index_html.read_text(encoding="utf-8"), "survival")
+    assert head == [c.header for c in table.columns]
+    assert len(body) == len(rows) == 4
+    for cells, row in zip(body, rows, strict=True):
+        for col, cell in zip(table.columns, cells, strict=True):
+            if col.key == "launch_falls":
+                assert cell == f"{row['launch_falls']} / {row['launch_trials']}"
+            elif col.key == "walking_falls":
+                assert cell == f"{row['walking_falls']} / {row['walking_steps_at_risk']}"
+            elif col.key != "label":
+                assert cell == display_csv(col.kind_of or col.key, row[col.key]), col.key
 
 
 def test_logistic_trend_is_reported(demo):
@@ -192,16 +235,74 @@ def test_logistic_trend_is_reported(demo):
     assert "success ~ 1 + l_6" in html and "pooled" in html
 
 
+def test_no_trend_table_where_nothing_varies(tmp_path):
+    """The paper's design: Model 1 without a counterweight, Model 2 at one arm: no slope
+    can be fitted, so no trend table (it was three rows of single_value)."""
+    from rig.protocol import parse_protocol
+    from tests.rig.report_fixtures import MIXED
+
+    text = MIXED.replace(
+        """    - {m_c: 0.1, l_6: 0.17, theta_c: 1.18}
+    - {m_c: 0.1, l_6: 0.10, theta_c: 1.18}
+    - {m_c: 0.05, l_6: 0.17, theta_c: 1.18}
+""",
+        "    - {m_c: 0.05, l_6: 0.17, theta_c: 1.18}\n",
+    )
+    session = make_session(
+        tmp_path / "s", {1: ["s", "f", "s"], 2: ["f", "s"]}, protocol=parse_protocol(text)
+    )
+    files = make_report(session, ReportOptions(model=False, show_progress=False))
+    assert files.report.trend.pooled.status == "single_value"
+    html = files.index_html.read_text(encoding="utf-8")
+    assert 'id="trend"' not in html and 'id="survival"' in html
+    assert "Success against counterweight length" not in files.report_md.read_text()
+
+
+def test_survival_past_four_conditions_is_small_multiples(tmp_path, monkeypatch):
+    """One panel per condition, shared axes, each titled with its condition."""
+    from rig.protocol import parse_protocol
+    from rig.report.build import build_report
+    from rig.report.plots import plot_survival
+    from tests.rig.report_fixtures import MIXED
+
+    grid = "conditions:\n  grid: {m_c: [0.05, 0.1], l_6: [0.1, 0.14, 0.17]}\nrepetitions"
+    text = re.sub(r"conditions:.*?repetitions", lambda _: grid, MIXED, flags=re.S)
+    session = make_session(
+        tmp_path / "s",
+        {i: ["s", TrialSpec("fall", steps=0)] for i in range(1, 7)},
+        protocol=parse_protocol(text),
+    )
+    report = build_report(session, ReportOptions(model=False, show_progress=False))
+    seen = {}
+    real = matplotlib.figure.Figure.savefig
+
+    def spy(self, fname, *args, **kwargs):
+        seen["axes"] = [a for a in self.axes if a.get_visible()]
+        real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
+    plot_survival(report, tmp_path / "survival.png")
+    axes = seen["axes"]
+    assert [a.get_title() for a in axes] == [c.shown_label for c in report.conditions]
+    assert len({a.get_ylim() for a in axes}) == 1 and len({a.get_xlim() for a in axes}) == 1
+    # at integer steps, no sideways dodge: the curve's corners sit on whole steps
+    xs = np.concatenate([line.get_xdata() for a in axes for line in a.get_lines()
+                         if line.get_linestyle() == "-" and len(line.get_xdata()) > 1])  # fmt: skip
+    assert np.all(xs[np.isfinite(xs)] == np.round(xs[np.isfinite(xs)]))
+
+
 def test_second_report_uses_the_cache_and_is_identical(tmp_path, counted):
     session = make_session(tmp_path / "s", {1: ["s", "f"], 2: ["f", "s", "s"]})
     cache = tmp_path / "cache"
     assert report(session, cache, "--out", str(tmp_path / "r1")) == 0
-    assert len(counted) == 2  # one Monte Carlo per condition
+    # one Monte Carlo per condition, and one for the paper's claims: the demo's condition 1
+    # is the paper's Model 2, whose "more than 8 steps" walks the launches to 9
+    assert len(counted) == 3
     files = make_report(
         session,
         ReportOptions(out=tmp_path / "r2", model_trials=N_MODEL, cache_dir=cache),
     )
-    assert len(counted) == 2  # nothing new
+    assert len(counted) == 3  # nothing new
     assert all(c.prediction.from_cache for c in files.report.conditions)
     for name in ("conditions.csv", "trials.csv"):
         a = (tmp_path / "r1" / name).read_bytes()
@@ -708,9 +809,19 @@ def test_conditions_are_listed_in_condition_order(shuffled, monkeypatch):
             assert [r["#"] for r in rows] == ["1", "2", "3", "4"], (page, id_)
     assert [r["#"] for r in html["trials"]] == [str(i) for i in BLOCKS]
     # the trend's masses in the order of their first condition (0.1 kg is condition 1)
+    from rig.report.tables import _named_fits
+
+    names = [name for name, _ in _named_fits(files.report)]
+    assert names == ["m_c = 0.1 kg", "m_c = 0.05 kg", "pooled", "pooled + moment"]
+    # shown: the fits the design supports, one row per slope (0.05 kg has one l_6 only)
     for rows in (html["trend"], md["Success against counterweight length"]):
-        assert [r["fit"] for r in rows][:2] == ["m_c = 0.1 kg", "m_c = 0.05 kg"]
-        assert rows[-1]["fit"] == "pooled"
+        assert [(r["fit"], r["slope of"]) for r in rows] == [
+            ("m_c = 0.1 kg", "l_6 [1/m]"),
+            ("pooled", "l_6 [1/m]"),
+            ("pooled", "m_c [1/kg]"),
+        ]
+    text = shown_text(files.index_html.read_text(encoding="utf-8"))
+    assert "not shown: m_c = 0.05 kg (l_6 takes a single value (0.17)" in text
 
 
 def test_plot_legends_and_axes_in_condition_order(shuffled, tmp_path, figure_texts):

@@ -43,7 +43,11 @@ CELLS_JS = """() => Array.from(document.querySelectorAll('#conditions tbody tr')
     Array.from(tr.querySelectorAll('td[data-col]')).map(td =>
         [td.dataset.col, td.dataset.value, td.textContent, td.title]))"""
 IMAGES_JS = """() => Array.from(document.images).map(i =>
-    ({complete: i.complete, width: i.naturalWidth, src: i.src.slice(0, 22)}))"""
+    ({complete: i.complete, width: i.naturalWidth, height: i.naturalHeight,
+      src: i.src.slice(0, 22)}))"""
+#: The steady-gait figures (``rig.report.gait_plots``) this session has: no return map, as
+#: the synthetic trials log no commands, so no heel strike's state can be measured.
+GAIT_FIGURES = ("phase_portrait.png", "speed_l6.png", "period_histogram.png", "strobe.png")
 
 
 DASH = "–"
@@ -152,10 +156,17 @@ def page_data(tmp_path_factory):
 
 def test_every_image_loads(page_data):
     files, images, *_ = page_data
-    assert len(images) == len(files.figures) == 4
-    for img in images:
-        assert img["complete"] and img["width"] > 0, img
+    names = [f.name for f in files.figures]
+    assert len(images) == len(names) == 4 + len(GAIT_FIGURES)
+    assert set(GAIT_FIGURES) <= set(names)
+    assert any("the return map is left out" in w for w in files.warnings)
+    for img, path in zip(images, files.figures, strict=True):
+        assert img["complete"] and img["width"] > 0 and img["height"] > 0, img
         assert img["src"].startswith("data:image/png;base64")
+        # the browser decoded the file's own image: its size is the PNG header's
+        head = path.read_bytes()[16:24]
+        size = int.from_bytes(head[:4], "big"), int.from_bytes(head[4:], "big")
+        assert (img["width"], img["height"]) == size, path.name
 
 
 def test_nothing_is_fetched(page_data):

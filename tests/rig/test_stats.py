@@ -211,26 +211,29 @@ def test_logistic_trend_recovers_known_coefficients():
 def test_logistic_trend_degenerate_data_never_raise():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no warning may leak either
-        # all successes / all failures
+        # all successes / all failures: no ML estimate, so Firth's (finite), and it says so
         fit = logistic_trend([1] * 6, [0.1, 0.1, 0.2, 0.2, 0.3, 0.3], [0.05] * 3 + [0.2] * 3)
-        assert fit.pooled.status == "separation"
-        assert all(f.status == "separation" for f in fit.per_mass.values())
-        assert math.isnan(fit.pooled.coef("l_6").estimate)
-        assert logistic_trend([0] * 4, [0.1, 0.2, 0.1, 0.2], [0.0] * 4).per_mass[0.0].status == (
-            "separation"
-        )
+        for f in (fit.pooled, *fit.per_mass.values()):
+            assert f.ok and f.method == "firth" and f.separated and "all successes" in f.note
+            assert all(math.isfinite(c.estimate) for c in f.coefficients)
+        assert fit.moment.ok and fit.moment.separated  # 4 settings for 4 coefficients
+        zero = logistic_trend([0] * 4, [0.1, 0.2, 0.1, 0.2], [0.0] * 4).per_mass[0.0]
+        assert zero.separated and "all falls" in zero.note
         # perfect separation by l_6
         fit = logistic_trend([0, 0, 0, 1, 1, 1], [0.0, 0.05, 0.1, 0.15, 0.2, 0.25], [0.1] * 6)
-        assert fit.per_mass[0.1].status == "separation"
+        sep = fit.per_mass[0.1]
+        assert sep.separated and sep.method == "firth" and "separated" in sep.note
+        assert math.isfinite(sep.coef("l_6").estimate) and sep.coef("l_6").estimate > 0
         assert fit.pooled.status == "single_value"  # one mass: m_c is not identifiable
         # quasi-complete separation: overlap at a single l_6 only
         y = [0, 0, 0, 1, 0, 1, 1, 1]
         l6 = [0.0, 0.05, 0.1, 0.1, 0.1, 0.1, 0.2, 0.25]
-        assert logistic_trend(y, l6, [0.1] * 8).per_mass[0.1].status == "separation"
+        assert logistic_trend(y, l6, [0.1] * 8).per_mass[0.1].separated
         # a single l_6 value
         fit = logistic_trend([0, 1, 1, 0], [0.17] * 4, [0.05, 0.05, 0.1, 0.1])
         assert fit.per_mass[0.05].status == "single_value"
         assert fit.pooled.status == "single_value"
+        assert math.isnan(fit.pooled.coef("l_6").estimate)
         # l_6 and m_c collinear
         fit = logistic_trend([0, 1, 1, 0, 1, 0], [0.1, 0.1, 0.2, 0.2, 0.3, 0.3], [1, 1, 2, 2, 3, 3])
         assert fit.pooled.status == "rank_deficient"
@@ -245,7 +248,9 @@ def test_logistic_trend_overlapping_data_fits():
     y = [0, 1, 0, 0, 1, 1, 0, 1, 1, 1]
     l6 = [0.0, 0.0, 0.05, 0.05, 0.1, 0.1, 0.15, 0.15, 0.2, 0.2]
     fit = logistic_trend(y, l6, [0.05] * 10).per_mass[0.05]
-    assert fit.ok and fit.coef("l_6").estimate > 0 and fit.note == ""
+    # 4 falls for 2 coefficients: separation threatens, so Firth's, and the note says why
+    assert fit.ok and fit.coef("l_6").estimate > 0 and not fit.separated
+    assert fit.method == "firth" and fit.note.startswith("few events (4 ")
 
 
 def test_step_survival_by_hand():

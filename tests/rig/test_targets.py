@@ -79,6 +79,26 @@ def test_the_shipped_paper_targets_load() -> None:
     assert {c.id for c in t.claims} == {"model1_at_most_5_steps", "model2_beyond_8_steps_a_quarter"}
     assert t.min_steps == 9 and len(t.grid) == 80 and t.readings == ("table_i", "b")
     assert (TARGETS_DIR / "paper.yaml").exists()
+    # the report's claims: Tables II and III value by value, and Fig. 13's trends
+    ids = {v.id for v in t.value_claims}
+    assert len(ids) == 12 and {"table2_model2_speed", "table3_model2_energy"} <= ids
+    v = next(v for v in t.value_claims if v.id == "table2_model2_speed")
+    assert (v.model, v.A_m, v.quantity, v.paper) == (2, 0.08, "speed_m_s", 0.61)
+    assert (v.met_if.low, v.met_if.high) == pytest.approx((0.549, 0.671))  # within 10 %
+    assert {(c.vary, c.sign, c.theta_c_rad) for c in t.trend_claims} == {
+        ("l_6", 1, 1.18),
+        ("m_c", 1, 1.18),
+    }
+
+
+def test_a_claims_file_for_the_report_needs_no_search_but_calibrate_does(tmp_path, capsys):
+    p = tmp_path / "lab.yaml"
+    p.write_text("name: lab\nvalue_claims:\n  - {id: v, model: 2, quantity: speed_m_s, "
+                 "paper: 0.7, met_if: {between: [0.6, 0.8]}}\n")  # fmt: skip
+    t = load_targets(str(p), for_fit=False)
+    assert t.claims == () and t.value_claims[0].met_if.text() == "0.6..0.8"
+    assert main(["calibrate", "--targets", str(p)]) == 2
+    assert "readings: choose from" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -88,6 +108,22 @@ def test_the_shipped_paper_targets_load() -> None:
         (("{at_most: 0.05}", "{at_most: x}"), "met_if: at_most: 'x' is not a tolerance"),
         (("model: 1,", "model: 3,"), "model 1 or 2"),
         (("kick_sigma_rad_s: [0.0, 0.3]", "kick_sigma_rad_s: [5]"), "search.kick_sigma_rad_s"),
+        (
+            (
+                "search:",
+                "value_claims:\n  - {id: v, model: 2, quantity: grace, paper: 1, "
+                "met_if: {at_most: 2}}\nsearch:",
+            ),
+            "quantity one of speed_m_s",
+        ),
+        (
+            (
+                "search:",
+                "trend_claims:\n  - {id: t, quantity: speed_m_s, vary: l_6, sign: 2}\nsearch:",
+            ),
+            "sign +1 or -1",
+        ),
+        (("id: speed,", "id: m1,"), "claim ids must be unique: m1"),
     ],
 )
 def test_a_bad_targets_file_is_one_line(tmp_path, capsys, change, needle) -> None:
