@@ -185,14 +185,6 @@ def strike_row(s: StrikeSample) -> np.ndarray:
     return np.array([*s.theta_rad, *s.length_m, *s.rate_before_rad_s, s.landing_length_rate_m_s])
 
 
-def pre_impact_state(s: StrikeSample, R_m: float, l_3_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(q, qdot) in the model's coordinates from a measured strike
-    (``sim_model.strike_map.pre_impact_state``)."""
-    from sim_model import strike_map
-
-    return strike_map.pre_impact_state(strike_row(s), R_m, l_3_m)
-
-
 def predicted_after(s: StrikeSample, params) -> np.ndarray:
     """(new stance, new swing) rates that the walker's impact law (``params.impact_rule``)
     gives for strike ``s``."""
@@ -240,15 +232,27 @@ class Residuals:
 def residuals(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> Residuals:
     """The residuals of ``samples`` (at least one) against ``walkers`` (condition -> the
     nominal walker, all under one impact law)."""
+    rule = walkers[samples[0].condition].impact_rule
+    r = residual_matrix(strike_arrays(samples), walkers)
+    return Residuals(rule, r, noise_floor(samples, walkers))
+
+
+def strike_arrays(samples: Sequence[StrikeSample]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows (n, 7), rates after (n, 2), conditions (n,)) of ``samples``: built once for
+    a fit that evaluates many walkers on the same strikes."""
     rows = np.array([strike_row(s) for s in samples]).reshape(-1, 7)
     after = np.array([s.rate_after_rad_s for s in samples]).reshape(-1, 2)
-    cond = np.array([s.condition for s in samples])
+    return rows, after, np.array([s.condition for s in samples])
+
+
+def residual_matrix(arrays: tuple[np.ndarray, np.ndarray, np.ndarray], walkers) -> np.ndarray:
+    """(n, 2): measured minus predicted rates after each strike of ``strike_arrays``."""
+    rows, after, cond = arrays
     r = np.empty_like(after)
     for c in np.unique(cond):
         mine = cond == c
         r[mine] = after[mine] - _rates_after(rows[mine], walkers[int(c)])
-    rule = walkers[samples[0].condition].impact_rule
-    return Residuals(rule, r, noise_floor(samples, walkers))
+    return r
 
 
 def noise_floor(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> np.ndarray:

@@ -80,10 +80,13 @@ def strike_log_likelihood(
 ) -> Callable[[dict[str, float]], float]:
     """The strikes' log-likelihood as a function of walker values (field -> value);
     ``walkers(values)`` gives condition -> walker."""
-    from rig.strikes import residuals
+    from rig.strikes import Residuals, residual_matrix, strike_arrays
+
+    arrays = strike_arrays(samples)  # once: the fit evaluates thousands of walkers
+    none = np.zeros(2)
 
     def ll(values: dict[str, float]) -> float:
-        return residuals(samples, walkers(values)).log_likelihood
+        return Residuals("", residual_matrix(arrays, walkers(values)), none).log_likelihood
 
     return ll
 

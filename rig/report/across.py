@@ -18,7 +18,6 @@ success.png.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ from rig.atomic import atomic_write_text
 from rig.errors import EXIT_USAGE
 from rig.protocol import protocol_from_resolved
 from rig.report.build import ReportError
+from rig.report.csvfiles import csv_string
 from rig.report.tables import SHOWN, Column, Table
 from rig.session import SessionError, load_session
 from rig.stats import RateComparison, compare_rates, holm, wilson_interval
@@ -219,23 +219,6 @@ def pair_rows(a: Across) -> list[dict[str, Any]]:
     ]  # fmt: skip
 
 
-def _csv_text(v: Any) -> str:
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else repr(v)
-    return str(v)
-
-
-def _write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
-    import io
-
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: _csv_text(r[k]) for k in columns})
-    atomic_write_text(path, buf.getvalue())
-
-
 def tables(a: Across) -> list[Table]:
     """The pages' tables: the rates side by side, and the pairs."""
     cols = [Column("condition", "#"), Column("label", "condition")]
@@ -325,32 +308,30 @@ def write_across(dirs: list[Path], out: Path) -> AcrossFiles:
     """Compare the sessions and write the folder ``out``."""
     from html import escape
 
-    from rig.report.html import CSS, table_html
+    from rig.report.html import CSS, _img, table_html
     from rig.report.markdown import table_md
+    from rig.report.plots import Figure
 
     a = compare_sessions(dirs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     across_csv, pairs_csv = out / "across.csv", out / "pairs.csv"
-    _write_csv(across_csv, ACROSS_COLUMNS, across_rows(a))
-    _write_csv(pairs_csv, PAIR_COLUMNS, pair_rows(a))
+    atomic_write_text(across_csv, csv_string(ACROSS_COLUMNS, across_rows(a)))
+    atomic_write_text(pairs_csv, csv_string(PAIR_COLUMNS, pair_rows(a)))
     fig = out / "success.png"
     plot_rates(a, fig)
     tabs = tables(a)
     names = ", ".join(s.dir.name for s in a.sessions)
     warn = "".join(f"<li>{escape(w)}</li>" for w in a.warnings)
-    import base64
-
-    img = base64.b64encode(fig.read_bytes()).decode("ascii")
+    caption = "Each condition's success rate per session, with its 95 % Wilson interval."
     html = (
         f"<!doctype html><html><head><meta charset='utf-8'><title>walker-rig: {escape(names)}"
         f"</title><style>{CSS}</style></head><body><h1>Sessions compared</h1>"
         f"<p>{escape(names)}</p>"
         + (f'<ul class="warnings">{warn}</ul>' if warn else "")
         + "".join(table_html(t) for t in tabs)
-        + f'<figure><img src="data:image/png;base64,{img}" alt="success rate by session">'
-        "<figcaption>Each condition's success rate per session, with its 95 % Wilson "
-        "interval.</figcaption></figure></body></html>\n"
+        + _img(out, Figure(fig.name, "success rate by session", caption))
+        + "</body></html>\n"
     )
     index = out / "index.html"
     atomic_write_text(index, html)

@@ -9,8 +9,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from rig.backends import VirtualBackend
+from rig.live import LiveDashboard, SinkSpec
 from rig.protocol import Protocol, load_protocol, parse_protocol
 from rig.records import HeelStrikeRecord, StateSample, Step, TrialEvent, TrialInfo, TrialResult
+from rig.runner import Operator, SessionRunner
 from rig.session import SessionWriter, trial_relpath
 from rig.trialfile import TrialRecorder
 
@@ -217,3 +220,18 @@ def paper_protocol(model_trials: int = 20) -> Protocol:
     """The paper's Model 1 against Model 2 protocol, with fewer model launches."""
     text = PAPER.read_text().replace("model: {trials: 2000}", f"model: {{trials: {model_trials}}}")
     return parse_protocol(text, file="paper.yaml")
+
+
+def record_virtual_session(text: str, dir: Path, file: str = "protocol.yaml") -> Path:
+    """Run the protocol ``text`` on the virtual robot (no dashboard, auto operator) into
+    ``dir``: a real session, for the tests that need the robot's own trials."""
+    protocol = parse_protocol(text, file=file)
+    SessionRunner(
+        protocol,
+        VirtualBackend(protocol),
+        Path(dir),
+        operator=Operator(auto=True),
+        dashboard=LiveDashboard(SinkSpec.off()),
+        software_version="test",
+    ).run()
+    return Path(dir)

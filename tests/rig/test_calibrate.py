@@ -24,13 +24,10 @@ import numpy as np
 import pytest
 
 from drivers.virtual.truth import TRUTH_FILE
-from rig.backends import VirtualBackend
 from rig.calibrate import LaunchSample, estimate_launch, profile_intervals
 from rig.cli import main
-from rig.live import LiveDashboard, SinkSpec
-from rig.protocol import parse_protocol
-from rig.runner import Operator, SessionRunner
 from sim_model.launch import SPREADS
+from tests.rig.report_fixtures import record_virtual_session
 
 TRUTH = {
     "sigma_theta_1_rad": 0.06, "sigma_dtheta_1_rad_s": 0.5, "sigma_dtheta_2_rad_s": 1.0,
@@ -58,12 +55,7 @@ virtual:
 
 
 def _run(text: str, d: Path) -> Path:
-    protocol = parse_protocol(text, file="recovery.yaml")
-    dashboard = LiveDashboard(SinkSpec.off())
-    runner = SessionRunner(protocol, VirtualBackend(protocol), d, operator=Operator(auto=True),
-                           dashboard=dashboard, software_version="test")  # fmt: skip
-    runner.run()
-    return d
+    return record_virtual_session(text, d, "recovery.yaml")
 
 
 @pytest.fixture(scope="module")

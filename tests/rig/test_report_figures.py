@@ -17,16 +17,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from rig.backends import VirtualBackend
-from rig.live import LiveDashboard, SinkSpec
 from rig.live.drawing import LEG_COLOURS
 from rig.protocol import parse_protocol
 from rig.report import ReportOptions, build_report
 from rig.report import gait_plots as g
-from rig.runner import Operator, SessionRunner
 from rig.strikes import strike_samples
 from sim_model.gait import reach_limit_cycle
-from tests.rig.report_fixtures import make_session
+from tests.rig.report_fixtures import make_session, record_virtual_session
 
 PROTOCOL = """
 name: figures
@@ -49,16 +46,7 @@ ONE_ARM = PROTOCOL.replace("grid: {l_6: [0.17, 0.10]}", "grid: {m_c: [0.05, 0.1]
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     base = tmp_path_factory.mktemp("figures")
-    protocol = parse_protocol(PROTOCOL, file="figures.yaml")
-    d = base / "session"
-    SessionRunner(
-        protocol,
-        VirtualBackend(protocol),
-        d,
-        operator=Operator(auto=True),
-        dashboard=LiveDashboard(SinkSpec.off()),
-        software_version="test",
-    ).run()
+    d = record_virtual_session(PROTOCOL, base / "session", "figures.yaml")
     r = build_report(d, ReportOptions(cache_dir=base / "cache", show_progress=False))
     assert r.chosen is not None and r.chosen.row.outcome == "success"
     return r

@@ -8,11 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from rig.backends import VirtualBackend
-from rig.live import LiveDashboard, SinkSpec
-from rig.protocol import parse_protocol
 from rig.report import ReportOptions, make_report
-from rig.runner import Operator, SessionRunner
+from tests.rig.report_fixtures import record_virtual_session
 
 # the wide launch spread puts the success probability near one half (about 0.55), where a
 # rate is least certain; the virtual robot's imperfections are off, so it is the model's
@@ -42,16 +39,7 @@ virtual:
 
 @pytest.mark.slow
 def test_report_interval_covers_the_models_success_probability(tmp_path: Path) -> None:
-    protocol = parse_protocol(PROTOCOL, file="known-p.yaml")
-    d = tmp_path / "session"
-    SessionRunner(
-        protocol,
-        VirtualBackend(protocol),
-        d,
-        operator=Operator(auto=True),
-        dashboard=LiveDashboard(SinkSpec.off()),
-        software_version="test",
-    ).run()
+    d = record_virtual_session(PROTOCOL, tmp_path / "session", "known-p.yaml")
     make_report(d, ReportOptions(cache_dir=tmp_path / "cache", show_progress=False))
     with open(d / "report" / "conditions.csv", newline="") as f:
         (row,) = list(csv.DictReader(f))
