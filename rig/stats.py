@@ -816,11 +816,12 @@ class StepSurvival:
     the gait's basin), so one constant hazard over every step extrapolates them over the
     whole walk. Hence two parts:
 
-    - launch: ``launch_fail_p`` = trials that fell before their first heel strike / trials
-      observed through it (a trial censored at 0 strikes is not), Wilson interval;
-    - the walk after it: ``step_hazard`` = falls after the first strike / steps attempted
-      after it (a trial that fell after k >= 1 strikes attempted k steps after the first,
-      the last failed; one censored at k >= 1 attempted k - 1 and survived them),
+    - launch: ``launch_fail_p`` = trials that fell before their ``LAUNCH_STEPS``-th heel
+      strike / trials observed through it (a trial censored earlier is not), Wilson
+      interval;
+    - the walk after it: ``step_hazard`` = falls after the L-th strike / steps attempted
+      after it (a trial that fell after k >= L strikes attempted k - L + 1 steps after the
+      L-th, the last failed; one censored at k >= L attempted k - L and survived them),
       Clopper-Pearson (exact binomial) interval, since such falls are few;
     - ``walking_mfpt_steps``: the mean first-passage time of that walk from the per-step
       hazard only, (1 - h) / h = the expected heel strikes a walking robot still completes
@@ -861,9 +862,9 @@ class StepSurvival:
     launch_fail_ci_low: float = math.nan
     launch_fail_ci_high: float = math.nan
     walking_failures: int = 0
-    """Falls after at least one heel strike."""
+    """Falls after at least ``launch_steps`` heel strikes."""
     walking_steps_at_risk: int = 0
-    """Steps attempted after the first heel strike."""
+    """Steps attempted after the launch's last heel strike."""
     step_hazard: float = math.nan
     step_hazard_ci_low: float = math.nan
     step_hazard_ci_high: float = math.nan
@@ -873,6 +874,21 @@ class StepSurvival:
     km_ci_low: tuple[float, ...] = ()
     km_ci_high: tuple[float, ...] = ()
     confidence: float = 0.95
+    launch_steps: int = 1
+    """The steps the launch spans (``LAUNCH_STEPS`` unless asked otherwise)."""
+
+
+LAUNCH_STEPS = 2
+"""Steps counted as the launch: a fall before the second heel strike is a launch failure.
+The launch is the pushed step and the first step after its impact: a push short of the
+gait's basin either fails in its own step or strikes after a short stride (0.14-0.25 m
+against 0.27-0.54 m) and fails in the next. Measured on the paper session (virtual robot,
+40 trials): the falls came after 0, 0, 1, 1, 1, 1, 1, 1 and 6 strikes (Model 2's five all
+after 1); in the model's 2000 launches per model they came after 0 / 1 / 2-3 / 4-7 strikes
+207 / 8 / 0 / 13 times (Model 1) and 186 / 3 / 0 / 39 (Model 2). No fall after 2-3
+strikes in either: the first two steps are the launch's, and counting only the first
+would put Model 2's launch failures into its walking hazard (0/20 launch falls, a
+"walking" hazard of 0.026 per step)."""
 
 
 def _mfpt(h: float) -> float:
@@ -892,10 +908,13 @@ def clopper_pearson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[
     return lo, hi
 
 
-def model_step_survival(steps_reached: Sequence[int], min_steps: int) -> StepSurvival:
+def model_step_survival(
+    steps_reached: Sequence[int], min_steps: int, launch_steps: int = LAUNCH_STEPS
+) -> StepSurvival:
     """The model's launches' survival: the Monte Carlo stops a walk at the success cap
     (``min_steps``), so those that reached it are censored there."""
-    return step_survival(steps_reached, [k < min_steps for k in steps_reached])
+    failed = [k < min_steps for k in steps_reached]
+    return step_survival(steps_reached, failed, launch_steps=launch_steps)
 
 
 def _loglog_band(s: float, greenwood: float, z: float) -> tuple[float, float]:
@@ -906,14 +925,19 @@ def _loglog_band(s: float, greenwood: float, z: float) -> tuple[float, float]:
     return s ** math.exp(w), s ** math.exp(-w)
 
 
-def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
+def step_survival(
+    steps, failed, confidence: float = 0.95, launch_steps: int = LAUNCH_STEPS
+) -> StepSurvival:
     """Launch failure, per-step hazard after the launch, mean first-passage time and the
     Kaplan-Meier curve with its band.
 
     ``steps``: heel strikes each trial reached; ``failed``: True for a fall, False for a trial
     right-censored (track end, max_steps: ``CENSORING_REASONS``; the model's launches at the
-    success cap, min_steps).
+    success cap, min_steps). ``launch_steps``: the steps the launch spans (at least 1).
     """
+    if int(launch_steps) != launch_steps or launch_steps < 1:
+        raise ValueError(f"launch_steps must be a whole number >= 1, not {launch_steps}")
+    L = int(launch_steps)
     s = np.asarray(steps).ravel()
     f = np.asarray(failed, dtype=bool).ravel()
     if s.size != f.size:
@@ -925,7 +949,7 @@ def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
     if n == 0:
         nan = math.nan
         return StepSurvival(0, 0, 0, 0, nan, nan, nan, nan, nan, nan, (), (), (), (), "no trials",
-                            confidence=confidence)  # fmt: skip
+                            confidence=confidence, launch_steps=L)  # fmt: skip
     n_fail = int(f.sum())
     at_risk = int(s.sum() + n_fail)
     if at_risk == 0:
@@ -937,13 +961,13 @@ def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
         h = n_fail / at_risk
         lo, hi = wilson_interval(n_fail, at_risk, confidence)
         note = "" if n_fail else "no failures: hazard 0, mean first-passage time infinite"
-    # the launch, then the walk after the first heel strike
-    launch_n = int(np.sum((s > 0) | f))
-    launch_d = int(np.sum((s == 0) & f))
+    # the launch (its L steps), then the walk after its L-th heel strike
+    launch_n = int(np.sum((s >= L) | f))
+    launch_d = int(np.sum((s < L) & f))
     l_lo, l_hi = wilson_interval(launch_d, launch_n, confidence)
-    walked = s > 0
+    walked = s >= L
     walk_d = int(np.sum(walked & f))
-    walk_n = int(np.sum(s[walked] - 1 + f[walked]))
+    walk_n = int(np.sum(s[walked] - L + f[walked]))
     wh = walk_d / walk_n if walk_n else math.nan
     w_lo, w_hi = clopper_pearson_interval(walk_d, walk_n, confidence)
     # Kaplan-Meier on event times T = steps + failed
@@ -997,6 +1021,7 @@ def step_survival(steps, failed, confidence: float = 0.95) -> StepSurvival:
         km_ci_low=tuple(band_lo),
         km_ci_high=tuple(band_hi),
         confidence=confidence,
+        launch_steps=L,
     )
 
 

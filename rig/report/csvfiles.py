@@ -5,8 +5,9 @@ trials.csv enriched with each trial's gait descriptors. The pages' tables
 
 Survival: ``hazard`` and ``mfpt_steps`` keep their meaning (one constant hazard over every
 attempted step, the launch included), for the scripts that read them; ``launch_fail_p``
-(falls before the first heel strike), ``step_hazard`` (per step after it) and
-``walking_mfpt_steps`` (from ``step_hazard`` only) are the ones the pages show.
+(falls before the second heel strike: ``rig.stats.LAUNCH_STEPS``), ``step_hazard`` (per
+step after it) and ``walking_mfpt_steps`` (from ``step_hazard`` only) are the ones the
+pages show.
 
 conditions.csv's ``verdict`` (differs, equivalent, inconclusive: ``rig.report.compare``)
 replaced ``agree`` among the first columns; ``agree`` ("not rejected", which is not

@@ -252,8 +252,9 @@ def survival_table(report: Report) -> Table:
         Column("model_walking_mfpt_steps", "model MFPT"),
     ]
     note = (
-        "The launch apart from the walk. Launch: trials that fell before their first heel "
-        "strike (Wilson 95 %). After it: falls per step attempted after the first heel strike "
+        "The launch apart from the walk. Launch: the pushed step and the one after its "
+        "impact, i.e. trials that fell before their second heel strike (Wilson 95 %). After "
+        "it: falls per step attempted after the second heel strike "
         "(Clopper-Pearson exact 95 %); trials that ended at the track end or max_steps are "
         "censored there. Walking MFPT: the mean first-passage time from that per-step hazard "
         "only, (1 − h)/h heel strikes before a fall once walking; launch falls are not in it "

@@ -191,16 +191,16 @@ def test_survival_censors_track_end_and_max_steps(demo):
     r1 = rows[0]
     assert float(r1["hazard"]) == pytest.approx(1 / (3 * 12 + 3 + 1))
     assert float(r1["mfpt_steps"]) == pytest.approx(40 - 1)
-    # the launch apart: no launch fall in 4; then 1 fall in 3 x 11 + 3 steps after the first
+    # the launch (2 steps) apart: no launch fall in 4; then 1 fall in 3 x 10 + 2 steps after
     assert (r1["launch_falls"], r1["launch_trials"], r1["launch_fail_p"]) == ("0", "4", "0.0")
     ci = sps.binomtest(0, 4).proportion_ci(0.95, method="wilson")
     assert float(r1["launch_fail_ci_high"]) == pytest.approx(ci.high)
-    assert (r1["walking_falls"], r1["walking_steps_at_risk"]) == ("1", "36")
-    assert float(r1["step_hazard"]) == pytest.approx(1 / 36)
-    exact = sps.binomtest(1, 36).proportion_ci(0.95, method="exact")
+    assert (r1["walking_falls"], r1["walking_steps_at_risk"]) == ("1", "32")
+    assert float(r1["step_hazard"]) == pytest.approx(1 / 32)
+    exact = sps.binomtest(1, 32).proportion_ci(0.95, method="exact")
     assert float(r1["step_hazard_ci_low"]) == pytest.approx(exact.low)
     assert float(r1["step_hazard_ci_high"]) == pytest.approx(exact.high)
-    assert float(r1["walking_mfpt_steps"]) == pytest.approx(35)
+    assert float(r1["walking_mfpt_steps"]) == pytest.approx(31)
 
 
 def _table_cells(html: str, id_: str) -> list[list[str]]:

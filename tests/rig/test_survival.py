@@ -12,6 +12,7 @@ from scipy import stats as sps
 from scipy.optimize import minimize
 
 from rig.stats import (
+    LAUNCH_STEPS,
     fit_logistic,
     logistic_trend,
     model_step_survival,
@@ -26,16 +27,17 @@ def test_launch_and_walking_hazard_by_hand():
     steps = [0, 0, 3, 5, 12, 12]
     failed = [True, True, True, True, False, False]
     s = step_survival(steps, failed)
+    assert LAUNCH_STEPS == 2 and s.launch_steps == 2
     assert (s.launch_trials, s.launch_failures) == (6, 2)
     assert s.launch_fail_p == pytest.approx(2 / 6)
     ci = sps.binomtest(2, 6).proportion_ci(0.95, method="wilson")
     assert (s.launch_fail_ci_low, s.launch_fail_ci_high) == pytest.approx((ci.low, ci.high))
-    # after the first strike: 3 + 5 attempted by the falls (the last failed), 11 + 11 survived
-    assert (s.walking_failures, s.walking_steps_at_risk) == (2, 30)
-    assert s.step_hazard == pytest.approx(2 / 30)
-    exact = sps.binomtest(2, 30).proportion_ci(0.95, method="exact")
+    # after the second strike: 2 + 4 attempted by the falls (the last failed), 10 + 10 survived
+    assert (s.walking_failures, s.walking_steps_at_risk) == (2, 26)
+    assert s.step_hazard == pytest.approx(2 / 26)
+    exact = sps.binomtest(2, 26).proportion_ci(0.95, method="exact")
     assert (s.step_hazard_ci_low, s.step_hazard_ci_high) == pytest.approx((exact.low, exact.high))
-    assert s.walking_mfpt_steps == pytest.approx(30 / 2 - 1)
+    assert s.walking_mfpt_steps == pytest.approx(26 / 2 - 1)
     assert s.walking_mfpt_ci_low == pytest.approx(1 / exact.high - 1)
     assert s.walking_mfpt_ci_high == pytest.approx(1 / exact.low - 1)
     # the older constant hazard keeps its meaning: every attempted step, the launch included
@@ -44,36 +46,52 @@ def test_launch_and_walking_hazard_by_hand():
     assert s.mfpt_steps == pytest.approx(8.0) and s.mfpt_steps < s.walking_mfpt_steps
 
 
+def test_a_fall_after_the_first_strike_is_a_launch_failure():
+    """A short first step that strikes and then falls (Model 2's falls on the virtual
+    robot) belongs to the launch, not to the walk; with launch_steps=1 it would not."""
+    steps, failed = [1, 1, 0, 9, 9], [True, True, True, False, False]
+    s = step_survival(steps, failed)
+    assert (s.launch_failures, s.launch_trials) == (3, 5)
+    assert (s.walking_failures, s.walking_steps_at_risk) == (0, 7 + 7)
+    one = step_survival(steps, failed, launch_steps=1)
+    assert (one.launch_failures, one.launch_trials) == (1, 5)
+    assert (one.walking_failures, one.walking_steps_at_risk) == (2, 1 + 1 + 8 + 8)
+    with pytest.raises(ValueError, match="launch_steps"):
+        step_survival(steps, failed, launch_steps=0)
+
+
 def test_no_fall_after_the_launch_gives_an_infinite_mfpt_with_a_finite_bound():
     s = step_survival([0, 8, 8, 8], [True, False, False, False])
     assert s.launch_fail_p == 0.25 and s.step_hazard == 0.0
     assert s.walking_mfpt_steps == math.inf
     assert s.step_hazard_ci_low == 0.0
-    assert s.step_hazard_ci_high == pytest.approx(1 - 0.025 ** (1 / 21))  # exact, k = 0
+    assert s.step_hazard_ci_high == pytest.approx(1 - 0.025 ** (1 / 18))  # exact, k = 0
     assert math.isfinite(s.walking_mfpt_ci_low) and s.walking_mfpt_ci_high == math.inf
 
 
-def test_a_trial_censored_before_its_first_strike_is_not_a_launch():
-    s = step_survival([0, 0, 4], [False, True, False])
+def test_a_trial_censored_before_the_launch_ends_is_not_a_launch():
+    s = step_survival([0, 1, 0, 4], [False, False, True, False])
     assert (s.launch_trials, s.launch_failures) == (2, 1)
-    assert s.walking_steps_at_risk == 3 and s.walking_failures == 0
-    s = step_survival([0, 0], [True, True])  # nobody walked: no walking hazard at all
+    assert s.walking_steps_at_risk == 2 and s.walking_failures == 0
+    s = step_survival([0, 1], [True, True])  # nobody walked: no walking hazard at all
     assert s.launch_fail_p == 1.0 and math.isnan(s.step_hazard)
     assert s.walking_steps_at_risk == 0 and math.isnan(s.walking_mfpt_steps)
 
 
-def test_the_decomposition_recovers_a_launch_and_a_step_hazard():
-    """Simulated walks: a launch falls with 0.3, every later step with 0.04, censored at
-    12 strikes; both estimates within their 95 % intervals of the truth, and the
-    constant hazard's MFPT far below the true walk's."""
+@pytest.mark.parametrize("launch_steps", [1, 2])
+def test_the_decomposition_recovers_a_launch_and_a_step_hazard(launch_steps):
+    """Simulated walks: a launch of ``launch_steps`` steps falls with 0.3, every later step
+    with 0.04, censored at 12 strikes; both estimates within their 95 % intervals of the
+    truth, and the constant hazard's MFPT far below the true walk's."""
     rng = np.random.default_rng(5)
     n = 4000
     launch_fall = rng.random(n) < 0.3
-    # strikes reached by a walk: 1 + the steps survived after the first (geometric)
-    walk = 1 + rng.geometric(0.04, n) - 1
-    steps = np.where(launch_fall, 0, np.minimum(walk, 12))
+    fell_at = rng.integers(0, launch_steps, n)  # the launch's step it fell in
+    # strikes reached by a walk: L + the steps survived after the L-th (geometric)
+    walk = launch_steps + rng.geometric(0.04, n) - 1
+    steps = np.where(launch_fall, fell_at, np.minimum(walk, 12))
     failed = launch_fall | (walk < 12)
-    s = step_survival(steps, failed)
+    s = step_survival(steps, failed, launch_steps=launch_steps)
     assert s.launch_fail_ci_low < 0.3 < s.launch_fail_ci_high
     assert s.step_hazard_ci_low < 0.04 < s.step_hazard_ci_high
     assert s.walking_mfpt_ci_low < 1 / 0.04 - 1 < s.walking_mfpt_ci_high
@@ -84,7 +102,7 @@ def test_model_survival_is_censored_at_the_success_cap():
     s = model_step_survival([0, 2, 8, 8, 8], min_steps=8)
     assert (s.failures, s.censored) == (2, 3)
     assert s.launch_fail_p == pytest.approx(1 / 5)
-    assert (s.walking_failures, s.walking_steps_at_risk) == (1, 2 + 7 * 3)
+    assert (s.walking_failures, s.walking_steps_at_risk) == (1, 1 + 6 * 3)
 
 
 # --- Kaplan-Meier and its band -------------------------------------------------------------
