@@ -1,0 +1,132 @@
+"""The actuator's lag and force limit are identified from what a session's logs hold.
+
+Exact data (the board's lag applied to a known command) give the lag back to rounding
+error; short sessions on virtual robots with an 80 Hz and a 40 Hz actuator each give an
+interval that holds the truth and not the other value; an actuator without lag is
+reported as a lower bound, not a finite interval. The fit takes the trial logs only
+(never virtual_truth.yaml nor the protocol's ``virtual:`` settings).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig.actuator_fit import (
+    Rebuilt,
+    alpha_of_bandwidth,
+    bandwidth_of_alpha,
+    fit_actuator,
+    fit_rebuilt,
+    lag,
+)
+from rig.session import load_session
+from tests.rig.report_fixtures import record_virtual_session
+
+DT = 0.001
+
+
+def _exact_trial(rng: np.random.Generator, alpha: float, limit_n: float = math.inf) -> Rebuilt:
+    """A command with steps and ramps (what heel strikes and swings do), delivered
+    through the board's lag exactly: no noise, no rounding."""
+    n = 3000
+    t = np.arange(n) * DT
+    c = np.zeros((n, 2))
+    for leg in range(2):
+        steps = np.cumsum(rng.normal(0.0, 40.0, n) * (rng.random(n) < 0.004))
+        c[:, leg] = 60.0 * np.sin(2 * np.pi * (2.0 + leg) * t + rng.random()) + steps
+    u = lag(c[:-1], np.zeros(2), alpha, limit_n)
+    z = np.zeros((n, 2))
+    zz = np.zeros((n, 2, 2))
+    return Rebuilt(t, u, c, z, z, z, zz, zz, z, np.array([], int), np.ones(n, bool), DT)
+
+
+@pytest.mark.parametrize("bandwidth_hz", [40.0, 80.0, 250.0])
+def test_exact_data_give_the_lag_back(bandwidth_hz: float) -> None:
+    rng = np.random.default_rng(1)
+    alpha = alpha_of_bandwidth(bandwidth_hz, DT)
+    fit = fit_rebuilt([_exact_trial(rng, alpha) for _ in range(3)], noise=False)
+    assert fit.bandwidth_hz == pytest.approx(bandwidth_hz, rel=1e-6)
+    assert fit.alpha == pytest.approx(alpha, rel=1e-6)
+    assert fit.pinned and fit.ci_low_hz <= bandwidth_hz <= fit.ci_high_hz
+    assert not fit.force_limit.reached
+    assert bandwidth_of_alpha(alpha_of_bandwidth(80.0, DT), DT) == pytest.approx(80.0)
+
+
+def test_exact_data_at_a_force_limit_give_the_limit_and_the_lag() -> None:
+    rng = np.random.default_rng(2)
+    alpha = alpha_of_bandwidth(60.0, DT)
+    fit = fit_rebuilt([_exact_trial(rng, alpha, 70.0) for _ in range(3)], noise=False)
+    assert fit.force_limit.reached and fit.force_limit.estimate_n == pytest.approx(70.0)
+    assert fit.force_limit.ci_low_n <= 70.0 <= fit.force_limit.ci_high_n
+    assert fit.bandwidth_hz == pytest.approx(60.0, rel=1e-6)
+
+
+def test_no_lag_is_alpha_one() -> None:
+    rng = np.random.default_rng(3)
+    fit = fit_rebuilt([_exact_trial(rng, 1.0) for _ in range(3)], noise=False)
+    assert fit.alpha == pytest.approx(1.0, abs=1e-9)
+    assert math.isinf(fit.bandwidth_hz) and not fit.pinned and math.isinf(fit.ci_high_hz)
+
+
+PROTOCOL = """
+name: actuator
+robot: {{preset: model2}}
+controller: {{A: 0.08, T_set: 0.55, rate_hz: 1000}}
+success: {{min_steps: 8, track_length_m: 6.0, step_timeout_s: 1.5, max_steps: 8}}
+conditions:
+  grid: {{l_6: [0.17]}}
+repetitions: 4
+order: sequential
+seed: 11
+launch: {{spread: small}}
+model: {{trials: 20}}
+virtual:
+  actuator_bandwidth_hz: {bw}
+"""
+
+
+def _fit_session(tmp_path_factory, bw: str):
+    d = record_virtual_session(PROTOCOL.format(bw=bw), tmp_path_factory.mktemp("act") / "s")
+    s = load_session(Path(d))
+    return fit_actuator([s.read(r) for r in s.trials])
+
+
+@pytest.fixture(scope="module")
+def fit80(tmp_path_factory):
+    return _fit_session(tmp_path_factory, "80")
+
+
+@pytest.fixture(scope="module")
+def fit40(tmp_path_factory):
+    return _fit_session(tmp_path_factory, "40")
+
+
+@pytest.fixture(scope="module")
+def fit_ideal(tmp_path_factory):
+    return _fit_session(tmp_path_factory, ".inf")
+
+
+def test_the_default_80_hz_actuator_is_recovered(fit80) -> None:
+    assert fit80.pinned and fit80.n_trials == 4, fit80
+    assert fit80.ci_low_hz <= 80.0 <= fit80.ci_high_hz, fit80
+    assert not fit80.ci_low_hz <= 40.0 <= fit80.ci_high_hz, fit80
+    # 450 N is far above what this gait asks: a lower bound only
+    limit = fit80.force_limit
+    assert not limit.reached and limit.estimate_n < 450.0 and math.isinf(limit.ci_high_n)
+
+
+def test_a_40_hz_actuator_is_told_apart(fit40) -> None:
+    assert fit40.pinned, fit40
+    assert fit40.ci_low_hz <= 40.0 <= fit40.ci_high_hz, fit40
+    assert not fit40.ci_low_hz <= 80.0 <= fit40.ci_high_hz, fit40
+
+
+def test_an_ideal_actuator_is_a_lower_bound_not_an_interval(fit_ideal) -> None:
+    assert not fit_ideal.pinned, fit_ideal
+    assert math.isinf(fit_ideal.ci_high_hz), fit_ideal
+    assert fit_ideal.ci_low_hz > 80.0, fit_ideal
+    assert fit_ideal.describe().startswith("above ")
