@@ -20,6 +20,12 @@ A targets file (``targets/paper.yaml`` is the paper's section IV and Table II) n
 - ``trend_claims`` (the report only): the sign of a quantity's change with a parameter
   (Fig. 13): ``quantity``, ``vary`` (``l_6`` or ``m_c``), ``sign`` (+1 or -1), optionally
   ``theta_c_rad`` (only conditions at that angle);
+- ``trend_sign_claims`` (``rig calibrate`` only, on the model): the sign of a quantity's
+  change along the model's gait branch as l_6 grows (Figs. 5-8, the paper's simulations):
+  ``quantity``, ``vary`` (``l_6``), ``theta_c_rad``, ``m_c_kg`` (kg, or ``model2``: each
+  reading's Model 2 mass), ``sign``, ``figure``; ``trend_sweep`` says how the branch is
+  followed and its sign read (``TrendSweep``). Like the gait ratios, they tell the readings
+  apart whatever the launch;
 - ``search``: the grid of shared launch and disturbance models: the nominal spread's
   sigmas times ``launch_scale``, a bias ``launch_bias_dtheta_1_rad_s`` on the stance
   leg's rate, and ``kick_sigma_rad_s`` on both legs' rates at every heel strike.
@@ -27,7 +33,8 @@ A targets file (``targets/paper.yaml`` is the paper's section IV and Table II) n
 Every grid point's claims are predicted by the Monte Carlo (the same launches, seeded
 by point, for both models); the best fit is the point of largest likelihood. The result
 says which claims it meets, how many grid points meet all of them, and, where none
-does, the numbers of the closest.
+does, the numbers of the closest. Each reading's gait ratios and trend signs (the model's
+alone: no launch changes them) are counted first in saying which reading the claims favour.
 """
 
 from __future__ import annotations
@@ -130,6 +137,44 @@ class TrendClaim:
 
 
 @dataclass(frozen=True)
+class SweepTrendClaim:
+    """The sign of a quantity's change as the arm l_6 grows along the model's gait branch
+    (Figs. 5-8): a claim about the paper's simulations, so checked on the model per reading
+    (``trend_claims`` are the sessions')."""
+
+    id: str
+    what: str
+    figure: str
+    quantity: str
+    vary: str
+    """``l_6`` (the sweeps of Figs. 5-8 vary the arm)."""
+    theta_c_rad: float
+    sign: int
+    """+1: rises, -1: falls."""
+    m_c_kg: float | None = None
+    """The counterweight's mass along the branch (None: the reading's Model 2's)."""
+
+
+@dataclass(frozen=True)
+class TrendSweep:
+    """How the model's branch is followed (``sim_model.sweep.sweep_branch``) and its sign
+    read: the least-squares slope over the points that walk; a change over the walked range
+    below ``flat_within_percent`` of the largest value is flat (sign 0)."""
+
+    l_6_from_m: float = 0.0
+    l_6_to_m: float = 0.22
+    l_6_points: int = 12
+    step_m: float = 0.01
+    """The largest l_6 change per Newton solve of the continuation."""
+    flat_within_percent: float = 0.1
+
+    @property
+    def l_6_values_m(self) -> tuple[float, ...]:
+        xs = np.linspace(self.l_6_from_m, self.l_6_to_m, self.l_6_points)
+        return tuple(round(float(x), 6) for x in xs)
+
+
+@dataclass(frozen=True)
 class Targets:
     name: str
     readings: tuple[str, ...]
@@ -141,6 +186,8 @@ class Targets:
     value_claims: tuple[ValueClaim, ...] = ()
     trend_claims: tuple[TrendClaim, ...] = ()
     source: str = ""
+    trend_sign_claims: tuple[SweepTrendClaim, ...] = ()
+    trend_sweep: TrendSweep = TrendSweep()
 
     @property
     def grid(self) -> list[tuple[float, float, float]]:
@@ -241,7 +288,9 @@ def load_targets(name_or_path: str, for_fit: bool = True) -> Targets:
                    for i, c in enumerate(doc.get("value_claims") or ()))  # fmt: skip
     trends = tuple(_trend_claim(c, f"{path}: trend_claims[{i}]")
                    for i, c in enumerate(doc.get("trend_claims") or ()))  # fmt: skip
-    ids = [c.id for c in (*claims, *gait, *values, *trends)]
+    signs = tuple(_sweep_trend_claim(c, f"{path}: trend_sign_claims[{i}]")
+                  for i, c in enumerate(doc.get("trend_sign_claims") or ()))  # fmt: skip
+    ids = [c.id for c in (*claims, *gait, *values, *trends, *signs)]
     if len(set(ids)) != len(ids):
         dup = sorted({i for i in ids if ids.count(i) > 1})
         raise TargetsError(f"{path}: claim ids must be unique: {', '.join(dup)}")
@@ -266,6 +315,8 @@ def load_targets(name_or_path: str, for_fit: bool = True) -> Targets:
         value_claims=values,
         trend_claims=trends,
         source=str(doc.get("source", "")),
+        trend_sign_claims=signs,
+        trend_sweep=_trend_sweep(doc.get("trend_sweep"), f"{path}: trend_sweep"),
     )
 
 
@@ -296,6 +347,40 @@ def _trend_claim(c: Any, where: str) -> TrendClaim:
         raise TargetsError(f"{where}: quantity one of {', '.join(QUANTITIES)}, vary one of "
                            f"{', '.join(TREND_VARIES)}, sign +1 or -1")  # fmt: skip
     return t
+
+
+def _sweep_trend_claim(c: Any, where: str) -> SweepTrendClaim:
+    try:
+        m = c.get("m_c_kg", "model2")
+        t = SweepTrendClaim(str(c["id"]), str(c.get("what", "")), str(c.get("figure", "")),
+                            str(c["quantity"]), str(c["vary"]), float(c["theta_c_rad"]),
+                            int(c["sign"]), None if m == "model2" else float(m))  # fmt: skip
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise TargetsError(f"{where}: needs id, quantity, vary, theta_c_rad, sign, m_c_kg "
+                           f"(kg or model2) ({e.__class__.__name__}: {e})") from None  # fmt: skip
+    if t.quantity not in QUANTITIES or t.vary != "l_6" or t.sign not in (1, -1):
+        raise TargetsError(f"{where}: quantity one of {', '.join(QUANTITIES)}, vary l_6, "
+                           "sign +1 or -1")  # fmt: skip
+    if t.m_c_kg is not None and not 0 < t.m_c_kg <= 5 or not -math.pi <= t.theta_c_rad <= math.pi:
+        raise TargetsError(f"{where}: m_c_kg in 0..5 kg (or model2), theta_c_rad in -pi..pi")
+    return t
+
+
+def _trend_sweep(d: Any, where: str) -> TrendSweep:
+    if d is None:
+        return TrendSweep()
+    fields = {f.name: f.type for f in dataclasses.fields(TrendSweep)}
+    if not isinstance(d, dict) or set(d) - set(fields):
+        raise TargetsError(f"{where}: a mapping of {', '.join(fields)}")
+    try:
+        s = TrendSweep(**{k: int(v) if k == "l_6_points" else float(v) for k, v in d.items()})
+    except (TypeError, ValueError) as e:
+        raise TargetsError(f"{where}: numbers ({e})") from None
+    if not (0 <= s.l_6_from_m < s.l_6_to_m <= 1 and 3 <= s.l_6_points <= 100
+            and 0 < s.step_m <= 0.1 and s.flat_within_percent >= 0):  # fmt: skip
+        raise TargetsError(f"{where}: 0 <= l_6_from_m < l_6_to_m <= 1 m, l_6_points 3..100, "
+                           "step_m in 0..0.1 m, flat_within_percent >= 0")  # fmt: skip
+    return s
 
 
 def shared_model(
@@ -335,6 +420,143 @@ def _separation(claims: Sequence[Claim], rows) -> dict[str, Any] | None:
             "kick_sigma_rad_s": point[2]}  # fmt: skip
 
 
+@dataclass(frozen=True)
+class BranchTrend:
+    """What one gait branch shows of one quantity against l_6."""
+
+    slope_per_m: float
+    """The least-squares slope over the walking points (the quantity's unit per m of l_6)."""
+    change_percent: float
+    """slope x the walked l_6 range, in percent of the largest |value|."""
+    sign: int
+    """+1, -1, or 0: flat within the tolerance, or fewer than 2 walking points."""
+    l_6_walked_m: tuple[float, float]
+    """The first and last l_6 that walk (nan: none)."""
+    lost: str = ""
+    """Why the branch ended before the sweep's last l_6 ('' if it did not)."""
+
+
+def branch_trend(points, quantity: str, flat_within_percent: float) -> BranchTrend:
+    """The sign of ``quantity``'s change along a branch (``sim_model.sweep.SweepPoint`` in
+    l_6 order): the points up to where the branch is lost count, the rest cannot."""
+    walking = list(itertools.takewhile(lambda p: p.walks, points))
+    lost = next((p.failure or "lost" for p in points if not p.walks), "")
+    if len(walking) < 2:
+        return BranchTrend(math.nan, math.nan, 0, (math.nan, math.nan), lost)
+    xs = np.array([p.l_6_m for p in walking])
+    ys = np.array([getattr(p, quantity) for p in walking])
+    slope = float(np.polyfit(xs, ys, 1)[0])
+    change = 100 * slope * float(xs[-1] - xs[0]) / max(1e-12, float(np.abs(ys).max()))
+    sign = 0 if abs(change) <= flat_within_percent else int(np.sign(slope))
+    return BranchTrend(slope, change, sign, (float(xs[0]), float(xs[-1])), lost)
+
+
+#: Bumped when a cached branch's layout changes.
+SWEEP_CACHE_FORMAT = 1
+
+
+def _branch_key(job: tuple) -> str:
+    """sha256 of everything a branch depends on, the model's source included."""
+    import hashlib
+    import json
+
+    from sim_model.executor import model_fingerprint
+
+    base, m_c, theta, l6s, step = job
+    doc = {"format": SWEEP_CACHE_FORMAT, "params": dataclasses.asdict(base), "m_c_kg": m_c,
+           "theta_c_rad": theta, "l_6_m": list(l6s), "step_m": step,
+           "model_source": model_fingerprint()}  # fmt: skip
+    text = json.dumps(doc, sort_keys=True, default=float, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _cached_branch(path: Path, key: str) -> list | None:
+    import json
+
+    from sim_model.sweep import SweepPoint
+
+    try:
+        doc = json.loads(path.read_text())
+        if doc["key"] != key:
+            return None
+        return [SweepPoint(**p) for p in doc["points"]]
+    except (OSError, ValueError, TypeError, KeyError):
+        return None
+
+
+def _store_branch(path: Path, key: str, points: list) -> None:
+    import json
+    import warnings
+
+    from rig.atomic import atomic_write_text
+
+    doc = {"key": key, "points": [dataclasses.asdict(p) for p in points]}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(doc, allow_nan=True))
+    except OSError as e:
+        warnings.warn(f"could not cache the sweep in {path}: {e}", stacklevel=3)
+
+
+def sweep_cache_dir() -> Path:
+    """Beside the predictions: ``rig.predict.default_cache_dir()``/sweeps."""
+    from rig.predict import default_cache_dir
+
+    return default_cache_dir() / "sweeps"
+
+
+def evaluate_trend_signs(
+    targets: Targets,
+    executor,
+    progress: Callable[[int, int], None] | None = None,
+    cache_dir: Path | None = None,
+) -> dict[str, list[dict[str, Any]]]:
+    """Each reading's ``trend_sign_claims`` on the model: one gait branch per (reading,
+    theta_c, m_c), cached on disk (a branch is about a minute of Newton solves), the rest
+    run as one batch on ``executor``; ``progress(done, total)`` in branches."""
+    from sim_model.sweep import _branch_job
+
+    sw = targets.trend_sweep
+    jobs: dict[str, tuple] = {}
+    where: dict[tuple[str, str], str] = {}
+    for r in targets.readings:
+        m2 = PRESETS[READINGS[r][1]]
+        for c in targets.trend_sign_claims:
+            m_c = m2.m_c_kg if c.m_c_kg is None else c.m_c_kg
+            job = (m2, float(m_c), c.theta_c_rad, sw.l_6_values_m, sw.step_m)
+            key = _branch_key(job)
+            jobs[key] = job
+            where[(r, c.id)] = key
+    root = Path(cache_dir) if cache_dir is not None else sweep_cache_dir()
+    branches = {k: _cached_branch(root / f"{k}.json", k) for k in jobs}
+    todo = [k for k, b in branches.items() if b is None]
+    done = len(jobs) - len(todo)
+    if progress and jobs:
+        progress(done, len(jobs))
+    tick = (lambda d, t: progress(done + d, len(jobs))) if progress else None
+    computed = executor.map(_branch_job, [jobs[k] for k in todo], progress=tick) if todo else []
+    for k, b in zip(todo, computed, strict=True):
+        branches[k] = b
+        _store_branch(root / f"{k}.json", k, b)
+    out: dict[str, list[dict[str, Any]]] = {}
+    for r in targets.readings:
+        rows = []
+        for c in targets.trend_sign_claims:
+            t = branch_trend(branches[where[(r, c.id)]], c.quantity, sw.flat_within_percent)
+            ends = f", walks only to {t.l_6_walked_m[1]:g} m" if t.lost else ""
+            rows.append({
+                "id": c.id, "what": c.what, "figure": c.figure, "quantity": c.quantity,
+                "theta_c_rad": c.theta_c_rad, "m_c_kg": jobs[where[(r, c.id)]][1],
+                "paper": c.sign, "model": t.slope_per_m, "model_sign": t.sign,
+                "change_percent": t.change_percent, "l_6_walked_m": list(t.l_6_walked_m),
+                "branch_lost": t.lost,
+                "tolerance": f"slope {'>' if c.sign > 0 else '<'} 0{ends}",
+                "met": t.sign == c.sign,
+            })  # fmt: skip
+        out[r] = rows
+    return out
+
+
 def _log_likelihood(claims: Sequence[Claim], p: Sequence[float]) -> float:
     from scipy.stats import binom
 
@@ -352,12 +574,16 @@ def fit_targets(
     seed: int,
     executor,
     progress: Callable[[int, int], None] | None = None,
+    trend_progress: Callable[[int, int], None] | None = None,
+    sweep_cache: Path | None = None,
 ) -> dict[str, Any]:
     """Every reading's best shared launch and disturbance, and what it meets (a dict, as
-    ``--json`` prints it)."""
+    ``--json`` prints it). ``trend_progress``: the trend sweeps' (``evaluate_trend_signs``),
+    in branches, run first (they are cached)."""
     from sim_model.montecarlo import SurvivalJob, condition_gait, survival_many
 
     check_size(targets, n_trials)
+    trends = evaluate_trend_signs(targets, executor, trend_progress, sweep_cache)
     grid = targets.grid
     params = {name: PRESETS[name] for r in targets.readings for name in READINGS[r]}
     names = list(params)
@@ -424,11 +650,15 @@ def fit_targets(
                 for c, x in zip(targets.claims, best_p, strict=True)
             ],  # fmt: skip
             "gait_claims": gait_rows,
+            "trend_claims": trends[r],
+            "gait_claims_met": sum(g["met"] for g in gait_rows),
+            "trend_claims_met": sum(t["met"] for t in trends[r]),
             "points_meeting_every_claim": len(meeting),
             "max_separation": sep,
             "stable": [bool(m1.stable), bool(m2.stable)],
         }
     lls = {r: v["best"]["log_likelihood"] for r, v in out["readings"].items()}
-    gait_met = {r: sum(g["met"] for g in v["gait_claims"]) for r, v in out["readings"].items()}
-    out["favoured_reading"] = max(lls, key=lambda r: (gait_met[r], lls[r]))
+    # the gait's claims (ratios and trend signs) first: no launch changes them
+    met = {r: v["gait_claims_met"] + v["trend_claims_met"] for r, v in out["readings"].items()}
+    out["favoured_reading"] = max(lls, key=lambda r: (met[r], lls[r]))
     return out

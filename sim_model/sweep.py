@@ -67,9 +67,15 @@ class SweepPoint:
 
 
 def sweep_branch(
-    base: WalkerParams, m_c_kg: float, theta_c_rad: float, l_6_values_m: Sequence[float]
+    base: WalkerParams,
+    m_c_kg: float,
+    theta_c_rad: float,
+    l_6_values_m: Sequence[float],
+    step_m: float = 0.01,
 ) -> list[SweepPoint]:
-    """One curve of Figs. 5-8: the gait against l_6 at fixed m_c and theta_c."""
+    """One curve of Figs. 5-8: the gait against l_6 at fixed m_c and theta_c, the arm
+    lengthened ``step_m`` at most per Newton solve (coarser: faster, but a sharp fold of
+    the branch may be jumped over)."""
     points: list[SweepPoint] = []
     ls = sorted(l_6_values_m)
     p_start = base.replace(m_c_kg=0.0, l_6_m=0.0, theta_c_rad=theta_c_rad)
@@ -86,8 +92,9 @@ def sweep_branch(
             points.append(SweepPoint(m_c_kg, l6, theta_c_rad, False, lost))
             continue
         try:
-            n = max(1, math.ceil(abs(l6 - lc.params.l_6_m) / 0.01))
-            lc = continue_cycle(lc.params, {"l_6_m": l6}, lc, n)
+            if l6 != lc.params.l_6_m:  # the ramp's own fixed point needs no second solve
+                n = max(1, math.ceil(abs(l6 - lc.params.l_6_m) / step_m))
+                lc = continue_cycle(lc.params, {"l_6_m": l6}, lc, n)
             points.append(SweepPoint.from_cycle(p, lc))
         except NoGaitError as e:
             lost = e.reason

@@ -12,7 +12,7 @@
 # Table II: Model 2 / Model 1 walking speed 0.6100 / 0.5523 m/s and restored energy
 # per step; these depend on the reading of Table I, not on the launch.
 name: paper
-source: the paper's section IV, Tables II and III, Fig. 13
+source: the paper's section IV, Tables II and III, Figs. 5-8 and 13
 readings: [table_i, b]          # sim_model.params.READINGS: (Model 1, Model 2) preset pairs
 claims:
   - id: model1_at_most_5_steps
@@ -89,6 +89,52 @@ trend_claims:
      quantity: speed_m_s, vary: l_6, sign: 1, theta_c_rad: 1.18}
   - {id: fig13_speed_rises_with_m_c, what: "Speed rises with the counterweight mass m_c (Fig. 13)",
      quantity: speed_m_s, vary: m_c, sign: 1, theta_c_rad: 1.18}
+# Figs. 5-8 (the paper's simulations, section III.2): the sign of the change with the
+# arm length l_6 at four arm angles, checked on the model (`rig calibrate --targets`,
+# each reading apart; not on sessions: `rig report` reads trend_claims only). The text:
+# Figs. 5 and 6 (theta_c -0.52, 0.0): "extending the length of counterweights decrease
+# the walking speed and restored mechanical energy in one step in this angle range";
+# Fig. 7 (0.79): "the extension of counterweights makes the walking speed and the
+# restored mechanical energy in one step greater"; Fig. 8 (1.18): "significant
+# improvement of walking speed, restored mechanical energy" against no counterweights
+# (its curves did not survive; "rises with l_6" is read from that and from Fig. 13's
+# "a tendency similar to Fig. 8; increasing the counterweight length ... the walking
+# speed gets faster"). Each figure has curves for eight masses; the text gives one
+# trend for all, so each reading is checked at its own Model 2's mass (m_c_kg: model2;
+# a number in kg fixes it): Table I's 0.05 kg, reading B's 0.2 kg.
+trend_sign_claims:
+  - {id: fig5_speed_falls_with_l6, figure: Fig. 5, what: "Speed falls with l_6 at theta_c -0.52",
+     quantity: speed_m_s, vary: l_6, theta_c_rad: -0.52, m_c_kg: model2, sign: -1}
+  - {id: fig5_energy_falls_with_l6, figure: Fig. 5,
+     what: "Restored energy falls with l_6 at theta_c -0.52", quantity: restored_energy_j,
+     vary: l_6, theta_c_rad: -0.52, m_c_kg: model2, sign: -1}
+  - {id: fig6_speed_falls_with_l6, figure: Fig. 6, what: "Speed falls with l_6 at theta_c 0",
+     quantity: speed_m_s, vary: l_6, theta_c_rad: 0.0, m_c_kg: model2, sign: -1}
+  - {id: fig6_energy_falls_with_l6, figure: Fig. 6,
+     what: "Restored energy falls with l_6 at theta_c 0", quantity: restored_energy_j,
+     vary: l_6, theta_c_rad: 0.0, m_c_kg: model2, sign: -1}
+  - {id: fig7_speed_rises_with_l6, figure: Fig. 7, what: "Speed rises with l_6 at theta_c 0.79",
+     quantity: speed_m_s, vary: l_6, theta_c_rad: 0.79, m_c_kg: model2, sign: 1}
+  - {id: fig7_energy_rises_with_l6, figure: Fig. 7,
+     what: "Restored energy rises with l_6 at theta_c 0.79", quantity: restored_energy_j,
+     vary: l_6, theta_c_rad: 0.79, m_c_kg: model2, sign: 1}
+  - {id: fig8_speed_rises_with_l6, figure: Fig. 8, what: "Speed rises with l_6 at theta_c 1.18",
+     quantity: speed_m_s, vary: l_6, theta_c_rad: 1.18, m_c_kg: model2, sign: 1}
+  - {id: fig8_energy_rises_with_l6, figure: Fig. 8,
+     what: "Restored energy rises with l_6 at theta_c 1.18", quantity: restored_energy_j,
+     vary: l_6, theta_c_rad: 1.18, m_c_kg: model2, sign: 1}
+# How the model's signs are read: the gait branch followed by continuation as
+# sim_model/sweep.py does (Model 2's mass ramped in at l_6 = 0, then the arm lengthened
+# at most step_m per Newton solve) at l_6_points evenly from l_6_from_m to l_6_to_m
+# (MODEL-NOTES' 0 .. 0.22 m); the sign of the least-squares slope over the points that
+# walk (a branch that ends early counts for what it shows up to there); a change over
+# the walked range within flat_within_percent of the largest value is flat (0: not met).
+trend_sweep:
+  l_6_from_m: 0.0
+  l_6_to_m: 0.22
+  l_6_points: 12
+  step_m: 0.01
+  flat_within_percent: 0.1
 # The launch and disturbance shared by both models, searched on this grid: the
 # nominal launch spread's sigmas times launch_scale, a bias on the stance leg's rate,
 # and Gaussian changes of both legs' rates at every heel strike.

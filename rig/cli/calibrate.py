@@ -36,8 +36,10 @@ def _targets(args) -> int:
         with Progress(console=console(), transient=True) as bar:
             what = f"{len(targets.grid)} launch and disturbance models"
             task = bar.add_task(f"{targets.name}: {what} x {len(targets.readings)} readings")
+            sweeps = bar.add_task("Figs. 5-8: gait branches along l_6 (cached)", total=None)
             doc = fit_targets(targets, n, args.seed, ex,
-                              lambda d, t: bar.update(task, completed=d, total=t))  # fmt: skip
+                              lambda d, t: bar.update(task, completed=d, total=t),
+                              lambda d, t: bar.update(sweeps, completed=d, total=t))  # fmt: skip
         doc["executor"] = ex.describe()
     if args.json:
         print(json.dumps(doc, default=float))
@@ -62,7 +64,15 @@ def _print_targets(doc: dict) -> None:
         for c in [*r["claims"], *r["gait_claims"]]:
             t.add_row(c["what"] or c["id"], f"{c['paper']:g}", f"{c['model']:.3f}",
                       c["tolerance"], "yes" if c["met"] else "NO")  # fmt: skip
+        for c in r.get("trend_claims", ()):  # Figs. 5-8: the slope's sign along l_6, per m
+            t.add_row(c["what"] or c["id"], "+" if c["paper"] > 0 else "-",
+                      f"{c['model']:+.3f}/m", c["tolerance"],
+                      "yes" if c["met"] else "NO")  # fmt: skip
         out.print(t)
+        if r.get("trend_claims"):
+            out.print(f"Table II's ratios met: {r['gait_claims_met']} of {len(r['gait_claims'])}; "
+                      f"Figs. 5-8's trend signs: {r['trend_claims_met']} of "
+                      f"{len(r['trend_claims'])}")  # fmt: skip
         n = r["points_meeting_every_claim"]
         none = "" if n else ": none does; the best fit is above"
         out.print(f"{n} of {doc['grid_points']} launch and disturbance models meet every "
