@@ -14,8 +14,9 @@ Three kinds of claim (the file's format: ``rig.targets``):
   K heel strikes or fewer cannot say whether it would have gone past K: then there is no test.
 - gait values (``value_claims``, Tables II and III): one model's speed, restored energy or
   specific resistance at one amplitude A, from the successful trials (a fall's few steps are
-  a transient, not the gait the tables describe): each trial's mean, and their mean with its
-  t interval. Test: the one-sample t-test against the paper's value; equivalence: two
+  a transient, not the gait the tables describe): each trial's value over its steady steps
+  (``rig.report.steady``: from step 5 on, as the gait table and figures), and their mean with
+  its t interval. Test: the one-sample t-test against the paper's value; equivalence: two
   one-sided t-tests at the tolerance (TOST).
 - trends (``trend_claims``, Fig. 13): the sign of a quantity's change with l_6 or m_c, over
   the conditions with a counterweight (at the claim's theta_c) that differ in that parameter
@@ -44,6 +45,7 @@ from scipy import stats as sps
 
 from rig.protocol import Condition, Protocol
 from rig.report.compare import _is_preset, paper_models
+from rig.report.steady import trial_steady_values
 from rig.stats import CENSORING_REASONS, holm, jeffreys_interval, wilson_interval
 from rig.targets import TREND_VARIES, Claim, Targets, Tolerance, TrendClaim, ValueClaim
 from sim_model.params import READINGS
@@ -253,18 +255,22 @@ def within_slope(x: Sequence[float], y: Sequence[float], group: Sequence[object]
 # --- the rig's values --------------------------------------------------------------------------
 
 
+#: A claim's quantity -> its name in ``rig.report.steady``.
+STEADY_QUANTITY = {
+    "speed_m_s": "speed_m_s",
+    "step_length_m": "stride_m",
+    "step_period_s": "period_s",
+    "restored_energy_j": "energy_per_step_j",
+    "specific_resistance": "specific_resistance",
+}
+
+
 def trial_value(t: TrialEntry, quantity: str, total_mass_kg: float, g_m_s2: float) -> float:
-    """One trial's quantity: trials.csv's speed and stride, the MCAP's period and net work."""
-    if quantity == "speed_m_s":
-        return float(t.row.mean_speed_m_s)
-    if quantity == "step_length_m":
-        return float(t.row.mean_stride_m)
-    if quantity == "step_period_s":
-        return float(t.desc.mean_period_s)
-    e = float(t.desc.energy_per_step_j)
-    if quantity == "restored_energy_j":
-        return e
-    return e / (total_mass_kg * g_m_s2 * float(t.row.mean_stride_m))
+    """One trial's quantity over its steady steps (``rig.report.steady``: from step
+    ``TRANSIENT_STEPS + 1`` on), as the gait table and figures give it: the tables describe
+    the steady walk, not the launch's transient."""
+    values = trial_steady_values(t, total_mass_kg, g_m_s2)
+    return float(values[STEADY_QUANTITY[quantity]])
 
 
 def _successful_values(c: ConditionResult, trials, quantity: str, g_m_s2: float) -> np.ndarray:

@@ -1,13 +1,24 @@
 """The report's CSV files: conditions.csv (one row per condition, CONDITION_COLUMNS first),
 comparisons.csv (one row per comparison between two conditions, COMPARISON_COLUMNS) and
-trials.csv enriched with each trial's gait descriptors. The pages' tables
-(``rig.report.tables``) show the same rows, so pages and files agree.
+trials.csv enriched with each trial's gait descriptors, survival.csv (the Kaplan-Meier curve
+of the steps reached, one row per condition and whole step: SURVIVAL_COLUMNS) and trend.csv
+(every coefficient of the logistic trend fits: TREND_COLUMNS; written only where the page
+shows a trend table). The pages' tables (``rig.report.tables``) show the same rows, so pages
+and files agree.
 
 Survival: ``hazard`` and ``mfpt_steps`` keep their meaning (one constant hazard over every
 attempted step, the launch included), for the scripts that read them; ``launch_fail_p``
 (falls before the second heel strike: ``rig.stats.LAUNCH_STEPS``), ``step_hazard`` (per
 step after it) and ``walking_mfpt_steps`` (from ``step_hazard`` only) are the ones the
 pages show.
+
+Gait: conditions.csv's ``mean_speed_m_s``, ``mean_stride_m`` (and ``speed_std_m_s``,
+``stride_std_m``), ``mean_period_s``, ``period_std_s``, ``energy_per_step_j`` and
+``specific_resistance`` are whole-trial means over every finished trial, falls and the
+launch's transient included, kept as they were for the scripts that read them
+(``rig.report.across``, ``rig.export``); the pages show them as "all trials". The steady
+gait (the successes' steps after the transient, the falls' steps apart) is steady.csv
+(``rig.report.steady``), which the gait table shows.
 
 conditions.csv's ``verdict`` (differs, equivalent, inconclusive: ``rig.report.compare``)
 replaced ``agree`` among the first columns; ``agree`` ("not rejected", which is not
@@ -32,7 +43,7 @@ from typing import Any
 from rig.report.build import ConditionResult, Report
 from rig.report.fmt import csv_text
 from rig.session import COLUMNS as TRIAL_COLUMNS
-from rig.stats import StepSurvival, model_step_survival
+from rig.stats import CENSORING_REASONS, LogisticFit, StepSurvival, model_step_survival
 
 #: conditions.csv: these columns first, in this order (the extras follow).
 CONDITION_COLUMNS: tuple[str, ...] = (
@@ -346,8 +357,193 @@ def write_claims_csv(report: Report, out: Path) -> Path:
     return path
 
 
+def write_steady_csv(report: Report, out: Path) -> Path:
+    """steady.csv in ``out``: the gait table's steady values and the falls' apart, one row
+    per condition (``rig.report.steady``: STEADY_COLUMNS, units in the names)."""
+    from rig.report.steady import STEADY_COLUMNS, steady_records
+
+    path = out / "steady.csv"
+    path.write_text(csv_string(STEADY_COLUMNS, steady_records(report)), encoding="utf-8")
+    return path
+
+
+#: survival.csv: the Kaplan-Meier curve of the steps reached, one row per condition and whole
+#: step (the launch and the per-step hazard after it are conditions.csv's launch_fail_* and
+#: step_hazard_* columns, not repeated here).
+SURVIVAL_COLUMNS: tuple[str, ...] = (
+    "condition",
+    "label",
+    "step",
+    "at_risk",
+    "falls",
+    "censored",
+    "survival",
+    "std_error",
+    "band_low",
+    "band_high",
+    "model_survival",
+)
+
+
+def _km_counts(steps: list[int], failed: list[bool], k: int) -> tuple[int, int]:
+    """(falls, censored) at step ``k``: falls attempting step k (after k - 1 heel strikes),
+    trials censored having reached k, so that at_risk(k + 1) = at_risk(k) - both."""
+    falls = sum(1 for s, f in zip(steps, failed, strict=True) if f and s + 1 == k)
+    censored = sum(1 for s, f in zip(steps, failed, strict=True) if not f and s == k)
+    return falls, censored
+
+
+def survival_records(report: Report) -> list[dict[str, Any]]:
+    """survival.csv's rows: each condition's S(k) = P(at least k heel strikes) with its
+    Greenwood error and log-log band at k = 0, 1, ... (the survival figure's points), and
+    the model's S(k) up to its success cap (nan past it or without a model). A rig column is
+    nan (at_risk 0) past the rig's last trial where the model's curve runs further."""
+    out = []
+    for c in report.conditions:
+        sv, m = c.summary.survival, model_survival(c)
+        done = [t.row for t in report.trials if t.row.condition == c.index and t.finished]
+        steps = [r.steps for r in done]
+        failed = [r.reason not in CENSORING_REASONS for r in done]
+        model_s = m.km_survival if m else ()
+        for k in range(max(len(sv.km_steps), len(model_s))):
+            rig = k < len(sv.km_steps)
+            falls, censored = _km_counts(steps, failed, k) if rig else (0, 0)
+            out.append({
+                "condition": c.index,
+                "label": c.shown_label or c.label,
+                "step": k,
+                "at_risk": sv.km_at_risk[k] if rig else 0,
+                "falls": falls,
+                "censored": censored,
+                "survival": sv.km_survival[k] if rig else NAN,
+                "std_error": sv.km_std_error[k] if rig else NAN,
+                "band_low": sv.km_ci_low[k] if rig else NAN,
+                "band_high": sv.km_ci_high[k] if rig else NAN,
+                "model_survival": model_s[k] if k < len(model_s) else NAN,
+            })  # fmt: skip
+    return out
+
+
+def write_survival_csv(report: Report, out: Path) -> Path:
+    """survival.csv in ``out`` (its header alone where no condition has a finished trial)."""
+    path = out / "survival.csv"
+    path.write_text(csv_string(SURVIVAL_COLUMNS, survival_records(report)), encoding="utf-8")
+    return path
+
+
+#: trend.csv: every coefficient of every trend fit (rig.stats.logistic_trend), the intercepts
+#: and the fits the design cannot identify included (their numbers nan, ``note`` says why).
+TREND_COLUMNS: tuple[str, ...] = (
+    "fit",
+    "m_c_kg",
+    "formula",
+    "term",
+    "estimate_unit",
+    "estimate",
+    "std_error",
+    "ci_low",
+    "ci_high",
+    "ci_kind",
+    "lr_statistic",
+    "lr_p",
+    "wald_ci_low",
+    "wald_ci_high",
+    "wald_p",
+    "method",
+    "separated",
+    "n_trials",
+    "successes",
+    "status",
+    "note",
+)
+#: Fits that cannot be made from this design: trend.csv keeps them, the page names them.
+NOT_IDENTIFIABLE = ("empty", "single_value", "rank_deficient")
+#: A term's estimate: log-odds of success per unit of its variable.
+_TERM_UNIT = {
+    "intercept": "log-odds",
+    "l_6": "log-odds/m",
+    "m_c": "log-odds/kg",
+    "m_c*l_6": "log-odds/(kg m)",
+}
+
+
+def trend_fits(report: Report) -> list[tuple[str, float, LogisticFit]]:
+    """(name, mass [kg] or nan, fit): the per-mass fits in the order of each mass's first
+    condition, then the pooled and the moment fits (the trend table's order)."""
+    t = report.trend
+    first: dict[float, int] = {}
+    for c in report.conditions:
+        first.setdefault(round(c.m_c_kg, 9), c.index)
+    masses = sorted(t.per_mass, key=lambda m: (first.get(round(m, 9), math.inf), m))
+    fits = [(f"m_c = {m:g} kg", m, t.per_mass[m]) for m in masses]
+    fits.append(("pooled", NAN, t.pooled))
+    if t.moment is not None:
+        fits.append(("pooled + moment", NAN, t.moment))
+    return fits
+
+
+def fit_method(fit: LogisticFit) -> str:
+    """How the fit was made, in words (the page shows the same)."""
+    if fit.method == "firth":
+        return "Firth (separation)" if fit.separated else "Firth (few events)"
+    return "ML" if fit.method == "ml" else ""
+
+
+def trend_records(report: Report) -> list[dict[str, Any]]:
+    """trend.csv's rows: one per coefficient of every fit, in the trend table's order."""
+    out = []
+    for name, mass, fit in trend_fits(report):
+        kind = ""
+        if fit.ok:
+            kind = "profile penalized likelihood (Firth) 95 %" if fit.method == "firth" else (
+                "profile likelihood 95 %")  # fmt: skip
+        for c in fit.coefficients:
+            out.append({
+                "fit": name,
+                "m_c_kg": mass,
+                "formula": fit.formula,
+                "term": c.name,
+                "estimate_unit": _TERM_UNIT.get(c.name, ""),
+                "estimate": c.estimate,
+                "std_error": c.std_error,
+                "ci_low": c.ci_low,
+                "ci_high": c.ci_high,
+                "ci_kind": kind,
+                "lr_statistic": c.lr_statistic,
+                "lr_p": c.p_value,
+                "wald_ci_low": c.wald_ci_low,
+                "wald_ci_high": c.wald_ci_high,
+                "wald_p": c.wald_p,
+                "method": fit_method(fit),
+                "separated": fit.separated,
+                "n_trials": fit.n_trials,
+                "successes": fit.successes,
+                "status": fit.status,
+                "note": fit.note if fit.ok else f"{fit.status}: {fit.note}",
+            })  # fmt: skip
+    return out
+
+
+def trend_shown(records: list[dict[str, Any]]) -> bool:
+    """The page shows a trend table: some fit the design supports (not where nothing varies)."""
+    return any(r["status"] not in NOT_IDENTIFIABLE for r in records)
+
+
+def write_trend_csv(report: Report, out: Path) -> Path | None:
+    """trend.csv in ``out`` where the page shows a trend table, else None (and an earlier
+    report's trend.csv removed, so the folder never holds a fit this session did not make)."""
+    path = out / "trend.csv"
+    records = trend_records(report)
+    if not trend_shown(records):
+        path.unlink(missing_ok=True)
+        return None
+    path.write_text(csv_string(TREND_COLUMNS, records), encoding="utf-8")
+    return path
+
+
 def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
-    """conditions.csv, trials.csv and claims.csv in ``out`` (the first two returned)."""
+    """conditions.csv, trials.csv, claims.csv, survival.csv and trend.csv (where the page
+    shows a trend table) in ``out`` (the first two returned)."""
     cond = out / "conditions.csv"
     cond.write_text(
         csv_string(CONDITION_COLUMNS + CONDITION_EXTRAS, condition_records(report)),
@@ -358,4 +554,7 @@ def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
         csv_string(TRIAL_COLUMNS + TRIAL_EXTRAS, trial_records(report)), encoding="utf-8"
     )
     write_claims_csv(report, out)
+    write_steady_csv(report, out)
+    write_survival_csv(report, out)
+    write_trend_csv(report, out)
     return cond, trials

@@ -72,6 +72,10 @@ class TrialDescriptors:
     strides_m: tuple[float, ...] = field(default=(), repr=False)
     legs: tuple[int, ...] = field(default=(), repr=False)
     step_times_s: tuple[float, ...] = field(default=(), repr=False)
+    step_energies_j: tuple[float, ...] = field(default=(), repr=False)
+    """Each step's net actuator work, aligned with ``periods_s`` (by step index); nan where
+    the state samples do not cover the step, so the steady steps can be picked by index
+    (``rig.report.steady``)."""
 
 
 SMOOTH_WINDOW_S = 0.021
@@ -132,18 +136,26 @@ def _cumulative_work(log: TrialLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return t, net, absolute
 
 
+def _works_by_step(log: TrialLog, steps) -> tuple[np.ndarray, np.ndarray]:
+    """Net and absolute actuator work of each of ``steps`` (J), nan where the state samples
+    do not cover the step entirely."""
+    t, net, absolute = _cumulative_work(log)
+    n = len(steps)
+    if t.size < 2:
+        return np.full(n, np.nan), np.full(n, np.nan)
+    ends = np.array([s.t_trial_s for s in steps], dtype=float)
+    starts = ends - np.array([s.period_s for s in steps], dtype=float)
+    ok = np.isfinite(starts) & np.isfinite(ends) & (starts >= t[0]) & (ends <= t[-1])
+    w_net = np.where(ok, np.interp(ends, t, net) - np.interp(starts, t, net), np.nan)
+    w_abs = np.where(ok, np.interp(ends, t, absolute) - np.interp(starts, t, absolute), np.nan)
+    return w_net, w_abs
+
+
 def step_work(log: TrialLog) -> tuple[np.ndarray, np.ndarray]:
     """Net and absolute actuator work of every step the state samples cover (J)."""
-    t, net, absolute = _cumulative_work(log)
-    if t.size < 2:
-        return np.empty(0), np.empty(0)
-    ends = np.array([s.t_trial_s for s in log.steps], dtype=float)
-    starts = ends - np.array([s.period_s for s in log.steps], dtype=float)
-    ok = np.isfinite(starts) & np.isfinite(ends) & (starts >= t[0]) & (ends <= t[-1])
-    ends, starts = ends[ok], starts[ok]
-    w_net = np.interp(ends, t, net) - np.interp(starts, t, net)
-    w_abs = np.interp(ends, t, absolute) - np.interp(starts, t, absolute)
-    return w_net, w_abs
+    w_net, w_abs = _works_by_step(log, log.steps)
+    ok = np.isfinite(w_net)
+    return w_net[ok], w_abs[ok]
 
 
 def _mean(v) -> float:
@@ -163,7 +175,9 @@ def describe(log: TrialLog, data: str = "ok") -> TrialDescriptors:
     steps = sorted(log.steps, key=lambda s: s.index)
     periods = tuple(float(s.period_s) for s in steps)
     strides = tuple(float(s.stride_m) for s in steps)
-    w_net, w_abs = step_work(log)
+    by_step, abs_by_step = _works_by_step(log, steps)
+    covered = np.isfinite(by_step)
+    w_net, w_abs = by_step[covered], abs_by_step[covered]
     return TrialDescriptors(
         n_steps_logged=len(steps),
         n_heel_strikes=len(log.heel_strikes),
@@ -178,6 +192,7 @@ def describe(log: TrialLog, data: str = "ok") -> TrialDescriptors:
         strides_m=strides,
         legs=tuple(int(s.leg) for s in steps),
         step_times_s=tuple(float(s.t_trial_s) for s in steps),
+        step_energies_j=tuple(float(w) for w in by_step),
     )
 
 

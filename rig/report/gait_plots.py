@@ -16,10 +16,11 @@ Which trial and condition: (e), (f) and (i) show the report's chosen trial
 condition, so a session of 18 conditions still gives one readable portrait; (g) and (h)
 show every condition. Leg 1 orange, leg 2 blue, as on the dashboard; the model is black.
 
-Steady steps: a step whose index is at least ``TRANSIENT_STEPS``, of a successful trial.
-A fall's steps are its way down, not a gait. The limit cycle is computed only for the
-chosen condition, once per process (``_limit_cycle``), and only if the model's prediction
-says it has one; speeds come from the cached predictions.
+Steady steps: a step whose index is at least ``TRANSIENT_STEPS``, of a successful trial
+(``rig.report.steady``, which says why four). A fall's steps are its way down, not a gait.
+The limit cycle is computed only for the chosen condition, once per process
+(``_limit_cycle``), and only if the model's prediction says it has one; speeds come from
+the cached predictions.
 
 Each figure has a builder that returns the matplotlib figure (what the tests inspect) and a
 writer that saves it and returns its ``Figure`` record, or a note saying why it is left out.
@@ -54,6 +55,7 @@ from rig.report.figstyle import (
     legend_outside,
     varies_l6,
 )
+from rig.report.steady import TRANSIENT_STEPS, steady_indices, trial_steady_values
 from rig.strikes import StrikeSample, strike_samples
 from rig.trialfile import TrialFileError, read_trial
 from sim_model.gait import (
@@ -65,12 +67,6 @@ from sim_model.gait import (
 )
 from sim_model.params import WalkerParams
 
-TRANSIENT_STEPS = 4
-"""Steps left out at the start of a trial: the launch's transient. On the virtual robot
-(24 successful trials, nominal launch spread) the steps' period spread across trials is
-0.026-0.036 s over the first two steps and falls under 0.010 s from the fifth (index 4) on,
-where the mean speed has settled within 2 % of its value at step 12; a success has at least
-min_steps (8) steps, so four steady steps remain."""
 MODEL_COLOUR = "k"
 STROBE_FRAMES = 6
 """Poses drawn over the strobe's step, evenly spaced in time, from just after its first
@@ -141,11 +137,6 @@ def _read(report: Report, trial: TrialEntry) -> TrialLog | None:
 def _read_file(path: Path, mtime_ns: int, size: int) -> TrialLog:
     """``read_trial``, cached by the file's identity (a rewritten file is read again)."""
     return read_trial(path)
-
-
-def steady_indices(n_steps: int) -> range:
-    """Positions of the steady steps among a trial's n_steps (``TRANSIENT_STEPS``)."""
-    return range(min(TRANSIENT_STEPS, n_steps), n_steps)
 
 
 def _trial_name(report: Report, trial: TrialEntry) -> str:
@@ -417,12 +408,7 @@ class SpeedEstimate:
 
 def trial_steady_speed(trial: TrialEntry) -> float:
     """Distance over time of the trial's steady steps (nan without one)."""
-    d = trial.desc
-    idx = [k for k in steady_indices(len(d.periods_s)) if k < len(d.strides_m)]
-    s = np.array([d.strides_m[k] for k in idx], dtype=float)
-    p = np.array([d.periods_s[k] for k in idx], dtype=float)
-    ok = np.isfinite(s) & np.isfinite(p)
-    return float(s[ok].sum() / p[ok].sum()) if ok.any() and p[ok].sum() > 0 else math.nan
+    return trial_steady_values(trial)["speed_m_s"]
 
 
 def speed_estimate(report: Report, index: int) -> SpeedEstimate:

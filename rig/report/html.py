@@ -6,7 +6,9 @@ conditions.csv column) and ``data-value`` (the cell's exact conditions.csv text)
 ``rig.report.fmt.display_csv`` of it, with two exceptions that the pages make on purpose: the
 label column shows the page's label (``rig.report.labels``), and a condition without a
 counterweight shows "–" for l_6 and theta_c, its cells' ``title`` saying why (the CSV keeps
-the numbers; see ``rig.report.tables``).
+the numbers; see ``rig.report.tables``). Every other table shown from a CSV file (the model
+verdicts, comparisons, claims, survival and trend tables: ``Table.csv_cells``) carries
+``data-col`` and ``data-value`` the same way, its file's column and text.
 """
 
 from __future__ import annotations
@@ -101,8 +103,9 @@ def render(report: Report, figures: list[Figure], out: Path, warnings: list[str]
     parts.extend(_img(out, f) for f in figures[1:])
     parts.append(f"<details><summary>All trials</summary>{table_html(tables[-1])}</details>")
     parts.append(
-        '<p class="note">Files: conditions.csv, comparisons.csv and trials.csv (full '
-        "precision) next to this page; report.md references the same PNG files.</p>"
+        '<p class="note">Files: conditions.csv, comparisons.csv, claims.csv, steady.csv, '
+        "survival.csv, trend.csv (where a trend is shown) and trials.csv (full precision) "
+        "next to this page; report.md references the same PNG files.</p>"
     )
     parts.append("</body></html>\n")
     return "\n".join(parts)

@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rig.report import gait_plots as g  # noqa: E402
+from rig.report import steady_plots as sp  # noqa: E402
 from rig.report.build import ConditionResult, Report, TrialEntry  # noqa: E402
 from rig.report.figstyle import COLOURS, DPI, LEG, STYLE, Figure, varies_l6  # noqa: E402
 from rig.report.figstyle import groups_by_mass as _groups  # noqa: E402
@@ -465,8 +466,10 @@ def write_plots(report: Report, out: Path) -> tuple[list[Figure], list[str]]:
         Figure(
             "stride.png",
             "Stride length",
-            "Mean stride length per condition (finished trials; error bar: sample sd; grey "
-            "dots: each trial's mean; dashed: the model's steady stride).",
+            "Mean stride length per condition (whole-trial means over every finished trial, "
+            "falls and the launch's transient included; the successes' steady strides are "
+            "in the gait box plots; error bar: sample sd; grey dots: each trial's mean; "
+            "dashed: the model's steady stride).",
         )
     )
     plot_survival(report, out / "survival.png")
@@ -495,5 +498,7 @@ def write_plots(report: Report, out: Path) -> tuple[list[Figure], list[str]]:
     g.add(figs, notes, g.return_map(report, out))
     g.add(figs, notes, g.speed_by_l6(report, out))
     g.add(figs, notes, g.period_histogram(report, out))
+    g.add(figs, notes, sp.steady_boxes(report, out))
+    g.add(figs, notes, sp.energy_by_step(report, out))
     g.add(figs, notes, g.strobe(report, out))
     return figs, notes

@@ -16,10 +16,18 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rig.report.build import Report
-from rig.report.csvfiles import CONDITION_COLUMNS, comparison_records, condition_records
+from rig.report.csvfiles import (
+    CONDITION_COLUMNS,
+    NOT_IDENTIFIABLE,
+    comparison_records,
+    condition_records,
+    trend_fits,
+    trend_records,
+)
 from rig.report.fmt import DASH, display
 from rig.report.labels import NO_COUNTERWEIGHT_NOTE
-from rig.stats import FIRTH_BELOW_EVENTS_PER_COEFFICIENT, LogisticFit
+from rig.report.steady import TRANSIENT_STEPS, column, steady_records
+from rig.stats import FIRTH_BELOW_EVENTS_PER_COEFFICIENT
 
 # --- page tables --------------------------------------------------------------------------
 
@@ -96,6 +104,10 @@ def conditions_table(report: Report) -> Table:
     if not report.options.model:
         note = f"Success: at least {report.protocol.success.min_steps} heel strikes; "
         note += f"{ci} 95 % intervals. No model (--no-model)."
+    note += (
+        " Speed, stride (all trials): whole-trial means over every finished trial, falls "
+        "and the launch's transient included; the steady gait is in the gait table."
+    )
     if any(not c.has_counterweight for c in report.conditions):
         note += f" l_6 and θ_c read {DASH} where there is {NO_COUNTERWEIGHT_NOTE}."
     return Table("conditions", "Success per condition", cols, page_rows(report), note, True)
@@ -117,8 +129,8 @@ _HEADERS = {
     "p_value": "p",
     "verdict": "verdict",
     "mean_steps": "mean steps",
-    "mean_speed_m_s": "speed [m/s]",
-    "mean_stride_m": "stride [m]",
+    "mean_speed_m_s": "speed, all trials [m/s]",
+    "mean_stride_m": "stride, all trials [m]",
 }
 
 
@@ -153,7 +165,7 @@ def model_verdict_table(report: Report) -> Table:
         "Inconclusive with a low power: more trials are needed, not a conclusion."
     )
     return Table("vs_model", "Rig against model: difference, equivalence, power", cols,
-                 page_rows(report), note)  # fmt: skip
+                 page_rows(report), note, csv_cells=True)  # fmt: skip
 
 
 def comparisons_table(report: Report) -> Table:
@@ -193,36 +205,86 @@ def comparisons_table(report: Report) -> Table:
         "than Fisher's. Holm p: over the comparisons of this table. Pairs: the protocol's "
         "compare: section, or Model 2 against Model 1 where both are conditions."
     )
-    return Table("comparisons", "Conditions compared", cols, rows, note)
+    return Table("comparisons", "Conditions compared", cols, rows, note, csv_cells=True)
+
+
+#: The gait table's quantities beside the model's: (steady quantity, header, fmt kind).
+_GAIT_SHOWN = (
+    ("speed_m_s", "speed [m/s]", "m_s"),
+    ("stride_m", "stride [m]", "m"),
+    ("period_s", "period [s]", "s"),
+    ("energy_per_step_j", "energy [J/step]", "j"),
+)
+
+
+def _interval(kind: str, low: float, high: float) -> str:
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return DASH
+    return f"{display(kind, low)}–{display(kind, high)}"
 
 
 def gait_table(report: Report) -> Table:
+    """The successes' steady steps beside the model's limit cycle, the falls' steps apart
+    (``rig.report.steady``; steady.csv holds the same numbers)."""
+    st = column
     cols = [
         Column("condition", "#"),
         Column("label", "condition label"),
-        Column("mean_speed_m_s", "speed [m/s]"),
-        Column("speed_std_m_s", "± sd"),
-        Column("mean_stride_m", "stride [m]"),
-        Column("stride_std_m", "± sd"),
-        Column("mean_period_s", "period [s]"),
-        Column("period_std_s", "± sd"),
-        Column("energy_per_step_j", "energy [J/step]"),
-        Column("specific_resistance", "SR"),
-        Column("model_speed_m_s", "model speed [m/s]"),
-        Column("model_stride_m", "model stride [m]"),
-        Column("model_period_s", "model period [s]"),
-        Column("model_energy_per_step_j", "model energy [J/step]"),
-        Column("model_specific_resistance", "model SR"),
+        Column("steady_trials_steps", "successes / steady steps", "text"),
+    ]
+    for q, header, kind in _GAIT_SHOWN:
+        name = header.split(" [")[0]
+        cols += [
+            Column(st("steady", q, "mean"), header, kind),
+            Column(f"_ci_{q}", f"{name} 95 % CI", "text"),
+            Column(st("steady", q, "sd"), f"{name} sd (steps)", kind),
+            Column(f"model_{q}", f"model {header}", kind),
+        ]
+    cols += [
+        Column(st("steady", "specific_resistance", "mean"), "SR", "sr"),
+        Column("model_specific_resistance", "model SR", "sr"),
         Column("model_max_abs_eig", "max |eig|"),
         Column("model_stable", "stable"),
+        Column("falls_trials_steps", "falls / their steps", "text"),
     ]
+    cols += [Column(st("falls", q, "mean"), f"falls' {header}", kind)
+             for q, header, kind in _GAIT_SHOWN]  # fmt: skip
+    rows = []
+    for base, rec in zip(page_rows(report), steady_records(report), strict=True):
+        shown, title = dict(base[SHOWN]), dict(base[TITLE])
+        for group in ("steady", "falls"):
+            n_trials = rec["successes" if group == "steady" else "falls"]
+            shown[f"{group}_trials_steps"] = f"{n_trials} / {rec[st(group, 'period_s', 'steps')]}"
+        for q, _, kind in _GAIT_SHOWN:
+            shown[f"_ci_{q}"] = _interval(kind, rec[st("steady", q, "ci_low")],
+                                          rec[st("steady", q, "ci_high")])  # fmt: skip
+        if rec[st("steady", "period_s", "steps")] == 0:
+            why = ("no successful trial" if rec["successes"] == 0
+                   else "no success reached its steady steps")  # fmt: skip
+            for q, _, _ in _GAIT_SHOWN:
+                title[st("steady", q, "mean")] = f"{why}: the falls' steps are not a gait"
+        rows.append({**base, **rec, SHOWN: shown, TITLE: title})
+    first = TRANSIENT_STEPS + 1
     note = (
-        "Rig: mean ± sample sd over finished trials (period: over every step). Energy: net "
-        "actuator work per step, ∫ u1 dl1 + u2 dl2 from /walker/state (– without state data); "
-        "SR = energy / (M g stride). Model: the condition's steady gait (limit cycle); max |eig| "
-        "of the step map, stable if < 1."
+        f"Rig: the successful trials' steady steps, from step {first} on (heel strikes "
+        f"counted from 1): the first {TRANSIENT_STEPS} are the launch's transient, where "
+        "the energy per step reads up to 2.4 times the later steps' and the periods spread "
+        "0.03-0.05 s across trials, against under 0.02 s from step 5 (the virtual robot; "
+        "rig.report.steady). "
+        "Value: the mean over the trials of each trial's value (period, stride, energy: the "
+        "mean of its steady steps; speed: their distance over their time; SR: their net work "
+        "over M g times their distance); 95 % CI: Student's t over those trials, the trial "
+        "as the unit, as a trial's steps are correlated (– under two trials); sd: over the "
+        "steady steps. Energy: net actuator work per step, ∫ u1 dl1 + u2 dl2 from "
+        "/walker/state (– without state data). Falls: every step of the trials that fell, "
+        "apart (mean of the falls' trial values), never in the steady values; a condition "
+        "without a success shows – there, not its falls. Model: the condition's steady gait "
+        "(limit cycle); max |eig| of the step map, stable if < 1. steady.csv has every "
+        "value, interval and count; conditions.csv's mean_speed_m_s, mean_stride_m, "
+        "mean_period_s and energy_per_step_j are whole-trial means over every finished "
+        "trial, falls and transient included, kept for the scripts that read them."
     )
-    return Table("gait", "Gait: rig and model", cols, page_rows(report), note)
+    return Table("gait", "Gait: rig and model", cols, rows, note, csv_cells=True)
 
 
 def survival_table(report: Report) -> Table:
@@ -262,81 +324,38 @@ def survival_table(report: Report) -> Table:
         f"({report.protocol.success.min_steps} steps). conditions.csv also keeps the older "
         "constant hazard over every step, the launch included (hazard, mfpt_steps)."
     )
-    return Table("survival", "Step survival", cols, rows, note)
+    note += (
+        " survival.csv: the Kaplan-Meier curve of the figure, at every whole step (at risk, "
+        "falls, censored, S and its band, the model's S)."
+    )
+    return Table("survival", "Step survival", cols, rows, note, csv_cells=True)
 
 
 #: A trend coefficient's name as the pages show it, with the unit of its slope.
 _COEF_SHOWN = {"l_6": "l_6 [1/m]", "m_c": "m_c [1/kg]", "m_c*l_6": "m_c·l_6 [1/(kg m)]"}
-#: Fits that cannot be made from this design: left out of the table, named in its note.
-_NOT_IDENTIFIABLE = ("empty", "single_value", "rank_deficient")
 
 
-def _method_shown(fit: LogisticFit) -> str:
-    if fit.method == "firth":
-        return "Firth (separation)" if fit.separated else "Firth (few events)"
-    return "ML" if fit.method == "ml" else DASH
-
-
-def _fit_rows(name: str, fit: LogisticFit) -> list[dict[str, Any]]:
-    """One page row per slope of ``fit`` (the intercept left out)."""
-    base: dict[str, Any] = {
-        "fit": name,
-        "formula": fit.formula,
-        "method": _method_shown(fit),
-        "n": fit.n_trials,
-        "k": fit.successes,
-        "note": fit.note if fit.ok else f"{fit.status}: {fit.note}",
-    }
-    rows = []
-    for c in fit.coefficients:
-        if c.name == "intercept":
-            continue
-        rows.append({
-            **base,
-            "coefficient": _COEF_SHOWN.get(c.name, c.name),
-            "estimate": c.estimate,
-            "std_error": c.std_error,
-            "ci_low": c.ci_low,
-            "ci_high": c.ci_high,
-            "lr_p": c.p_value,
-            "wald_p": c.wald_p,
-        })  # fmt: skip
-    return rows
-
-
-def _masses_in_condition_order(report: Report) -> list[float]:
-    """The per-mass fits' masses, in the order their first condition comes."""
-    fitted = report.trend.per_mass
-    first = {}
-    for c in report.conditions:
-        first.setdefault(round(c.m_c_kg, 9), c.index)
-    return sorted(fitted, key=lambda m: (first.get(round(m, 9), math.inf), m))
-
-
-def _named_fits(report: Report) -> list[tuple[str, LogisticFit]]:
-    t = report.trend
-    fits = [(f"m_c = {m:g} kg", t.per_mass[m]) for m in _masses_in_condition_order(report)]
-    fits.append(("pooled", t.pooled))
-    if t.moment is not None:
-        fits.append(("pooled + moment", t.moment))
-    return fits
+def _named_fits(report: Report) -> list:
+    """(name, fit) in the trend table's order (``rig.report.csvfiles.trend_fits``)."""
+    return [(name, fit) for name, _, fit in trend_fits(report)]
 
 
 def trend_table(report: Report) -> Table:
     """Every fit the design supports, one row per slope; the others named in the note."""
     rows, left_out = [], []
     for name, fit in _named_fits(report):
-        if fit.status in _NOT_IDENTIFIABLE:
+        if fit.status in NOT_IDENTIFIABLE:
             left_out.append(f"{name} ({fit.note})")
-        else:
-            rows.extend(_fit_rows(name, fit))
+    for rec in trend_records(report):
+        if rec["status"] not in NOT_IDENTIFIABLE and rec["term"] != "intercept":
+            rows.append({**rec, SHOWN: {"term": _COEF_SHOWN.get(rec["term"], rec["term"])}})
     cols = [
         Column("fit", "fit"),
         Column("formula", "model"),
         Column("method", "method"),
-        Column("n", "trials", "trials"),
-        Column("k", "successes", "trials"),
-        Column("coefficient", "slope of"),
+        Column("n_trials", "trials", "trials"),
+        Column("successes", "successes", "trials"),
+        Column("term", "slope of"),
         Column("estimate", "estimate", "coef"),
         Column("std_error", "SE", "coef"),
         Column("ci_low", "CI low", "coef"),
@@ -359,7 +378,14 @@ def trend_table(report: Report) -> Table:
         note += " Not identifiable from this design, so not shown: " + "; ".join(left_out) + "."
     if any(not c.has_counterweight for c in report.conditions):
         note += " Trials without a counterweight (m_c = 0) are left out: their l_6 means nothing."
-    return Table("trend", "Success against counterweight length", cols, rows, note)
+    if report.trend.moment is not None and report.trend.moment.ok:
+        note += (
+            " Pooled: one l_6 slope for every mass, which a small LR p of the m_c·l_6 term "
+            "contradicts (then read the per-mass fits); with the moment term, the l_6 and m_c "
+            "slopes are each at the other's zero (l_6's at m_c = 0, outside the trials fitted)."
+        )
+    note += " trend.csv: every coefficient, the intercepts and Wald intervals too."
+    return Table("trend", "Success against counterweight length", cols, rows, note, True)
 
 
 def trend_tables(report: Report) -> list[Table]:
@@ -547,8 +573,9 @@ def claims_table(report: Report) -> Table:
         "'more than 8 steps' is 9 heel strikes or more. Steps claims: the finished trials' "
         "share past K with its 95 % interval, the exact two-sided binomial test against the "
         "paper's probability, and two exact one-sided binomial tests at the tolerance. "
-        "Gait values (Tables II, III): the successful trials' per-trial means (falls are a "
-        "transient, not the steady gait the tables give), their mean with its t interval, "
+        "Gait values (Tables II, III): each successful trial's value over its steady steps "
+        f"(from step {TRANSIENT_STEPS + 1}, as in the gait table; falls are a transient, not "
+        "the steady gait the tables give), their mean with its t interval, "
         "the one-sample t-test against the paper's value and TOST at the tolerance "
         "(10 % of the paper's value in paper.yaml: the file's choice, the paper gives no "
         "uncertainty). Trends (Fig. 13): the slope of the successful trials' values on the "

@@ -123,8 +123,9 @@ def test_markdown_references_the_pngs(demo):
     # the four figures of every report, and the steady gait's (the demo's synthetic trials
     # record no commands, so no return map)
     assert sorted(names) == [
-        "period_histogram.png", "periods.png", "phase_portrait.png", "speed_l6.png",
-        "stride.png", "strobe.png", "success_rate.png", "survival.png",
+        "energy_steps.png", "period_histogram.png", "periods.png", "phase_portrait.png",
+        "speed_l6.png", "steady_box.png", "stride.png", "strobe.png", "success_rate.png",
+        "survival.png",
     ]  # fmt: skip
     assert sorted(names) == sorted(p.name for p in out.glob("*.png"))
     assert all((out / n).is_file() for n in names)

@@ -69,13 +69,26 @@ def _successes(session: Path, condition: int, column: str) -> np.ndarray:
                      if r.condition == condition and r.outcome == "success"])  # fmt: skip
 
 
+def _steady_speeds(session: Path, condition: int) -> np.ndarray:
+    """Each success's distance over time of its steps from the fifth (index 4) on, from
+    its MCAP's step records: the steady gait the claims' values stand on (not trials.csv's
+    whole-trial speed, the launch's transient in it)."""
+    s = load_session(session)
+    out = []
+    for r in s.trials:
+        if r.condition == condition and r.outcome == "success":
+            steps = sorted(s.read(r).steps, key=lambda x: x.index)[4:]
+            out.append(sum(x.stride_m for x in steps) / sum(x.period_s for x in steps))
+    return np.array(out)
+
+
 def _report(session: Path, claims: str, tmp_path: Path, **kw):
     opts = ReportOptions(out=tmp_path / "r", model=False, show_progress=False, claims=claims, **kw)
     return build_report(session, opts)
 
 
 def test_steps_claims_are_the_exact_binomial_tests_of_the_trials(paper_session, tmp_path):
-    speed = float(_successes(paper_session, 2, "mean_speed_m_s").mean())
+    speed = float(_steady_speeds(paper_session, 2).mean())
     rep = _report(paper_session, str(_claims_file(tmp_path, speed)), tmp_path)
     rows = {r.id: r for r in rep.claims.rows}
     m1, m2 = rows["m1_5"], rows["m2_8"]
@@ -102,7 +115,9 @@ def test_steps_claims_are_the_exact_binomial_tests_of_the_trials(paper_session, 
 def test_a_gait_value_met_and_one_not_with_the_t_tests_of_the_successful_trials(
     paper_session, tmp_path
 ):
-    speeds = _successes(paper_session, 2, "mean_speed_m_s")
+    speeds = _steady_speeds(paper_session, 2)
+    whole = _successes(paper_session, 2, "mean_speed_m_s")  # the old, whole-trial value
+    assert not np.allclose(speeds, whole, rtol=1e-9)
     rep = _report(paper_session, str(_claims_file(tmp_path, float(speeds.mean()))), tmp_path)
     rows = {r.id: r for r in rep.claims.rows}
     sp = rows["m2_speed"]
@@ -149,7 +164,7 @@ def test_a_trend_is_the_least_squares_slope_of_the_successful_trials(tmp_path):
                      protocol=mixed_protocol())  # fmt: skip
     rep = _report(s, "paper", tmp_path)
     row = {r.id: r for r in rep.claims.rows}["fig13_speed_rises_with_l6"]
-    y1, y2 = _successes(s, 1, "mean_speed_m_s"), _successes(s, 2, "mean_speed_m_s")
+    y1, y2 = _steady_speeds(s, 1), _steady_speeds(s, 2)
     fit = sps.linregress([0.17] * len(y1) + [0.10] * len(y2), np.concatenate([y1, y2]))
     assert row.rig_value == pytest.approx(fit.slope, rel=1e-9)
     assert row.p_value == pytest.approx(fit.pvalue, rel=1e-9)
