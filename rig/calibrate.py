@@ -25,6 +25,15 @@ the model otherwise assumes:
   how well each predicts the strikes (``Residuals.log_likelihood``), which with hundreds
   of strikes tells them apart where the success rates cannot.
 
+- ``R``, ``l_4``, ``l_5``, ``m_2`` (any of them, ``rig.walker_fit.RANGES``): the walker's
+  poorly measured parameters, from the same heel strikes: the rates at the first samples
+  after each strike against the model's prediction from the state before it through the
+  forces the board reported (``rig.strikes``). Intervals: 95 % profile likelihood within
+  the parameter's range; one whose interval reaches its range's end is not pinned down.
+  The calibrated model gets the pinned ones only, re-fitted with the others at their
+  nominal values (``rig.walker_fit.model_values``); a parameter a condition sets cannot
+  be fitted (its value is not one walker constant).
+
 A quantity counts as pinned down when its 95 % interval is narrower than the launch's
 estimated scatter in that coordinate (for a mean offset: about 16 launches or more; for
 a sigma, its own estimate: about 8). Anything else is reported as not pinned down, with its
@@ -39,7 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,11 +60,12 @@ from rig.atomic import atomic_write_text
 from rig.errors import EXIT_USAGE, RigError
 from rig.protocol import Protocol, protocol_from_resolved
 from rig.session import Session, load_session
+from rig.walker_fit import RANGES as WALKER_RANGES
 from sim_model.launch import LaunchDistribution, StepDisturbance
-from sim_model.params import IMPACT_RULES
+from sim_model.params import IMPACT_RULES, resolve_name
 
 #: What ``--fit`` can estimate today.
-FITTABLE = ("launch", "disturbance")
+FITTABLE = ("launch", "disturbance", *WALKER_RANGES)
 #: The launch coordinates, as (GaitState field, LaunchDistribution mean, sigma).
 LAUNCH_COORDS = (
     ("theta_1_rad", "mean_theta_1_rad", "sigma_theta_1_rad"),
@@ -120,6 +130,11 @@ class Calibration:
     """Impact law -> how well it predicts the recorded strikes (``--fit disturbance``)."""
     residuals: dict[str, Any] = field(default_factory=dict, repr=False)
     """Impact law -> its ``rig.strikes.Residuals`` (not written to the file)."""
+    walker: dict[str, float] = field(default_factory=dict)
+    """WalkerParams field -> the value the calibrated model uses (the pinned ones of
+    ``R``, ``l_4``, ``l_5``, ``m_2``; their estimates are in ``parameters``)."""
+    walker_log_likelihood: tuple[float, float] | None = None
+    """The strikes' log-likelihood (fitted, nominal walker) of the walker fit."""
 
     def to_doc(self) -> dict[str, Any]:
         return {
@@ -134,6 +149,7 @@ class Calibration:
             "n_strikes": self.n_strikes,
             "disturbance": dataclasses.asdict(self.disturbance) if self.disturbance else None,
             "strike_log_likelihood": self.strike_log_likelihood,
+            "walker": dict(self.walker),
             "parameters": {k: v.as_dict() for k, v in self.parameters.items()},
         }
 
@@ -150,20 +166,48 @@ class CalibratedModel:
     disturbance: StepDisturbance | None
     held_out: tuple[int, ...]
     impact_rule: str
+    walker: dict[str, float] = field(default_factory=dict)
+    """WalkerParams field -> fitted value (``Calibration.walker``)."""
 
 
 def calibrated_protocol(protocol: Protocol, path: Path) -> tuple[Protocol, tuple[int, ...]]:
-    """``protocol`` with a calibration file's launch, disturbance and impact law (what
-    ``--calibration`` predicts with), and the conditions the calibration held out."""
+    """``protocol`` with a calibration file's launch, disturbance, impact law and walker
+    parameters (what ``--calibration`` predicts with), and the conditions it held out."""
     m = read_calibration(path)
-    out = protocol
-    if m.launch is not None:
-        out = dataclasses.replace(out, launch=m.launch)
-    if m.disturbance is not None:
-        out = dataclasses.replace(out, model_disturbance=m.disturbance)
-    if m.impact_rule != out.base_params().impact_rule:
-        out = with_impact_rule(out, m.impact_rule)
+    out = apply_calibration(protocol, m.launch, m.disturbance, m.impact_rule, m.walker)
     return out, m.held_out
+
+
+def apply_calibration(
+    protocol: Protocol,
+    launch: LaunchDistribution | None,
+    disturbance: StepDisturbance | None,
+    impact_rule: str,
+    walker: dict[str, float],
+) -> Protocol:
+    """``protocol`` predicting with what a calibration found (None, {}: unchanged)."""
+    out = protocol
+    if launch is not None:
+        out = dataclasses.replace(out, launch=launch)
+    if disturbance is not None:
+        out = dataclasses.replace(out, model_disturbance=disturbance)
+    if impact_rule != out.base_params().impact_rule:
+        out = with_impact_rule(out, impact_rule)
+    if walker:
+        clash = varied_fields(out) & set(walker)
+        if clash:
+            raise CalibrationError(
+                f"the calibration fits {', '.join(sorted(clash))}, which this protocol's "
+                "conditions set; calibrate a protocol whose conditions share them"
+            )
+        kept = {k: v for k, v in out.robot_overrides.items() if resolve_name(k) not in walker}
+        out = dataclasses.replace(out, robot_overrides={**kept, **walker})
+    return out
+
+
+def varied_fields(protocol: Protocol) -> set[str]:
+    """The WalkerParams fields the protocol's conditions set."""
+    return {resolve_name(k) for c in protocol.conditions for k in c.overrides}
 
 
 def read_calibration(path: Path) -> CalibratedModel:
@@ -178,11 +222,11 @@ def read_calibration(path: Path) -> CalibratedModel:
     if (
         not isinstance(doc, dict)
         or doc.get("format") != FORMAT
-        or not (doc.get("launch") or doc.get("disturbance"))
+        or not (doc.get("launch") or doc.get("disturbance") or doc.get("walker"))
     ):
         raise CalibrationError(
-            f"{path}: not a calibration with a launch or a disturbance; write one with "
-            "rig calibrate SESSION -o FILE"
+            f"{path}: not a calibration with a launch, a disturbance or walker parameters; "
+            "write one with rig calibrate SESSION -o FILE"
         )
     try:
         held = tuple(int(c) for c in doc.get("held_out_conditions") or ())
@@ -194,10 +238,15 @@ def read_calibration(path: Path) -> CalibratedModel:
         disturbance = StepDisturbance(**kick) if kick else None
         if disturbance and min(dataclasses.astuple(disturbance)) < 0:
             raise ValueError("a negative disturbance sigma")
-        return CalibratedModel(launch, disturbance, held, rule)
-    except (TypeError, ValueError) as e:
+        walker = {str(k): float(v) for k, v in (doc.get("walker") or {}).items()}
+        fields = {f for f, _ in WALKER_RANGES.values()}
+        for k, v in walker.items():
+            if k not in fields or not math.isfinite(v) or v < 0:
+                raise ValueError(f"walker {k}: {v}")
+        return CalibratedModel(launch, disturbance, held, rule, walker)
+    except (TypeError, ValueError, AttributeError) as e:
         raise CalibrationError(
-            f"{path}: bad launch or disturbance ({e}); rewrite it with rig calibrate"
+            f"{path}: bad launch, disturbance or walker ({e}); rewrite it with rig calibrate"
         ) from None
 
 
@@ -277,7 +326,7 @@ def read_samples(
     sessions: Sequence[Session], protocol: Protocol, holdout: Sequence[int], fit: Sequence[str]
 ) -> tuple[list[LaunchSample], list]:
     """The recorded launches (if ``launch`` is fitted) and measurable heel strikes (if
-    ``disturbance`` is), in one pass over the trial files."""
+    ``disturbance`` or a walker parameter is), in one pass over the trial files."""
     from rig.strikes import strike_samples
     from sim_model.montecarlo import launch_centre
 
@@ -292,7 +341,7 @@ def read_samples(
             off = launch_sample(log, centres[row.condition])
             if off is not None:
                 launches.append(LaunchSample(row.trial, row.condition, off))
-        if "disturbance" in fit:
+        if "disturbance" in fit or any(f in WALKER_RANGES for f in fit):
             strikes.extend(strike_samples(log, row.condition))
     return launches, strikes
 
@@ -353,8 +402,12 @@ def calibrate(
     session_dirs: Sequence[Path],
     fit: Sequence[str] = ("launch",),
     holdout: Sequence[int] = (),
+    progress: Callable[[str], None] | None = None,
 ) -> tuple[Calibration, Protocol, list[Session]]:
-    """Estimate ``fit`` from the sessions (which must share one protocol's conditions)."""
+    """Estimate ``fit`` from the sessions (which must share one protocol's conditions);
+    ``progress`` is told what is being done during long work (the walker fit)."""
+    from rig.walker_fit import check_names
+
     unknown = [f for f in fit if f not in FITTABLE]
     if unknown:
         raise CalibrationError(
@@ -370,6 +423,10 @@ def calibrate(
                 f"{s.dir}: its conditions differ from {sessions[0].dir}'s; calibrate sessions "
                 "of one protocol together"
             )
+    names = [f for f in fit if f in WALKER_RANGES]
+    why = check_names(names, varied_fields(protocol))
+    if why:
+        raise CalibrationError(why)
     known = {c.index for c in protocol.conditions}
     bad = [h for h in holdout if h not in known]
     if bad:
@@ -389,12 +446,57 @@ def calibrate(
         cal.n_launches = len(launches)
     if "disturbance" in fit:
         _fit_disturbance(cal, strikes, protocol)
+    if names:
+        _fit_walker(cal, strikes, protocol, names, progress)
     methods = {
         "launch": "launch (Gaussian launches)",
         "disturbance": "disturbance (the strike residuals' sd, less the sensor noise)",
+        "walker": f"{', '.join(names)} (the rates after each heel strike through the "
+        "recorded forces; the calibrated model takes the pinned ones)",
     }
-    cal.method = "profile likelihood, 95 %: " + "; ".join(methods[f] for f in FITTABLE if f in fit)
+    used = [f for f in ("launch", "disturbance") if f in fit] + (["walker"] if names else [])
+    cal.method = "profile likelihood, 95 %: " + "; ".join(methods[f] for f in used)
     return cal, protocol, sessions
+
+
+def _fit_walker(
+    cal: Calibration,
+    samples: list,
+    protocol: Protocol,
+    names: Sequence[str],
+    progress: Callable[[str], None] | None,
+) -> None:
+    """The walker parameters ``names`` from the strikes, under the calibration's impact
+    law; with ``--fit disturbance``, the disturbance is then re-estimated against the
+    fitted walker (a walker that is off would otherwise show as a kick)."""
+    from rig.strikes import residuals
+    from rig.walker_fit import fit_walker, model_values, strike_log_likelihood
+
+    if len(samples) < MIN_STRIKES:
+        raise CalibrationError(
+            f"only {len(samples)} measurable heel strikes (at least {MIN_STRIKES} are needed "
+            f"to fit {', '.join(names)}); record more trials"
+        )
+    p = with_impact_rule(protocol, cal.impact_rule)
+    walkers = {c.index: p.params_for(c) for c in p.conditions}
+
+    def walkers_with(values: dict[str, float]) -> dict[int, Any]:
+        return {c: w.replace(**values) for c, w in walkers.items()}
+
+    ll = strike_log_likelihood(samples, walkers_with)
+    base = p.base_params()
+    nominal = {WALKER_RANGES[n][0]: float(getattr(base, WALKER_RANGES[n][0])) for n in names}
+    fit = fit_walker(names, nominal, ll, progress)
+    for name, f in fit.parameters.items():
+        cal.parameters[name] = Estimate(f.estimate, f.ci_low, f.ci_high, f.nominal, f.pinned)
+    cal.walker = model_values(fit, ll)
+    cal.walker_log_likelihood = (fit.log_likelihood, fit.nominal_log_likelihood)
+    cal.n_strikes = len(samples)
+    if cal.disturbance is not None and cal.walker:
+        res = residuals(samples, walkers_with(cal.walker))
+        cal.residuals[cal.impact_rule] = res
+        cal.disturbance, est = estimate_disturbance(res)
+        cal.parameters.update(est)
 
 
 def _fit_disturbance(cal: Calibration, samples: list, protocol: Protocol) -> None:

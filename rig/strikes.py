@@ -24,6 +24,23 @@ the gyro's noise. The gyro's noise itself comes from the rates' second differenc
 between strikes (``rate_noise_var``: 6 sigma^2 for white noise; the motion's own
 curvature over a millisecond is far below it), robustly (median absolute deviation).
 
+For the walker's parameters (``rig.walker_fit``) the rates after the impact are not read
+off a line: they bend within a sample or two of it by an amount that depends on the
+actuator (the board's new forces arrive through its lag), and that bias is as large as
+a foot radius's interval. Instead each strike keeps the first ``FIT_SAMPLES`` samples
+after the impact, their measured rates and the forces the board reported at them
+(BOARD_STATE's U1, U2: the delivered forces, which the board held over the period that
+ended at the sample: it reads and reports, then actuates), and the model predicts those
+samples itself: the impact law at the state before the strike, then eq. 3 under the
+recorded forces (``held_residual_matrix``). No actuator model is needed. The impact is
+taken at the middle of the sample interval that holds the jump: its phase within a
+period is uniform, so that is unbiased whatever the board's clock does, where the heel
+switch's timestamp (its first closing edge, not delayed by the debounce) reaches the
+trial clock through the clock fit late by the crystal's drift since the fit's anchor
+(+0.02 to +0.16 ms over a virtual trial) and moves the foot radius by +0.001 m. Where the
+board reports less often than its loop runs (``rig virtual-board``'s 500 Hz), one
+sample's force stands for its whole interval: an approximation.
+
 A fall trial's last strike is left out: what follows it is the fall, not an impact.
 """
 
@@ -92,6 +109,14 @@ class StrikeSample:
     """(new stance = landing leg, new swing = old stance leg) rates just after it."""
     noise_var: float
     """The trial's gyro noise variance ((rad/s)^2, ``rate_noise_var``)."""
+    after_times_s: tuple[float, ...] = ()
+    """The first ``FIT_SAMPLES`` samples after the impact: their times after it (s; the
+    impact taken at the middle of the sample interval holding the jump)."""
+    after_forces_n: tuple[tuple[float, float], ...] = ()
+    """(new stance, new swing) actuator forces (N) the board reported at each: what the
+    actuators delivered over the period that ended there (the module docstring)."""
+    after_rates_rad_s: tuple[tuple[float, float], ...] = ()
+    """(new stance, new swing) angular rates measured at each."""
 
 
 def _line_at(y: np.ndarray, x0: float) -> np.ndarray:
@@ -134,6 +159,7 @@ def strike_samples(log, condition: int) -> list[StrikeSample]:
     w = np.array([(s.theta1_dot_rad_s, s.theta2_dot_rad_s) for s in states])
     th = np.array([(s.theta1_rad, s.theta2_rad) for s in states])
     ln = np.array([(s.l1_m, s.l2_m) for s in states])
+    f = np.array([(s.u1_n, s.u2_n) for s in states])
     dt = float(np.median(np.diff(t)))
     t_launch = next((e.t_trial_s for e in log.events if e.kind == "launch"), -math.inf)
     cmd_t = np.array([c.t_trial_s for c in log.commands])
@@ -164,8 +190,12 @@ def strike_samples(log, condition: int) -> list[StrikeSample]:
         land = h.foot - 1  # physical leg index of the landing leg
         old = 1 - land
         vel = cmd.swing_vel_ff_m_s if cmd.stance_leg - 1 == old else 0.0
+        held = slice(k, k + n)
         out.append(
             StrikeSample(
+                after_times_s=tuple((j + 0.5) * dt for j in range(n)),
+                after_forces_n=tuple((float(u[land]), float(u[old])) for u in f[held]),
+                after_rates_rad_s=tuple((float(r[land]), float(r[old])) for r in w[held]),
                 trial=log.info.trial,
                 condition=condition,
                 step_index=h.step_index,
@@ -252,6 +282,36 @@ def residual_matrix(arrays: tuple[np.ndarray, np.ndarray, np.ndarray], walkers) 
     for c in np.unique(cond):
         mine = cond == c
         r[mine] = after[mine] - _rates_after(rows[mine], walkers[int(c)])
+    return r
+
+
+def held_arrays(samples: Sequence[StrikeSample]) -> tuple[np.ndarray, ...]:
+    """(rows (n, 7), sample times (n, m), forces (n, m, 2), measured rates (n, m, 2),
+    conditions (n,)) of ``samples``, for ``held_residual_matrix``: built once."""
+    rows = np.array([strike_row(s) for s in samples]).reshape(-1, 7)
+    m = len(samples[0].after_times_s) if samples else 0
+    times = np.array([s.after_times_s for s in samples]).reshape(-1, m)
+    forces = np.array([s.after_forces_n for s in samples]).reshape(-1, m, 2)
+    rates = np.array([s.after_rates_rad_s for s in samples]).reshape(-1, m, 2)
+    return rows, times, forces, rates, np.array([s.condition for s in samples])
+
+
+def held_residual_matrix(arrays: tuple[np.ndarray, ...], walkers) -> np.ndarray:
+    """(n, 2): each strike's measured minus predicted rates after it, averaged over the
+    samples of ``held_arrays``. The prediction: the impact law from the state before the
+    strike, then the walker's own dynamics under the forces the board reported
+    (``sim_model.strike_map.rates_after_held``), so the rates' bend after the impact (the
+    new forces arriving through the actuator's lag) is the model's, not a bias."""
+    from sim_model.strike_map import rates_after_held
+
+    rows, times, forces, rates, cond = arrays
+    r = np.empty((len(rows), 2))
+    for c in np.unique(cond):
+        mine = cond == c
+        p = walkers[int(c)]
+        keep = p.impact_rule == "keep_stance_rate"
+        pred = rates_after_held(rows[mine], times[mine], forces[mine], p.to_array(), keep)
+        r[mine] = (rates[mine] - pred).mean(axis=1)
     return r
 
 

@@ -14,15 +14,19 @@ lab's tape measure allow). Intervals: 95 % profile likelihood, each parameter's 
 maximised over the other requested ones. A parameter whose interval reaches an end of
 its range is not pinned down by the data, and is reported so.
 
-Not yet behind ``rig calibrate --fit``: the estimator is right (tests/rig/test_walker_fit.py:
-the model's own strikes give back their foot radius), but the measured rates after a
-strike are not yet good enough for it. They bend within a sample or two of the impact
-by an amount that depends on the actuator's bandwidth, and that bias is as large as the
-interval: on virtual robots with R = 0.46 m (96 strikes) the fit gives 0.465
-(0.461-0.470) with an ideal actuator and 0.482 (0.476-0.487) with the default 80 Hz lag,
-and where the rates are read (``rig.strikes.AFTER_X``) moves it by 0.015. Predicting the
-first samples after the impact through the actuator's lag (identified first) is the way
-on. The steady gait's period would add evidence too, but it also depends on the host's
+What is compared: the rates at the first samples after each strike, measured against
+the model's prediction from the state before it (the impact law, then the walker's
+dynamics under the forces the board reported: ``rig.strikes.held_residual_matrix``).
+Comparing a line through those samples with the impact law alone, as the disturbance
+estimate does, biases the foot radius by the actuator's lag (virtual robots with
+R = 0.46 m, 96 strikes: 0.465 with an ideal actuator, 0.482 (0.476-0.487) at the default
+80 Hz); predicting the samples through the recorded forces needs no actuator model and
+gives 0.464 (0.460-0.468) at 80 Hz, 0.463 (0.458-0.468) at 40 Hz (55 strikes), 0.464
+with an ideal actuator; with R = 0.50, 0.500 (0.496-0.504) and 0.497 (0.492-0.502). What
+is left at 0.46 (+0.004, the same with every actuator) comes from the rates before the
+impact, read off a line: the plant's true pre-impact rates in their place give 0.459.
+
+The steady gait's period would add evidence too, but it also depends on the host's
 reset timing (the heel switch's debounce and the bus: 3.5 ms from strike to the new
 trajectory on the virtual robot, +1.5 ms on its period), which the model does not have;
 the impact map does not.
@@ -80,13 +84,14 @@ def strike_log_likelihood(
 ) -> Callable[[dict[str, float]], float]:
     """The strikes' log-likelihood as a function of walker values (field -> value);
     ``walkers(values)`` gives condition -> walker."""
-    from rig.strikes import Residuals, residual_matrix, strike_arrays
+    from rig.strikes import Residuals, held_arrays, held_residual_matrix
 
-    arrays = strike_arrays(samples)  # once: the fit evaluates thousands of walkers
+    arrays = held_arrays(samples)  # once: the fit evaluates hundreds of walkers
     none = np.zeros(2)
 
     def ll(values: dict[str, float]) -> float:
-        return Residuals("", residual_matrix(arrays, walkers(values)), none).log_likelihood
+        r = held_residual_matrix(arrays, walkers(values))
+        return Residuals("", r, none).log_likelihood
 
     return ll
 
@@ -95,10 +100,15 @@ def fit_walker(
     names: Sequence[str],
     nominal: dict[str, float],
     ll: Callable[[dict[str, float]], float],
+    progress: Callable[[str], None] | None = None,
 ) -> WalkerFit:
     """Maximum-likelihood values of ``names`` (``RANGES`` keys) with profile intervals;
-    ``nominal``: field -> the protocol's value, where the search starts."""
+    ``nominal``: field -> the protocol's value, where the search starts; ``progress``:
+    told what is being done, now and then (a fit takes tens of seconds)."""
     from scipy.optimize import brentq, minimize
+
+    if progress is not None:
+        ll = _counted(ll, progress, ", ".join(names))
 
     fields = [RANGES[n][0] for n in names]
     bounds = [RANGES[n][1] for n in names]
@@ -161,6 +171,46 @@ def fit_walker(
         pinned = lo > lo_b and hi < hi_b
         out[name] = ParameterFit(fields[i], float(x_hat[i]), lo, hi, nominal[fields[i]], pinned)
     return WalkerFit(out, top, ll({f: nominal[f] for f in fields}))
+
+
+def _counted(ll, progress: Callable[[str], None], what: str):
+    """``ll``, telling ``progress`` how many walkers it has evaluated, every 10th."""
+    n = 0
+
+    def counted(values: dict[str, float]) -> float:
+        nonlocal n
+        n += 1
+        if n % 10 == 0:
+            progress(f"fitting {what} to the heel strikes: {n} walkers evaluated")
+        return ll(values)
+
+    return counted
+
+
+def model_values(fit: WalkerFit, ll: Callable[[dict[str, float]], float]) -> dict[str, float]:
+    """WalkerParams field -> value for the calibrated model: the pinned parameters only,
+    re-maximised with the others at their nominal values. An unpinned estimate sits
+    anywhere along a flat likelihood; the lab's own measurement is the better value
+    there, and the pinned ones are then the best given it."""
+    from scipy.optimize import minimize
+
+    pinned = [n for n, p in fit.parameters.items() if p.pinned]
+    if len(pinned) == len(fit.parameters):
+        return fit.values
+    if not pinned:
+        return {}
+    fields = [RANGES[n][0] for n in pinned]
+    bounds = [RANGES[n][1] for n in pinned]
+    scale = np.array([hi - lo for lo, hi in bounds])
+    fixed = {p.field: p.nominal for p in fit.parameters.values() if not p.pinned}
+
+    def neg(z: np.ndarray) -> float:
+        return -ll({**fixed, **dict(zip(fields, (float(v) for v in z * scale), strict=True))})
+
+    x0 = np.array([fit.parameters[n].estimate for n in pinned]) / scale
+    box = [(lo / s, hi / s) for (lo, hi), s in zip(bounds, scale, strict=True)]
+    r = minimize(neg, x0, method="L-BFGS-B", bounds=box, options={"eps": 1e-4})
+    return dict(zip(fields, (float(v) for v in r.x * scale), strict=True))
 
 
 def check_names(names: Sequence[str], varied: set[str]) -> str | None:

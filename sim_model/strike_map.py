@@ -16,8 +16,10 @@ import math
 import numpy as np
 
 from sim_model._jit import jit
-from sim_model.dynamics import N_Q, impact
-from sim_model.params import P_L3, P_R
+from sim_model.dynamics import N_Q, N_Y, impact, relabel
+from sim_model.integrators.fast import STATUS_TIME_UP
+from sim_model.integrators.held import integrate_held
+from sim_model.params import P_L3, P_R, P_U1, P_U2, P_UEXT, P_UMAX
 
 STRIKE_COLUMNS = (
     "theta_stance_rad", "theta_landing_rad", "l_stance_m", "l_landing_m",
@@ -66,4 +68,47 @@ def rates_after(strikes, p, keep_stance_rate):
         qd_plus = impact(q, qd, p, kept)
         out[k, 0] = qd_plus[6]
         out[k, 1] = qd_plus[2]
+    return out
+
+
+#: Integration restarts after an event inside one interval before giving up on it.
+_MAX_RESTARTS = 8
+
+
+@jit
+def rates_after_held(strikes, times, forces, p, keep_stance_rate):
+    """(n, m, 2): the (new stance, new swing) rates at ``m`` sample times after each
+    strike: the impact law applied to the strike's row (n, 7), then the continuous
+    dynamics (eq. 3) integrated under the forces each interval held, as the virtual
+    robot's plant does (``sim_model.integrators.held``: one RK4 step per interval).
+
+    ``times`` (n, m): each sample's time after the impact (s, increasing, > 0);
+    ``forces`` (n, m, 2): the (new stance, new swing) forces (N) held from the previous
+    sample (the impact, for the first) to each sample."""
+    n, m = times.shape
+    out = np.empty((n, m, 2))
+    q_p = p.copy()
+    q_p[P_UEXT] = 1.0
+    q_p[P_UMAX] = 1e300
+    y = np.zeros(N_Y)
+    for k in range(n):
+        q, qd = pre_impact_state(strikes[k], p[P_R], p[P_L3])
+        kept = qd[7] if keep_stance_rate else 0.0
+        qd_plus = impact(q, qd, p, kept)
+        y[:] = 0.0
+        y[0:N_Q] = relabel(q)
+        y[N_Q : 2 * N_Q] = relabel(qd_plus)
+        t = 0.0
+        for j in range(m):
+            q_p[P_U1] = forces[k, j, 0]
+            q_p[P_U2] = forces[k, j, 1]
+            for _ in range(_MAX_RESTARTS):  # an event (the swing foot's scuff) only restarts
+                status, t_new, y_new = integrate_held(t, y, q_p, times[k, j])
+                y[:] = y_new
+                t = t_new
+                if status == STATUS_TIME_UP:
+                    break
+            t = times[k, j]
+            out[k, j, 0] = y[N_Q + 2]
+            out[k, j, 1] = y[N_Q + 6]
     return out

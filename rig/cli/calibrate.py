@@ -89,6 +89,7 @@ def _print_targets(doc: dict) -> None:
 def _sessions(args) -> int:
     from rig.calibrate import (
         TOLD_APART_LL,
+        apply_calibration,
         calibrate,
         estimate_disturbance,
         log_likelihood,
@@ -101,16 +102,13 @@ def _sessions(args) -> int:
     from sim_model.params import IMPACT_RULES
 
     fit = tuple(f.strip() for f in args.fit.split(",") if f.strip())
-    with console().status("reading the sessions' launches and heel strikes"):
-        cal, protocol, sessions = calibrate(args.sessions, fit, args.holdout or ())
+    with console().status("reading the sessions' launches and heel strikes") as status:
+        cal, protocol, sessions = calibrate(args.sessions, fit, args.holdout or (), status.update)
     n = protocol.model_trials if args.trials is None else args.trials
-    calibrated_protocol = dataclasses.replace(
-        protocol,
-        launch=cal.launch or protocol.launch,
-        model_disturbance=cal.disturbance or protocol.model_disturbance,
+    # the impact law too, if the strikes told the laws apart
+    calibrated_protocol = apply_calibration(
+        protocol, cal.launch, cal.disturbance, cal.impact_rule, cal.walker
     )
-    if cal.impact_rule != protocol.base_params().impact_rule:  # the strikes told the laws apart
-        calibrated_protocol = with_impact_rule(calibrated_protocol, cal.impact_rule)
     obs = observed(sessions)
     fitted = {c.index for c in protocol.conditions if c.index not in cal.held_out}
 
@@ -164,6 +162,12 @@ def _sessions(args) -> int:
             "n_launches": cal.n_launches,
             "n_strikes": cal.n_strikes,
             "disturbance": dataclasses.asdict(cal.disturbance) if cal.disturbance else None,
+            "walker": cal.walker,
+            "walker_log_likelihood": (
+                dict(zip(("fitted", "nominal"), cal.walker_log_likelihood, strict=True))
+                if cal.walker_log_likelihood
+                else None
+            ),
             "log_likelihood": ll,
             "log_likelihood_nominal": ll_nominal,
             "conditions": rows,
@@ -189,9 +193,13 @@ def _print(cal, rows, ll, ll_nominal, output, by_rule, told_apart) -> None:
     for col in ("quantity", "estimate", "95 % interval", "nominal", "pinned down"):
         t.add_column(col)
     for name, e in cal.parameters.items():
+        more = "launches" if name.startswith(("mean_", "sigma_")) else "strikes"
         t.add_row(name, f"{e.estimate:+.4f}", f"{e.ci_low:+.4f} .. {e.ci_high:+.4f}",
-                  f"{e.nominal:.4f}", "yes" if e.pinned else "NO: more launches")  # fmt: skip
+                  f"{e.nominal:.4f}", "yes" if e.pinned else f"NO: more {more}")  # fmt: skip
     out.print(t)
+    if cal.walker:
+        used = ", ".join(f"{k} = {v:.4f}" for k, v in cal.walker.items())
+        out.print(f"the calibrated model's walker: {used} (the pinned parameters)")
     t = Table(title="success rate: observed, nominal model, calibrated model")
     for col in ("condition", "observed", "nominal", "calibrated (95 %)", ""):
         t.add_column(col)
