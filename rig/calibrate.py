@@ -34,6 +34,13 @@ the model otherwise assumes:
   nominal values (``rig.walker_fit.model_values``); a parameter a condition sets cannot
   be fitted (its value is not one walker constant).
 
+- ``actuator``: the actuator's first-order lag (``actuator_bandwidth_hz``) and force limit
+  (``force_limit_n``), from BOARD_STATE's delivered forces against the eqs. 14-20 commands
+  the host rebuilds from the measured state (``rig.actuator_fit``; 95 % bootstrap over
+  trials). Reported only: the compiled model has no actuator lag to give it to yet. Not
+  pinned: an actuator faster than the data can tell ("above ci_low Hz"), or a limit the
+  gait never reached (its largest force is a lower bound).
+
 A quantity counts as pinned down when its 95 % interval is narrower than the launch's
 estimated scatter in that coordinate (for a mean offset: about 16 launches or more; for
 a sigma, its own estimate: about 8). Anything else is reported as not pinned down, with its
@@ -65,7 +72,7 @@ from sim_model.launch import LaunchDistribution, StepDisturbance
 from sim_model.params import IMPACT_RULES, resolve_name
 
 #: What ``--fit`` can estimate today.
-FITTABLE = ("launch", "disturbance", *WALKER_RANGES)
+FITTABLE = ("launch", "disturbance", "actuator", *WALKER_RANGES)
 #: The launch coordinates, as (GaitState field, LaunchDistribution mean, sigma).
 LAUNCH_COORDS = (
     ("theta_1_rad", "mean_theta_1_rad", "sigma_theta_1_rad"),
@@ -448,15 +455,57 @@ def calibrate(
         _fit_disturbance(cal, strikes, protocol)
     if names:
         _fit_walker(cal, strikes, protocol, names, progress)
+    if "actuator" in fit:
+        _fit_actuator(cal, sessions, protocol, holdout, progress)
     methods = {
         "launch": "launch (Gaussian launches)",
         "disturbance": "disturbance (the strike residuals' sd, less the sensor noise)",
         "walker": f"{', '.join(names)} (the rates after each heel strike through the "
         "recorded forces; the calibrated model takes the pinned ones)",
+        "actuator": "actuator (bias-compensated least squares on the rebuilt commands, "
+        "bootstrap over trials; reported, the model has no actuator lag yet)",
     }
     used = [f for f in ("launch", "disturbance") if f in fit] + (["walker"] if names else [])
+    used += ["actuator"] if "actuator" in fit else []
     cal.method = "profile likelihood, 95 %: " + "; ".join(methods[f] for f in used)
     return cal, protocol, sessions
+
+
+ACTUATOR_NOMINAL_HZ = math.inf
+"""The model's actuator: no lag (the compiled model delivers the command itself)."""
+
+
+def _fit_actuator(
+    cal: Calibration,
+    sessions: Sequence[Session],
+    protocol: Protocol,
+    holdout: Sequence[int],
+    progress: Callable[[str], None] | None,
+) -> None:
+    """The actuator's bandwidth (``rig.actuator_fit``) from the trials outside ``holdout``,
+    with each condition's nominal walker (what the board's firmware computes with)."""
+    from rig.actuator_fit import fit_actuator
+
+    if progress:
+        progress("fitting the actuator's lag: rebuilding the board's commands")
+    logs = [log for _, log in trial_logs(sessions, protocol, holdout) if log.states]
+    if not logs:
+        raise CalibrationError(
+            "--fit actuator: no trial has state samples to fit; record trials with "
+            "BOARD_STATE (a board that reports its forces)"
+        )
+    params = {c.index: protocol.params_for(c) for c in protocol.conditions}
+    try:
+        a = fit_actuator(logs, params)
+    except ValueError as e:
+        raise CalibrationError(f"--fit actuator: {e}") from None
+    cal.parameters["actuator_bandwidth_hz"] = Estimate(
+        a.bandwidth_hz, a.ci_low_hz, a.ci_high_hz, ACTUATOR_NOMINAL_HZ, a.pinned
+    )
+    limit = a.force_limit
+    cal.parameters["force_limit_n"] = Estimate(
+        limit.estimate_n, limit.ci_low_n, limit.ci_high_n, math.inf, limit.reached
+    )
 
 
 def _fit_walker(

@@ -193,7 +193,9 @@ def _print(cal, rows, ll, ll_nominal, output, by_rule, told_apart) -> None:
     for col in ("quantity", "estimate", "95 % interval", "nominal", "pinned down"):
         t.add_column(col)
     for name, e in cal.parameters.items():
-        more = "launches" if name.startswith(("mean_", "sigma_")) else "strikes"
+        more = ("launches" if name.startswith(("mean_", "sigma_"))
+                else "trials" if name in ("actuator_bandwidth_hz", "force_limit_n")
+                else "strikes")  # fmt: skip
         t.add_row(name, f"{e.estimate:+.4f}", f"{e.ci_low:+.4f} .. {e.ci_high:+.4f}",
                   f"{e.nominal:.4f}", "yes" if e.pinned else f"NO: more {more}")  # fmt: skip
     out.print(t)

@@ -148,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument(
         "--fit",
         default="launch",
-        help="what to estimate, comma-separated: launch, disturbance (default launch)",
+        help="what to estimate, comma-separated: launch, disturbance, actuator, R, l_4, l_5, "
+        "m_2 (default launch)",
     )
     cal.add_argument(
         "--holdout", type=number(int, 1), action="append", metavar="CONDITION",

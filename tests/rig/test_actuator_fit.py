@@ -89,9 +89,13 @@ virtual:
 """
 
 
-def _fit_session(tmp_path_factory, bw: str):
-    d = record_virtual_session(PROTOCOL.format(bw=bw), tmp_path_factory.mktemp("act") / "s")
-    s = load_session(Path(d))
+def _record(tmp_path_factory, bw: str) -> Path:
+    return Path(record_virtual_session(PROTOCOL.format(bw=bw),
+                                       tmp_path_factory.mktemp("act") / "s"))  # fmt: skip
+
+
+def _fit_session(tmp_path_factory, bw: str, dir: Path | None = None):
+    s = load_session(dir or _record(tmp_path_factory, bw))
     return fit_actuator([s.read(r) for r in s.trials])
 
 
@@ -101,8 +105,13 @@ def fit80(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def fit40(tmp_path_factory):
-    return _fit_session(tmp_path_factory, "40")
+def session40(tmp_path_factory) -> Path:
+    return _record(tmp_path_factory, "40")
+
+
+@pytest.fixture(scope="module")
+def fit40(tmp_path_factory, session40):
+    return _fit_session(tmp_path_factory, "40", session40)
 
 
 @pytest.fixture(scope="module")
@@ -130,3 +139,31 @@ def test_an_ideal_actuator_is_a_lower_bound_not_an_interval(fit_ideal) -> None:
     assert math.isinf(fit_ideal.ci_high_hz), fit_ideal
     assert fit_ideal.ci_low_hz > 80.0, fit_ideal
     assert fit_ideal.describe().startswith("above ")
+
+
+def test_rig_calibrate_fit_actuator_reports_it_without_the_virtual_settings(
+    session40, fit40, tmp_path
+) -> None:
+    """``rig calibrate --fit actuator`` gives the fit's bandwidth and interval, and the
+    same with the protocol's ``virtual:`` section (where the 40 Hz is) and
+    virtual_truth.yaml removed from the session: it reads neither."""
+    import shutil
+
+    import yaml
+
+    from rig.calibrate import calibrate
+
+    cal, _, _ = calibrate([session40], ("actuator",))
+    e = cal.parameters["actuator_bandwidth_hz"]
+    assert (e.estimate, e.ci_low, e.ci_high, e.pinned) == pytest.approx(
+        (fit40.bandwidth_hz, fit40.ci_low_hz, fit40.ci_high_hz, True)
+    )
+    assert math.isinf(e.nominal) and not cal.parameters["force_limit_n"].pinned
+    bare = tmp_path / "bare"
+    shutil.copytree(session40, bare)
+    (bare / "virtual_truth.yaml").unlink(missing_ok=True)
+    meta = yaml.safe_load((bare / "session.yaml").read_text())
+    assert meta["protocol"].pop("virtual", None) is not None
+    (bare / "session.yaml").write_text(yaml.safe_dump(meta))
+    again, _, _ = calibrate([bare], ("actuator",))
+    assert again.parameters["actuator_bandwidth_hz"] == e
