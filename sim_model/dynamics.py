@@ -44,6 +44,7 @@ from sim_model.params import (
     P_MH,
     P_R,
     P_TAU0,
+    P_TAU_ACT,
     P_THC,
     P_U1,
     P_U2,
@@ -350,12 +351,21 @@ def accelerations_into(t, q, qd, p, ws):
     """``accelerations`` into a ``workspace()`` (qddot in ws[14], lambda in ws[15]);
     returns the forces u (ws[16], overwritten by the next call)."""
     _decoupling_into(q, qd, p, ws)
-    _, _, J, Jdqd, _, _, W, _, LX, _, _, F, G, r, acc, lam, u = ws
+    F, G, u = ws[11], ws[12], ws[16]
     if p[P_UEXT] > 0.5:
         u[0] = p[P_U1]
         u[1] = p[P_U2]
     else:
         _control_input_into(t, q, qd, p, F, G[0], G[1], u)
+    _forced_accelerations_into(ws)
+    return u
+
+
+@jit
+def _forced_accelerations_into(ws):
+    """Eqs. 15 and 3 under the forces ws[16], after ``_decoupling_into``: qddot into
+    ws[14], lambda into ws[15]."""
+    _, _, J, Jdqd, _, _, W, _, LX, _, _, _, _, r, acc, lam, u = ws
     # eq. 15 then eq. 3
     for k in range(N_Q):
         acc[k] = W[4, k] * u[0] + W[5, k] * u[1] - W[6, k]  # M^-1 (S u - h)
@@ -364,7 +374,6 @@ def accelerations_into(t, q, qd, p, ws):
     _cho_solve(LX, r, lam, 0, 4)
     for k in range(N_Q):
         acc[k] += W[0, k] * lam[0] + W[1, k] * lam[1] + W[2, k] * lam[2] + W[3, k] * lam[3]
-    return u
 
 
 @jit
@@ -475,6 +484,33 @@ def rhs_mech(t, y, p, dy, ws):
     The same equations; the work integrals, which nothing feeds back from, are left out
     (the Monte Carlo's outcome path needs only the motion)."""
     u = accelerations_into(t, y[0:N_Q], y[N_Q : 2 * N_Q], p, ws)
+    acc = ws[14]
+    for k in range(N_Q):
+        dy[k] = y[N_Q + k]
+        dy[N_Q + k] = acc[k]
+    return u
+
+
+@jit
+def rhs_lag(t, y, p, dy, ws):
+    """``rhs_mech`` with the actuators' first-order lag: y = [q, qdot, u1, u2] (18), the
+    delivered forces (N, stance then swing) as states that follow the command c of eqs.
+    14-20 (clipped to +-u_max) as u' = (c - u) / tau, tau = P_TAU_ACT > 0. The motion
+    feels u, clipped to +-u_max as well (a no-op but for the integrator's overshoot: u
+    tends to c, which is inside). Returns the delivered u (overwritten by the next call).
+    """
+    q = y[0:N_Q]
+    qd = y[N_Q : 2 * N_Q]
+    _decoupling_into(q, qd, p, ws)
+    F, G, u = ws[11], ws[12], ws[16]
+    _control_input_into(t, q, qd, p, F, G[0], G[1], u)  # the command c
+    tau = p[P_TAU_ACT]
+    umax = p[P_UMAX]
+    for k in range(2):
+        uk = min(umax, max(-umax, y[2 * N_Q + k]))
+        dy[2 * N_Q + k] = (u[k] - uk) / tau
+        u[k] = uk
+    _forced_accelerations_into(ws)
     acc = ws[14]
     for k in range(N_Q):
         dy[k] = y[N_Q + k]

@@ -207,9 +207,10 @@ def continue_cycle(base: WalkerParams, target: dict[str, float], start: LimitCyc
     return lc
 
 
-#: Fields that are thresholds of the simulator, not of the walker: set at once, never
-#: continued in.
-_THRESHOLDS = ("theta_fall_rad", "hip_min_m", "step_timeout_s")
+#: Fields that are thresholds of the simulator, not of the walker, and the actuators' lag,
+#: which ``simulate`` (so the limit cycle) does not see: set at once, never continued in
+#: (a bandwidth continued from inf would be NaN on the way).
+_THRESHOLDS = ("theta_fall_rad", "hip_min_m", "step_timeout_s", "actuator_bandwidth_hz")
 #: The smallest continuation step, as a fraction of the way, before the gait counts as lost.
 _MIN_FRACTION = 1.0 / 256
 

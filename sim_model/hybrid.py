@@ -17,6 +17,13 @@ Two ways to walk:
   but a whole trial inside one compiled call, the motion alone (no work integrals),
   no step straddling a trajectory's end (``fast.integrate_motion``'s breakpoints) and
   the looser ``OUTCOME_RTOL``/``OUTCOME_ATOL``, which are ample for a yes/no answer.
+
+The actuators' first-order lag (``WalkerParams.actuator_bandwidth_hz``, finite) is seen
+by the outcome path only: there the delivered forces are two more states that follow the
+eqs. 14-20 command (``dynamics.rhs_lag``), carried over heel strikes. ``simulate``, and
+so every limit cycle, eigenvalue, gait descriptor and launch centre, is the ideal
+actuator's (the force is the command): a lagged walk's section would need the two forces
+too. A Monte Carlo with a lag launches around the ideal actuator's cycle.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from sim_model.dynamics import (
     I_WNET,
     N_Q,
     N_Y,
+    accelerations_into,
     impact,
     kinetic_energy,
     mechanical_energy,
@@ -53,6 +61,8 @@ from sim_model.params import (
     P_R,
     P_T,
     P_TAU0,
+    P_TAU_ACT,
+    P_UMAX,
     WalkerParams,
 )
 
@@ -305,7 +315,8 @@ def simulate(
     atol: float = ATOL,
     kicks: np.ndarray | None = None,
 ) -> SimResult:
-    """Walk up to ``n_steps`` steps from ``start``; stop at the first failure.
+    """Walk up to ``n_steps`` steps from ``start``; stop at the first failure. The ideal
+    actuator's walk: ``params.actuator_bandwidth_hz`` is not seen here (module docstring).
 
     ``kicks``: (n_steps, 2) changes of the two rates after each heel strike
     (``launch.StepDisturbance.draw``), or None for the undisturbed walk."""
@@ -439,13 +450,21 @@ def _full_state_into(x, p, y):
 
 
 @jit
-def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws, kicks):
+def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws, kicks, u_launch):
     """``simulate``'s hybrid loop for the outcome only, ``kicks`` (n_steps, 2) added to the
     rates after each heel strike. Returns (steps walked, failure code, time of the last
-    heel strike or of the failure, RHS evaluations)."""
+    heel strike or of the failure, RHS evaluations).
+
+    With the actuators' lag (``P_TAU_ACT`` > 0) the delivered forces are two more states
+    (``fast.integrate_motion_lag``): they start from ``u_launch`` (N, stance then swing;
+    NaN: the command at the launch state) and carry over each heel strike, swapped with
+    the legs' labels (the physical actuators' forces are continuous). Without it, the
+    lag-free path as before, operation for operation."""
     p = p_base.copy()
     x = start.copy()
-    y0 = np.empty(2 * N_Q)
+    lag = p[P_TAU_ACT] > 0.0
+    y0 = np.empty(2 * N_Q + 2 if lag else 2 * N_Q)
+    u = np.empty(2)
     stops = np.empty(2)
     T = p[P_T]
     finish = p[P_HOLD] < 0.5
@@ -462,9 +481,24 @@ def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws, kicks):
             ns += 1
         stops[ns] = T
         ns += 1
-        status, t, y, nf, _, _ = fast.integrate_motion(
-            0.0, y0, p, t_timeout, rtol, atol, stops[:ns], ws
-        )
+        if lag:
+            if k == 0:
+                if math.isnan(u_launch[0]):
+                    c = accelerations_into(0.0, y0[0:N_Q], y0[N_Q : 2 * N_Q], p, ws)
+                    u[0] = c[0]
+                    u[1] = c[1]
+                else:
+                    u[0] = u_launch[0]
+                    u[1] = u_launch[1]
+            y0[2 * N_Q] = u[0]
+            y0[2 * N_Q + 1] = u[1]
+            status, t, y, nf, _, _ = fast.integrate_motion_lag(
+                0.0, y0, p, t_timeout, rtol, atol, stops[:ns], ws
+            )
+        else:
+            status, t, y, nf, _, _ = fast.integrate_motion(
+                0.0, y0, p, t_timeout, rtol, atol, stops[:ns], ws
+            )
         nfev += nf
         if status != EV_FOOT_DOWN:
             return k, _failure_code(status), t_total + t, nfev
@@ -482,12 +516,16 @@ def _walk(p_base, start, n_steps, t_timeout, rtol, atol, ws, kicks):
         x[3] = qd_new[2] + kicks[k, 0]
         x[4] = qd_new[6] + kicks[k, 1]
         x[5] = t if finish else 0.0
+        if lag:  # the swing leg's actuator is the new stance leg's
+            umax = p[P_UMAX]
+            u[0] = min(umax, max(-umax, y[2 * N_Q + 1]))
+            u[1] = min(umax, max(-umax, y[2 * N_Q]))
         t_total += t
     return n_steps, 0, t_total, nfev
 
 
 @jit
-def _walk_many(p_base, starts, n_steps, t_timeout, rtol, atol, kicks):
+def _walk_many(p_base, starts, n_steps, t_timeout, rtol, atol, kicks, u_launch):
     m = starts.shape[0]
     steps = np.empty(m, dtype=np.int64)
     codes = np.empty(m, dtype=np.int64)
@@ -496,7 +534,7 @@ def _walk_many(p_base, starts, n_steps, t_timeout, rtol, atol, kicks):
     ws = workspace()
     for i in range(m):
         steps[i], codes[i], t_end[i], nfev[i] = _walk(
-            p_base, starts[i], n_steps, t_timeout, rtol, atol, ws, kicks[i]
+            p_base, starts[i], n_steps, t_timeout, rtol, atol, ws, kicks[i], u_launch
         )
     return steps, codes, t_end, nfev
 
@@ -522,12 +560,21 @@ def walk_outcomes(
     rtol: float = OUTCOME_RTOL,
     atol: float = OUTCOME_ATOL,
     kicks: np.ndarray | None = None,
+    launch_force_n: tuple[float, float] | None = None,
 ) -> Outcomes:
     """How many of ``n_steps`` steps each start walks, and how it fell: ``simulate``'s
     ``n_steps`` and ``failure`` without its records, every trial in one compiled call.
 
     ``starts``: GaitStates, or an array of their vectors (one per row). ``kicks``:
     (launches, n_steps, 2) rate changes after each heel strike, or None.
+
+    With a finite ``params.actuator_bandwidth_hz`` the delivered forces lag the command
+    (``_walk``); ``launch_force_n`` (stance, swing) is what they are at the launch, None:
+    the command at the launch state, so that the first step starts as the ideal
+    actuator's does and the lag shows in the walk, not in a release transient whose force
+    a lab does not know (the virtual board starts from zero: ``(0, 0)``; on the virtual
+    robot's conditions both give the same successes on 500 nominal launches). Without a lag
+    it is not used.
     """
     if len(starts) and isinstance(starts[0], GaitState):
         starts = [s.to_vector() for s in starts]
@@ -536,8 +583,9 @@ def walk_outcomes(
     if kicks is None:
         kicks = np.zeros((x.shape[0], n_steps, 2))
     kicks = np.ascontiguousarray(np.asarray(kicks, dtype=float).reshape(x.shape[0], n_steps, 2))
+    u0 = np.full(2, np.nan) if launch_force_n is None else np.asarray(launch_force_n, float)
     steps, codes, t_end, nfev = _walk_many(
-        params.to_array(), x, n_steps, params.step_timeout_s, rtol, atol, kicks
+        params.to_array(), x, n_steps, params.step_timeout_s, rtol, atol, kicks, u0
     )
     return Outcomes(steps, tuple(OUTCOME_FAILURES[c] for c in codes), t_end, nfev)
 

@@ -137,6 +137,14 @@ class WalkerParams:
         **_POSITIVE,
         allow_inf=True,
     )
+    actuator_bandwidth_hz: float = _param(
+        math.inf,
+        "Actuators' first-order lag (-3 dB frequency) from commanded to delivered force, "
+        "u' = 2 pi f (c - u); inf: none, the paper's ideal actuator. Only the Monte Carlo "
+        "walks (``hybrid.walk_outcomes``) see it; limit cycles are the ideal actuator's.",
+        **_POSITIVE,
+        allow_inf=True,
+    )
     stance_rule: str = _param(
         "finish",
         "What the new stance leg does after a heel strike that comes before T_set: "
@@ -230,6 +238,8 @@ class WalkerParams:
         a[P_THFALL] = self.theta_fall_rad
         a[P_HIPMIN] = self.hip_min_m
         a[P_IMPACT] = 1.0 if self.impact_rule == "keep_stance_rate" else 0.0
+        bw = self.actuator_bandwidth_hz
+        a[P_TAU_ACT] = 1.0 / (2.0 * math.pi * bw) if math.isfinite(bw) else 0.0
         return a
 
 
@@ -263,11 +273,14 @@ class WalkerParams:
     P_U1,
     P_U2,
     P_IMPACT,
-) = range(28)
-N_P = 28
+    P_TAU_ACT,
+) = range(29)
+N_P = 29
 #: P_UEXT = 1 makes the dynamics apply the forces P_U1, P_U2 (N, stance then swing)
 #: instead of the eq. 19 controller: the virtual robot's plant, driven by its board's
 #: own digital loop (``sim_model.dynamics.board_force``) with a zero-order hold.
+#: P_TAU_ACT: the actuators' lag time constant 1 / (2 pi f) (s); 0 is no lag (f = inf),
+#: so that the array stays finite.
 
 #: The paper's symbols, as users type them, mapped to the dataclass fields.
 SYMBOLS: dict[str, str] = {

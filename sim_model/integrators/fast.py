@@ -17,7 +17,7 @@ from numba import literally
 from scipy.integrate._ivp import dop853_coefficients as _c
 
 from sim_model._jit import jit
-from sim_model.dynamics import rhs, rhs_mech, workspace
+from sim_model.dynamics import rhs, rhs_lag, rhs_mech, workspace
 from sim_model.events import N_EVENTS, step_event_rates, step_events
 
 _NS = _c.N_STAGES  # 12
@@ -44,6 +44,10 @@ _H_CONFIRM = 2e-3
 #: angle, 1 mm of hip height (``sim_model.events``).
 _MARGIN = np.array([1e-3, 1e-2, 1e-3, 1e-3])
 
+#: ``_integrate``'s ``mech`` for the motion with the actuators' lag (``integrate_motion_lag``);
+#: True (1) is the motion alone, False the motion with the work integrals.
+LAG = 2
+
 #: Outcomes of ``integrate_step`` besides an event index.
 STATUS_TIME_UP = -1
 STATUS_STEP_TOO_SMALL = -2
@@ -52,12 +56,15 @@ STATUS_STEP_TOO_SMALL = -2
 @jit
 def _f(mech, ws, t, y, p, dy):
     """The right-hand side: ``rhs`` (18 states, with the work integrals), or with ``mech``
-    ``rhs_mech`` (the 16 mechanical states, on the scratch arrays ``ws``).
+    ``rhs_mech`` (the 16 mechanical states, on the scratch arrays ``ws``), or with
+    ``mech == LAG`` ``rhs_lag`` (the 16 and the two delivered forces).
 
     ``mech`` is compiled in as a constant (``literally``), here and in ``_integrate``, so
     each path holds only its own code (and ``integrate_step`` compiles as fast as before).
     """
     literally(mech)
+    if mech == LAG:
+        return rhs_lag(t, y, p, dy, ws)
     if mech:
         return rhs_mech(t, y, p, dy, ws)
     return rhs(t, y, p, dy)
@@ -169,6 +176,14 @@ def integrate_motion(t0, y0, p, t_bound, rtol, atol, stops, ws):
     of its length.
     """
     return _integrate(t0, y0, p, t_bound, rtol, atol, stops, True, ws)
+
+
+@jit
+def integrate_motion_lag(t0, y0, p, t_bound, rtol, atol, stops, ws):
+    """``integrate_motion`` with the actuators' lag: y0 = [q, qdot, u1, u2] (18 states,
+    ``sim_model.dynamics.rhs_lag``). The forces are states of the error control too: at
+    rtol 1e-4 their error is ~0.01 N of ~100 N, far below what moves a heel strike."""
+    return _integrate(t0, y0, p, t_bound, rtol, atol, stops, LAG, ws)
 
 
 @jit
@@ -341,8 +356,8 @@ def _integrate(t0, y0, p, t_bound, rtol, atol, stops, mech, ws):
             err = 0.0
         else:
             err = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
-        if err >= 1.0:
-            h *= max(_MIN_FACTOR, _SAFETY * err**_ERR_EXP)
+        if not err < 1.0:  # NaN too: a step that blew up (a stiff lag) is no step
+            h *= max(_MIN_FACTOR, _SAFETY * err**_ERR_EXP) if err >= 1.0 else _MIN_FACTOR
             rejected = True
             continue
         factor = _MAX_FACTOR if err == 0.0 else min(_MAX_FACTOR, _SAFETY * err**_ERR_EXP)
