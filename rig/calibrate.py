@@ -120,6 +120,9 @@ class Calibration:
     """Impact law -> how well it predicts the recorded strikes (``--fit disturbance``)."""
     residuals: dict[str, Any] = field(default_factory=dict, repr=False)
     """Impact law -> its ``rig.strikes.Residuals`` (not written to the file)."""
+    actuator_bandwidth_hz: float | None = None
+    """The actuators' fitted lag (``rig.actuator_fit``; inf: none), which the calibrated
+    model walks with (``WalkerParams.actuator_bandwidth_hz``); None: not fitted."""
 
     def to_doc(self) -> dict[str, Any]:
         return {
@@ -134,6 +137,7 @@ class Calibration:
             "n_strikes": self.n_strikes,
             "disturbance": dataclasses.asdict(self.disturbance) if self.disturbance else None,
             "strike_log_likelihood": self.strike_log_likelihood,
+            "actuator_bandwidth_hz": self.actuator_bandwidth_hz,
             "parameters": {k: v.as_dict() for k, v in self.parameters.items()},
         }
 
@@ -150,11 +154,13 @@ class CalibratedModel:
     disturbance: StepDisturbance | None
     held_out: tuple[int, ...]
     impact_rule: str
+    actuator_bandwidth_hz: float | None = None
+    """The walker's actuator lag (Hz; inf: none), or None: the protocol's."""
 
 
 def calibrated_protocol(protocol: Protocol, path: Path) -> tuple[Protocol, tuple[int, ...]]:
-    """``protocol`` with a calibration file's launch, disturbance and impact law (what
-    ``--calibration`` predicts with), and the conditions the calibration held out."""
+    """``protocol`` with a calibration file's launch, disturbance, impact law and actuator
+    lag (what ``--calibration`` predicts with), and the conditions it held out."""
     m = read_calibration(path)
     out = protocol
     if m.launch is not None:
@@ -163,6 +169,8 @@ def calibrated_protocol(protocol: Protocol, path: Path) -> tuple[Protocol, tuple
         out = dataclasses.replace(out, model_disturbance=m.disturbance)
     if m.impact_rule != out.base_params().impact_rule:
         out = with_impact_rule(out, m.impact_rule)
+    if m.actuator_bandwidth_hz is not None:
+        out = with_robot(out, actuator_bandwidth_hz=m.actuator_bandwidth_hz)
     return out, m.held_out
 
 
@@ -178,11 +186,15 @@ def read_calibration(path: Path) -> CalibratedModel:
     if (
         not isinstance(doc, dict)
         or doc.get("format") != FORMAT
-        or not (doc.get("launch") or doc.get("disturbance"))
+        or not (
+            doc.get("launch")
+            or doc.get("disturbance")
+            or doc.get("actuator_bandwidth_hz") is not None
+        )
     ):
         raise CalibrationError(
-            f"{path}: not a calibration with a launch or a disturbance; write one with "
-            "rig calibrate SESSION -o FILE"
+            f"{path}: not a calibration with a launch, a disturbance or an actuator lag; "
+            "write one with rig calibrate SESSION -o FILE"
         )
     try:
         held = tuple(int(c) for c in doc.get("held_out_conditions") or ())
@@ -194,10 +206,15 @@ def read_calibration(path: Path) -> CalibratedModel:
         disturbance = StepDisturbance(**kick) if kick else None
         if disturbance and min(dataclasses.astuple(disturbance)) < 0:
             raise ValueError("a negative disturbance sigma")
-        return CalibratedModel(launch, disturbance, held, rule)
+        bw = doc.get("actuator_bandwidth_hz")
+        if bw is not None:
+            bw = float(bw)
+            if not bw > 0:  # NaN too
+                raise ValueError(f"actuator_bandwidth_hz {bw}")
+        return CalibratedModel(launch, disturbance, held, rule, bw)
     except (TypeError, ValueError) as e:
         raise CalibrationError(
-            f"{path}: bad launch or disturbance ({e}); rewrite it with rig calibrate"
+            f"{path}: bad launch, disturbance or actuator lag ({e}); rewrite it with rig calibrate"
         ) from None
 
 
@@ -451,7 +468,12 @@ TOLD_APART_LL = _LR_CUT / 2
 
 def with_impact_rule(protocol: Protocol, rule: str) -> Protocol:
     """The protocol with every condition's walker under the impact law ``rule``."""
-    overrides = {**protocol.robot_overrides, "impact_rule": rule}
+    return with_robot(protocol, impact_rule=rule)
+
+
+def with_robot(protocol: Protocol, **values: float | str) -> Protocol:
+    """The protocol with every condition's walker given ``values`` (WalkerParams fields)."""
+    overrides = {**protocol.robot_overrides, **values}
     return dataclasses.replace(protocol, robot_overrides=overrides)
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -24,8 +25,18 @@ import numpy as np
 import pytest
 
 from drivers.virtual.truth import TRUTH_FILE
-from rig.calibrate import LaunchSample, estimate_launch, profile_intervals
+from rig.calibrate import (
+    Calibration,
+    CalibrationError,
+    LaunchSample,
+    calibrated_protocol,
+    estimate_launch,
+    profile_intervals,
+    read_calibration,
+    write_calibration,
+)
 from rig.cli import main
+from rig.protocol import load_protocol
 from sim_model.launch import SPREADS
 from tests.rig.report_fixtures import record_virtual_session
 
@@ -251,3 +262,32 @@ def test_report_shows_both_models_and_marks_the_held_out_condition(session, resu
         assert int(counts.get("8", 0)) == cond["observed_successes"]
         for p in (cells[4], cells[6]):
             assert p == "<0.001" or 0.0 < float(p) <= 1.0
+
+
+def test_a_fitted_actuator_lag_reaches_every_conditions_walker(tmp_path) -> None:
+    """A calibration's actuator bandwidth (``rig.actuator_fit``) is written, read back and
+    predicted with: every condition's WalkerParams.actuator_bandwidth_hz; inf (no lag)
+    round-trips; a file without it leaves the protocol's walker as it was."""
+    proto_path = tmp_path / "p.yaml"
+    proto_path.write_text(PROTOCOL)
+    protocol = load_protocol(proto_path)
+    assert math.isinf(protocol.base_params().actuator_bandwidth_hz)
+    for bw in (42.5, math.inf):
+        path = tmp_path / f"cal{bw}.yaml"
+        write_calibration(path, Calibration(["s"], ("actuator",), actuator_bandwidth_hz=bw))
+        assert read_calibration(path).actuator_bandwidth_hz == bw
+        out, held = calibrated_protocol(protocol, path)
+        assert held == ()
+        assert [out.params_for(c).actuator_bandwidth_hz for c in out.conditions] == [bw, bw]
+        assert [out.params_for(c).l_6_m for c in out.conditions] == [0.17, 0.10]
+    launch_only = tmp_path / "launch.yaml"
+    write_calibration(launch_only, Calibration(["s"], ("launch",), launch=SPREADS["wide"]))
+    assert read_calibration(launch_only).actuator_bandwidth_hz is None
+    out, _ = calibrated_protocol(protocol, launch_only)
+    assert out.robot_overrides == protocol.robot_overrides
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        launch_only.read_text().replace("actuator_bandwidth_hz: null", "actuator_bandwidth_hz: -3")
+    )
+    with pytest.raises(CalibrationError, match="actuator"):
+        read_calibration(bad)
