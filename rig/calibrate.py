@@ -37,9 +37,11 @@ the model otherwise assumes:
 - ``actuator``: the actuator's first-order lag (``actuator_bandwidth_hz``) and force limit
   (``force_limit_n``), from BOARD_STATE's delivered forces against the eqs. 14-20 commands
   the host rebuilds from the measured state (``rig.actuator_fit``; 95 % bootstrap over
-  trials). Reported only: the compiled model has no actuator lag to give it to yet. Not
-  pinned: an actuator faster than the data can tell ("above ci_low Hz"), or a limit the
-  gait never reached (its largest force is a lower bound).
+  trials). A pinned bandwidth reaches every condition's walker
+  (``WalkerParams.actuator_bandwidth_hz``: the Monte Carlo walks with the lag; limit
+  cycles stay the ideal actuator's). Not pinned: an actuator faster than the data can tell
+  ("above ci_low Hz"; the model keeps its ideal actuator), or a limit the gait never
+  reached (its largest force is a lower bound; reported only).
 
 A quantity counts as pinned down when its 95 % interval is narrower than the launch's
 estimated scatter in that coordinate (for a mean offset: about 16 launches or more; for
@@ -142,6 +144,9 @@ class Calibration:
     ``R``, ``l_4``, ``l_5``, ``m_2``; their estimates are in ``parameters``)."""
     walker_log_likelihood: tuple[float, float] | None = None
     """The strikes' log-likelihood (fitted, nominal walker) of the walker fit."""
+    actuator_bandwidth_hz: float | None = None
+    """The actuators' fitted lag (``rig.actuator_fit``; inf: none), which the calibrated
+    model walks with (``WalkerParams.actuator_bandwidth_hz``); None: not fitted."""
 
     def to_doc(self) -> dict[str, Any]:
         return {
@@ -157,6 +162,7 @@ class Calibration:
             "disturbance": dataclasses.asdict(self.disturbance) if self.disturbance else None,
             "strike_log_likelihood": self.strike_log_likelihood,
             "walker": dict(self.walker),
+            "actuator_bandwidth_hz": self.actuator_bandwidth_hz,
             "parameters": {k: v.as_dict() for k, v in self.parameters.items()},
         }
 
@@ -175,13 +181,18 @@ class CalibratedModel:
     impact_rule: str
     walker: dict[str, float] = field(default_factory=dict)
     """WalkerParams field -> fitted value (``Calibration.walker``)."""
+    actuator_bandwidth_hz: float | None = None
+    """The walker's actuator lag (Hz; inf: none), or None: the protocol's."""
 
 
 def calibrated_protocol(protocol: Protocol, path: Path) -> tuple[Protocol, tuple[int, ...]]:
-    """``protocol`` with a calibration file's launch, disturbance, impact law and walker
-    parameters (what ``--calibration`` predicts with), and the conditions it held out."""
+    """``protocol`` with a calibration file's launch, disturbance, impact law, walker
+    parameters and actuator lag (what ``--calibration`` predicts with), and the conditions
+    it held out."""
     m = read_calibration(path)
-    out = apply_calibration(protocol, m.launch, m.disturbance, m.impact_rule, m.walker)
+    out = apply_calibration(
+        protocol, m.launch, m.disturbance, m.impact_rule, m.walker, m.actuator_bandwidth_hz
+    )
     return out, m.held_out
 
 
@@ -191,6 +202,7 @@ def apply_calibration(
     disturbance: StepDisturbance | None,
     impact_rule: str,
     walker: dict[str, float],
+    actuator_bandwidth_hz: float | None = None,
 ) -> Protocol:
     """``protocol`` predicting with what a calibration found (None, {}: unchanged)."""
     out = protocol
@@ -209,6 +221,8 @@ def apply_calibration(
             )
         kept = {k: v for k, v in out.robot_overrides.items() if resolve_name(k) not in walker}
         out = dataclasses.replace(out, robot_overrides={**kept, **walker})
+    if actuator_bandwidth_hz is not None:
+        out = with_robot(out, actuator_bandwidth_hz=actuator_bandwidth_hz)
     return out
 
 
@@ -229,10 +243,16 @@ def read_calibration(path: Path) -> CalibratedModel:
     if (
         not isinstance(doc, dict)
         or doc.get("format") != FORMAT
-        or not (doc.get("launch") or doc.get("disturbance") or doc.get("walker"))
+        or not (
+            doc.get("launch")
+            or doc.get("disturbance")
+            or doc.get("walker")
+            or doc.get("actuator_bandwidth_hz") is not None
+        )
     ):
         raise CalibrationError(
-            f"{path}: not a calibration with a launch, a disturbance or walker parameters; "
+            f"{path}: not a calibration with a launch, a disturbance, walker parameters or an "
+            "actuator lag; "
             "write one with rig calibrate SESSION -o FILE"
         )
     try:
@@ -250,10 +270,16 @@ def read_calibration(path: Path) -> CalibratedModel:
         for k, v in walker.items():
             if k not in fields or not math.isfinite(v) or v < 0:
                 raise ValueError(f"walker {k}: {v}")
-        return CalibratedModel(launch, disturbance, held, rule, walker)
+        bw = doc.get("actuator_bandwidth_hz")
+        if bw is not None:
+            bw = float(bw)
+            if not bw > 0:  # NaN too
+                raise ValueError(f"actuator_bandwidth_hz {bw}")
+        return CalibratedModel(launch, disturbance, held, rule, walker, bw)
     except (TypeError, ValueError, AttributeError) as e:
         raise CalibrationError(
-            f"{path}: bad launch, disturbance or walker ({e}); rewrite it with rig calibrate"
+            f"{path}: bad launch, disturbance, walker or actuator lag ({e}); rewrite it with "
+            "rig calibrate"
         ) from None
 
 
@@ -463,7 +489,7 @@ def calibrate(
         "walker": f"{', '.join(names)} (the rates after each heel strike through the "
         "recorded forces; the calibrated model takes the pinned ones)",
         "actuator": "actuator (bias-compensated least squares on the rebuilt commands, "
-        "bootstrap over trials; reported, the model has no actuator lag yet)",
+        "bootstrap over trials; the calibrated model's Monte Carlo walks with it if pinned)",
     }
     used = [f for f in ("launch", "disturbance") if f in fit] + (["walker"] if names else [])
     used += ["actuator"] if "actuator" in fit else []
@@ -502,6 +528,9 @@ def _fit_actuator(
     cal.parameters["actuator_bandwidth_hz"] = Estimate(
         a.bandwidth_hz, a.ci_low_hz, a.ci_high_hz, ACTUATOR_NOMINAL_HZ, a.pinned
     )
+    # pinned: the calibrated model walks with it; else the data say only "above ci_low",
+    # and the model keeps its ideal actuator
+    cal.actuator_bandwidth_hz = a.bandwidth_hz if a.pinned else None
     limit = a.force_limit
     cal.parameters["force_limit_n"] = Estimate(
         limit.estimate_n, limit.ci_low_n, limit.ci_high_n, math.inf, limit.reached
@@ -602,7 +631,12 @@ TOLD_APART_LL = _LR_CUT / 2
 
 def with_impact_rule(protocol: Protocol, rule: str) -> Protocol:
     """The protocol with every condition's walker under the impact law ``rule``."""
-    overrides = {**protocol.robot_overrides, "impact_rule": rule}
+    return with_robot(protocol, impact_rule=rule)
+
+
+def with_robot(protocol: Protocol, **values: float | str) -> Protocol:
+    """The protocol with every condition's walker given ``values`` (WalkerParams fields)."""
+    overrides = {**protocol.robot_overrides, **values}
     return dataclasses.replace(protocol, robot_overrides=overrides)
 
 

@@ -107,8 +107,9 @@ def _sessions(args) -> int:
     n = protocol.model_trials if args.trials is None else args.trials
     # the impact law too, if the strikes told the laws apart
     calibrated_protocol = apply_calibration(
-        protocol, cal.launch, cal.disturbance, cal.impact_rule, cal.walker
-    )
+        protocol, cal.launch, cal.disturbance, cal.impact_rule, cal.walker,
+        cal.actuator_bandwidth_hz,
+    )  # fmt: skip
     obs = observed(sessions)
     fitted = {c.index for c in protocol.conditions if c.index not in cal.held_out}
 
@@ -163,6 +164,7 @@ def _sessions(args) -> int:
             "n_strikes": cal.n_strikes,
             "disturbance": dataclasses.asdict(cal.disturbance) if cal.disturbance else None,
             "walker": cal.walker,
+            "actuator_bandwidth_hz": cal.actuator_bandwidth_hz,
             "walker_log_likelihood": (
                 dict(zip(("fitted", "nominal"), cal.walker_log_likelihood, strict=True))
                 if cal.walker_log_likelihood
@@ -202,6 +204,9 @@ def _print(cal, rows, ll, ll_nominal, output, by_rule, told_apart) -> None:
     if cal.walker:
         used = ", ".join(f"{k} = {v:.4f}" for k, v in cal.walker.items())
         out.print(f"the calibrated model's walker: {used} (the pinned parameters)")
+    if cal.actuator_bandwidth_hz is not None:
+        out.print(f"the calibrated model's actuator: a {cal.actuator_bandwidth_hz:.1f} Hz lag "
+                  "(its Monte Carlo walks; limit cycles stay the ideal actuator's)")  # fmt: skip
     t = Table(title="success rate: observed, nominal model, calibrated model")
     for col in ("condition", "observed", "nominal", "calibrated (95 %)", ""):
         t.add_column(col)
