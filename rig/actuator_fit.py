@@ -304,18 +304,32 @@ def rebuild_commands(log, params: WalkerParams, delay: int = 3) -> Rebuilt | Non
     usable = track & (t > launch) & (np.abs(np.diff(t, append=np.inf) - dt) < 0.25 * dt)
     for i in cuts:
         usable[max(i - EDGE_SAMPLES, 0) : i + EDGE_SAMPLES + 1] = False
-    end = _end_of_walk(log, t)
+    end = _end_of_walk(log, t, u, launch)
     usable &= t < end
     return Rebuilt(t, u, c, sp_l, sp_v, sp_a, sens, sens_l, l, cuts, usable, dt)
 
 
-def _end_of_walk(log, t: np.ndarray) -> float:
-    """The last time the walk is the model's: before a fall's last strike, and the
-    trial's end event (the host then holds or disarms)."""
+def _end_of_walk(log, t: np.ndarray, u: np.ndarray, launch: float) -> float:
+    """The last time the walk is the model's: the trial's end event (the host then holds
+    or disarms); in a fall, its last strike, or the launch if it fell before striking
+    (the robot went down somewhere after it, and the host sees the fall later: the
+    legs at their stops, or no strike for the step timeout); and the start of a last
+    run of zero delivered force on both legs (the actuators off: a board stops driving
+    once the robot is down, while the host may still send TRACK for a second).
+
+    Without the launch rule a fall before the first strike kept its whole trial: the
+    host's rebuilt command there is hundreds of N while nothing is delivered, and those
+    rows' sum of squares (1e8 N^2 against 5e5 for a whole 8-step walk) drove the lag
+    to a ~ 0 (1.4 Hz on a 60-trial lab session with an 80 Hz actuator)."""
     ends = [e.t_trial_s for e in log.events if e.kind in ("success", "fall", "abort", "fault")]
     end = min(ends) if ends else float(t[-1])
-    if log.result is not None and log.result.outcome == "fall" and log.heel_strikes:
-        end = min(end, max(h.t_trial_s for h in log.heel_strikes))
+    if log.result is not None and log.result.outcome == "fall":
+        end = min(end, max((h.t_trial_s for h in log.heel_strikes), default=launch))
+    on = np.flatnonzero(np.any(u != 0.0, axis=1))
+    if not len(on):
+        end = min(end, launch)
+    elif on[-1] + 1 < len(t):
+        end = min(end, float(t[on[-1] + 1]))
     return end - EDGE_SAMPLES * float(np.median(np.diff(t)))
 
 

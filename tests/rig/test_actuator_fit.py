@@ -2,8 +2,10 @@
 
 Exact data (the board's lag applied to a known command) give the lag back to rounding
 error; short sessions on virtual robots with an 80 Hz and a 40 Hz actuator each give an
-interval that holds the truth and not the other value; an actuator without lag is
-reported as a lower bound, not a finite interval. The fit takes the trial logs only
+interval that holds the truth and not the other value, and so does one with a lab's
+hidden truth (wide, biased launches and heel-strike kicks), where trials fall, some
+before their first strike; an actuator without lag is reported as a lower bound, not a
+finite interval. The fit takes the trial logs only
 (never virtual_truth.yaml nor the protocol's ``virtual:`` settings).
 """
 
@@ -167,3 +169,41 @@ def test_rig_calibrate_fit_actuator_reports_it_without_the_virtual_settings(
     (bare / "session.yaml").write_text(yaml.safe_dump(meta))
     again, _, _ = calibrate([bare], ("actuator",))
     assert again.parameters["actuator_bandwidth_hz"] == e
+
+
+LAB_PROTOCOL = """
+name: actuator-lab
+robot: {preset: model2}
+controller: {A: 0.08, T_set: 0.55, rate_hz: 1000}
+success: {min_steps: 8, track_length_m: 6.0, step_timeout_s: 1.5, max_steps: 8}
+conditions:
+  list:
+    - {m_c: 0.0}
+    - {m_c: 0.05, l_6: 0.17, theta_c: 1.18}
+repetitions: 3
+order: sequential
+seed: 1
+launch: {spread: nominal}
+model: {trials: 20}
+virtual:
+  truth:
+    launch: {sigma_theta_1_rad: 0.05, sigma_dtheta_1_rad_s: 0.4, sigma_dtheta_2_rad_s: 0.8,
+             mean_theta_1_rad: 0.015, mean_dtheta_1_rad_s: 0.15, mean_dtheta_2_rad_s: -0.25}
+    disturbance: {sigma_dtheta_1_rad_s: 0.06, sigma_dtheta_2_rad_s: 0.12}
+"""
+
+
+def test_falls_and_kicks_of_a_lab_session_keep_the_80_hz(tmp_path) -> None:
+    """protocols/virtual_paper_lab.yaml's truth, short: trials that fall (two of them
+    before any strike) and kicks at each strike. A robot down before its first strike
+    delivers no force while the host still sends TRACK until it sees the fall (up to
+    the 1.5 s step timeout); those samples, left in, gave 0.8 Hz (0.1-80.1) here and
+    1.4 Hz on the lab's 60 trials."""
+    s = load_session(record_virtual_session(LAB_PROTOCOL, tmp_path / "s"))
+    logs = [s.read(r) for r in s.trials]
+    assert any(g.result.outcome == "fall" and not g.heel_strikes for g in logs)
+    assert any(g.result.outcome == "fall" and g.heel_strikes for g in logs)
+    fit = fit_actuator(logs)
+    assert fit.pinned and fit.ci_low_hz <= 80.0 <= fit.ci_high_hz, fit
+    assert not fit.ci_low_hz <= 40.0 <= fit.ci_high_hz, fit
+    assert fit.bandwidth_hz == pytest.approx(80.0, rel=0.1), fit
