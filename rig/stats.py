@@ -7,6 +7,8 @@
 - two rates compared: the difference with Newcombe's interval, the conditional odds ratio
   with its exact interval, the Miettinen-Nurminen score test of a non-zero difference and the
   equivalence test made of two of them (TOST), and the exact power of Fisher's test;
+- the rig against the model over every condition at once (Mantel-Haenszel, Cochran-Mantel-
+  Haenszel, Breslow-Day, the sign test of the directions);
 - the trend of success with the counterweight arm (logistic regression, Firth-penalized where
   separation threatens, with profile-likelihood intervals and likelihood-ratio tests);
 - a predictive check of each condition's step counts against the model's;
@@ -393,6 +395,126 @@ def compare_rates(
         test=test,
         alternative=alternative,
         p_value=compare_success(k1, n1, k2, n2, test, alternative),
+    )
+
+
+#: Below this distance from 1 the pooled odds ratio is taken as 1 in the Breslow-Day test:
+#: statsmodels solves a quadratic whose leading coefficient is 1 - OR, and near 1 its root
+#: cancels to noise (at |1 - OR| = 1e-12 the expected cell is wrong in its first digit).
+_OR_ONE = 1e-8
+
+
+@dataclass(frozen=True)
+class PooledComparison:
+    """The rig against the model over every condition at once, the condition as the
+    stratum: the Mantel-Haenszel common odds ratio (odds of a walk on the rig over the
+    model's) with its Robins-Breslow-Greenland 95 % interval, the Cochran-Mantel-Haenszel
+    test of a common odds ratio of 1, the Breslow-Day test (Tarone-adjusted) of one odds
+    ratio for every condition, and the sign test of how many conditions the rig is below
+    the model in.
+
+    A stratum without a success or without a failure on either side (rig and model both
+    0/n, or both n/n) adds nothing to the MH sums or to the CMH statistic; it is left out of
+    them and of the Breslow-Day test (``informative`` counts the others), and counts as a
+    tie in the sign test. Zero cells elsewhere need no correction: the estimate, the
+    interval and the CMH test take them as they are. Only where the estimate is 0 or inf
+    (every informative condition's table has its zero on the same side) is the interval's
+    finite end taken from the tables with 0.5 added to each cell of a table with an empty
+    cell (``or_ci_corrected``); the other end stays 0 or inf."""
+
+    conditions: int
+    informative: int
+    rig_trials: int
+    rig_successes: int
+    model_launches: int
+    below: int
+    """Conditions whose rig rate is below the model's."""
+    above: int
+    ties: int
+    sign_p: float
+    """Two-sided exact binomial test of ``below`` among ``below + above`` at 1/2."""
+    odds_ratio: float
+    or_ci_low: float
+    or_ci_high: float
+    or_ci_corrected: bool
+    cmh_chi2: float
+    """Without continuity correction (chi-squared, 1 df)."""
+    cmh_p: float
+    homogeneity_chi2: float
+    homogeneity_df: int
+    homogeneity_p: float
+
+
+def _breslow_day(st: Any, odds: float) -> tuple[float, float]:
+    """(Tarone-adjusted Breslow-Day statistic, p) of a StratifiedTable at the pooled odds
+    ratio: statsmodels' ``test_equal_odds(adjust=True)``, but at an odds ratio of 1 (where
+    its quadratic degenerates) with each table's expected cell under independence."""
+    if abs(odds - 1.0) >= _OR_ONE:
+        stat = float(st.test_equal_odds(adjust=True).statistic)
+        return stat, float(sps.chi2.sf(stat, st.table.shape[2] - 1))
+    t = st.table
+    n1, m1 = t[0, 0] + t[0, 1], t[0, 0] + t[1, 0]
+    n0 = t[1, 0] + t[1, 1]
+    n = n1 + n0
+    e = n1 * m1 / n
+    v = 1.0 / (1.0 / e + 1.0 / (m1 - e) + 1.0 / (n1 - e) + 1.0 / (n0 - m1 + e))
+    stat = float(np.sum((t[0, 0] - e) ** 2 / v) - np.sum(t[0, 0] - e) ** 2 / np.sum(v))
+    return stat, float(sps.chi2.sf(stat, t.shape[2] - 1))
+
+
+def pooled_comparison(
+    strata: Sequence[tuple[int, int, int, int]], confidence: float = 0.95
+) -> PooledComparison:
+    """``PooledComparison`` of the strata (k rig successes of n, K model successes of N),
+    one per condition. A bias shared by every condition (the rig below the model in each,
+    each difference too small for its 20 trials) shows here and in no single row."""
+    from statsmodels.stats.contingency_tables import StratifiedTable
+
+    counts = [(*_check_counts(k, n), *_check_counts(kk, nn)) for k, n, kk, nn in strata]
+    counts = [(k, n, kk, nn) for k, n, kk, nn in counts if n > 0 and nn > 0]
+    below = sum(1 for k, n, kk, nn in counts if k * nn < kk * n)
+    above = sum(1 for k, n, kk, nn in counts if k * nn > kk * n)
+    sign_p = sps.binomtest(below, below + above, 0.5).pvalue if below + above else math.nan
+    tables = [np.array([[k, n - k], [kk, nn - kk]], dtype=float) for k, n, kk, nn in counts
+              if 0 < k + kk < n + nn]  # fmt: skip
+    nan = math.nan
+    odds, lo, hi, corrected = nan, nan, nan, False
+    cmh, cmh_p, bd, bd_p = nan, nan, nan, nan
+    if tables:
+        st = StratifiedTable(tables)
+        with np.errstate(divide="ignore"):  # inf where every b c is 0: the rig never fails
+            odds = float(st.oddsratio_pooled)
+        if 0.0 < odds < math.inf:
+            lo, hi = (float(x) for x in st.oddsratio_pooled_confint(1.0 - confidence))
+        else:
+            corrected = True
+            s_lo, s_hi = StratifiedTable(tables, shift_zeros=True).oddsratio_pooled_confint(
+                1.0 - confidence
+            )
+            lo, hi = (0.0, float(s_hi)) if odds == 0.0 else (float(s_lo), math.inf)
+        cmh = float(st.test_null_odds(correction=False).statistic)
+        cmh_p = float(sps.chi2.sf(cmh, 1))  # statsmodels' 1 - cdf reads 0 below 1e-16
+        if len(tables) >= 2 and 0.0 < odds < math.inf:
+            bd, bd_p = _breslow_day(st, odds)
+    return PooledComparison(
+        conditions=len(counts),
+        informative=len(tables),
+        rig_trials=sum(n for _, n, _, _ in counts),
+        rig_successes=sum(k for k, _, _, _ in counts),
+        model_launches=sum(nn for _, _, _, nn in counts),
+        below=below,
+        above=above,
+        ties=len(counts) - below - above,
+        sign_p=float(sign_p),
+        odds_ratio=odds,
+        or_ci_low=lo,
+        or_ci_high=hi,
+        or_ci_corrected=corrected,
+        cmh_chi2=cmh,
+        cmh_p=cmh_p,
+        homogeneity_chi2=bd,
+        homogeneity_df=max(len(tables) - 1, 0),
+        homogeneity_p=bd_p,
     )
 
 

@@ -2,8 +2,8 @@
 
 ``make_report(session_dir, options)`` reads the session, predicts every condition (cached),
 computes the statistics and writes SESSION/report/ (or ``options.out``): index.html
-(self-contained), report.md, conditions.csv, comparisons.csv, trials.csv (enriched) and the
-PNG figures.
+(self-contained), report.md, conditions.csv, comparisons.csv, pooled.csv, trials.csv (enriched) and
+the PNG figures.
 """
 
 from __future__ import annotations

@@ -8,8 +8,11 @@ with 2000 model launches it also takes ~18 s per condition, Fisher's millisecond
 correction runs over the conditions that have a p-value. Each condition then gets a verdict
 (``rig.report.compare``): differs, equivalent within the protocol's margin (TOST),
 or inconclusive, with the power the session had; ``agree`` (not rejected) is kept in the
-CSV only. Conditions are compared with each other as the protocol's ``compare:`` says (by
-default Model 2 against Model 1), Holm-corrected together.
+CSV only. The conditions are also pooled, rig against model (``rig.stats.pooled_comparison``:
+Mantel-Haenszel, CMH, Breslow-Day, a sign test), not Holm-corrected with the rows: a
+different question, whether the rig sits off the model overall. Conditions are compared
+with each other as the protocol's ``compare:`` says (by default Model 2 against Model 1),
+Holm-corrected together.
 
 The logistic trend of success with the arm length l_6 leaves out the trials without a
 counterweight (m_c = 0): their l_6 is whatever the preset or the grid left there, and with
@@ -40,11 +43,13 @@ from rig.report.model import predictions
 from rig.report.results import ConditionResult, TrialEntry
 from rig.session import SESSION_FILE, Session, load_session
 from rig.stats import (
+    PooledComparison,
     PredictiveCheck,
     TrendFit,
     compare_success,
     holm,
     logistic_trend,
+    pooled_comparison,
     predictive_check,
     summarize_condition,
 )
@@ -53,6 +58,8 @@ from sim_model.executor import Executor
 
 ALPHA = 0.05
 TESTS = ("fisher", "boschloo")
+MIN_POOLED = 2
+"""Conditions with a prediction the pooled rig-against-model test needs (one is its row)."""
 
 
 EXIT_BAD_INPUT = 2
@@ -127,6 +134,9 @@ class Report:
     """The margin of the equivalence tests (the protocol's ``report.equivalence_margin``)."""
     claims: ClaimsResult | None = None
     """The claims file's claims tested on this session (None: ``--claims none``)."""
+    pooled: PooledComparison | None = None
+    """The rig against the model over the conditions with a prediction (None: fewer than
+    ``MIN_POOLED`` of them)."""
 
     @property
     def ci_method(self) -> str:
@@ -221,6 +231,17 @@ def _judge_against_model(conds: list[ConditionResult], margin: float, alpha: flo
         c.tost_p_holm = float(adj)
         if not math.isnan(c.p_value):
             c.verdict = verdict(c.agree is False, bool(eq), margin)
+
+
+def _pooled(conds: list[ConditionResult]) -> PooledComparison | None:
+    """Every condition with a prediction and a finished trial, as one stratum each: a bias
+    shared by all of them shows here where each row alone is inconclusive."""
+    strata = [
+        (c.summary.successes, c.summary.trials, c.prediction.successes, c.prediction.n_trials)
+        for c in conds
+        if c.prediction is not None and c.summary.trials > 0 and c.prediction.n_trials > 0
+    ]
+    return pooled_comparison(strata) if len(strata) >= MIN_POOLED else None
 
 
 def build_report(session_dir: Path, options: ReportOptions | None = None) -> Report:
@@ -325,6 +346,7 @@ def build_report(session_dir: Path, options: ReportOptions | None = None) -> Rep
         comparisons=comparisons,
         equivalence_margin=margin,
         claims=claims,
+        pooled=_pooled(conds),
     )
 
 

@@ -1,5 +1,6 @@
 """The report's CSV files: conditions.csv (one row per condition, CONDITION_COLUMNS first),
-comparisons.csv (one row per comparison between two conditions, COMPARISON_COLUMNS) and
+comparisons.csv (one row per comparison between two conditions, COMPARISON_COLUMNS),
+pooled.csv (the rig against the model over every condition at once, POOLED_COLUMNS) and
 trials.csv enriched with each trial's gait descriptors, survival.csv (the Kaplan-Meier curve
 of the steps reached, one row per condition and whole step: SURVIVAL_COLUMNS) and trend.csv
 (every coefficient of the logistic trend fits: TREND_COLUMNS; written only where the page
@@ -367,6 +368,67 @@ def write_steady_csv(report: Report, out: Path) -> Path:
     return path
 
 
+#: pooled.csv: the rig against the model over every condition with a prediction, one row
+#: (``rig.stats.PooledComparison``; the header alone with fewer than two such conditions).
+POOLED_COLUMNS: tuple[str, ...] = (
+    "conditions_pooled",
+    "conditions_informative",
+    "rig_trials",
+    "rig_successes",
+    "model_launches",
+    "conditions_rig_below_model",
+    "conditions_rig_above_model",
+    "conditions_rig_equal_model",
+    "sign_test_p",
+    "mh_odds_ratio_rig_over_model",
+    "mh_odds_ratio_ci_low",
+    "mh_odds_ratio_ci_high",
+    "mh_odds_ratio_ci_method",
+    "cmh_chi2_1df",
+    "cmh_p",
+    "breslow_day_tarone_chi2",
+    "breslow_day_df",
+    "breslow_day_p",
+)
+
+
+def pooled_records(report: Report) -> list[dict[str, Any]]:
+    """pooled.csv's row (none without a pooled comparison)."""
+    pc = report.pooled
+    if pc is None:
+        return []
+    method = "Robins-Breslow-Greenland 95 %"
+    if pc.or_ci_corrected:
+        method += ", finite end with 0.5 added to tables with an empty cell"
+    return [{
+        "conditions_pooled": pc.conditions,
+        "conditions_informative": pc.informative,
+        "rig_trials": pc.rig_trials,
+        "rig_successes": pc.rig_successes,
+        "model_launches": pc.model_launches,
+        "conditions_rig_below_model": pc.below,
+        "conditions_rig_above_model": pc.above,
+        "conditions_rig_equal_model": pc.ties,
+        "sign_test_p": pc.sign_p,
+        "mh_odds_ratio_rig_over_model": pc.odds_ratio,
+        "mh_odds_ratio_ci_low": pc.or_ci_low,
+        "mh_odds_ratio_ci_high": pc.or_ci_high,
+        "mh_odds_ratio_ci_method": method,
+        "cmh_chi2_1df": pc.cmh_chi2,
+        "cmh_p": pc.cmh_p,
+        "breslow_day_tarone_chi2": pc.homogeneity_chi2,
+        "breslow_day_df": pc.homogeneity_df,
+        "breslow_day_p": pc.homogeneity_p,
+    }]  # fmt: skip
+
+
+def write_pooled_csv(report: Report, out: Path) -> Path:
+    """pooled.csv in ``out``: the page's pooled table (its header alone without one)."""
+    path = out / "pooled.csv"
+    path.write_text(csv_string(POOLED_COLUMNS, pooled_records(report)), encoding="utf-8")
+    return path
+
+
 #: survival.csv: the Kaplan-Meier curve of the steps reached, one row per condition and whole
 #: step (the launch and the per-step hazard after it are conditions.csv's launch_fail_* and
 #: step_hazard_* columns, not repeated here).
@@ -542,8 +604,8 @@ def write_trend_csv(report: Report, out: Path) -> Path | None:
 
 
 def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
-    """conditions.csv, trials.csv, claims.csv, survival.csv and trend.csv (where the page
-    shows a trend table) in ``out`` (the first two returned)."""
+    """conditions.csv, trials.csv, claims.csv, pooled.csv, steady.csv, survival.csv and
+    trend.csv (where the page shows a trend table) in ``out`` (the first two returned)."""
     cond = out / "conditions.csv"
     cond.write_text(
         csv_string(CONDITION_COLUMNS + CONDITION_EXTRAS, condition_records(report)),
@@ -554,6 +616,7 @@ def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
         csv_string(TRIAL_COLUMNS + TRIAL_EXTRAS, trial_records(report)), encoding="utf-8"
     )
     write_claims_csv(report, out)
+    write_pooled_csv(report, out)
     write_steady_csv(report, out)
     write_survival_csv(report, out)
     write_trend_csv(report, out)

@@ -3,7 +3,8 @@ the HTML and Markdown pages.
 
 CSV: floats as Python ``repr`` (they read back exactly), ``nan`` for a missing value,
 booleans as ``True``/``False`` and an empty cell for "no test". Pages: the column's kind below
-(rates and probabilities to 3 decimals, p-values to 3 decimals or ``<0.001``...), "–" for a
+(rates and probabilities to 3 decimals, p-values to 3 decimals or ``<0.001``, steps to 0.1
+below 100 and 3 significant digits above...), "–" for a
 missing value (None, nan, an empty cell) of any kind, "∞" for an infinite one.
 ``display_csv`` turns a CSV cell into the page's text, so a test can check that the page
 shows exactly what the CSV holds.
@@ -169,6 +170,24 @@ KINDS: dict[str, str] = {
     "model_nominal": "claim",
     "model_calibrated": "claim",
     "claim_note": "text",
+    # pooled.csv (rig.report.csvfiles.POOLED_COLUMNS)
+    "conditions_pooled": "int",
+    "conditions_informative": "int",
+    "rig_successes": "int",
+    "model_launches": "int",
+    "conditions_rig_below_model": "int",
+    "conditions_rig_above_model": "int",
+    "conditions_rig_equal_model": "int",
+    "sign_test_p": "p",
+    "mh_odds_ratio_rig_over_model": "coef",
+    "mh_odds_ratio_ci_low": "coef",
+    "mh_odds_ratio_ci_high": "coef",
+    "mh_odds_ratio_ci_method": "text",
+    "cmh_chi2_1df": "coef",
+    "cmh_p": "p",
+    "breslow_day_tarone_chi2": "coef",
+    "breslow_day_df": "int",
+    "breslow_day_p": "p",
 }
 
 
@@ -221,7 +240,16 @@ def display(column: str, value: Any) -> str:
         return "∞" if v > 0 else "-∞"
     if kind == "p":
         return "<0.001" if v < 0.001 else f"{v:.3f}"
+    if kind == "steps" and abs(v) >= 100:
+        return _steps(v)
     return _FLOAT_FORMATS[kind].format(v)
+
+
+def _steps(v: float) -> str:
+    """A step count of 100 or more to 3 significant digits ("191", "6.60e+03"): a mean first
+    passage's interval end of 6595.6 steps is not known to a tenth of a step, and "6600"
+    would claim a unit of one."""
+    return f"{v:.0f}" if abs(v) < 999.5 else f"{v:.2e}"
 
 
 def from_csv(column: str, text: str) -> Any:

@@ -7,7 +7,7 @@ conditions.csv column) and ``data-value`` (the cell's exact conditions.csv text)
 label column shows the page's label (``rig.report.labels``), and a condition without a
 counterweight shows "–" for l_6 and theta_c, its cells' ``title`` saying why (the CSV keeps
 the numbers; see ``rig.report.tables``). Every other table shown from a CSV file (the model
-verdicts, comparisons, claims, survival and trend tables: ``Table.csv_cells``) carries
+verdicts, pooled, comparisons, claims, survival and trend tables: ``Table.csv_cells``) carries
 ``data-col`` and ``data-value`` the same way, its file's column and text.
 """
 
@@ -35,6 +35,7 @@ th, td { border: 1px solid #ccc; padding: 0.2em 0.45em; }
 th { background: #f1f3f5; text-align: center; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 tr.disagree td { background: #fff0f0; }
+#claims td:first-child, #claims th:first-child { min-width: 16em; }
 p.note { font-size: 0.85em; color: #555; max-width: 60em; }
 ul.warnings { background: #fff8e1; border: 1px solid #f0c36d; padding: 0.5em 2em; }
 figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
@@ -44,7 +45,8 @@ figcaption { font-size: 0.85em; color: #555; }
 
 def _cell(table: Table, row: dict, col) -> str:
     text = escape(table.text(row, col))
-    num = col.key not in ("label", "fit", "formula", "status", "note", "outcome", "reason")
+    text_cols = ("label", "fit", "formula", "status", "note", "outcome", "reason", "claim_what")
+    num = col.key not in text_cols
     cls = ' class="num"' if num else ""
     if title := table.cell_title(row, col):
         cls += f' title="{escape(title, quote=True)}"'
@@ -103,9 +105,9 @@ def render(report: Report, figures: list[Figure], out: Path, warnings: list[str]
     parts.extend(_img(out, f) for f in figures[1:])
     parts.append(f"<details><summary>All trials</summary>{table_html(tables[-1])}</details>")
     parts.append(
-        '<p class="note">Files: conditions.csv, comparisons.csv, claims.csv, steady.csv, '
-        "survival.csv, trend.csv (where a trend is shown) and trials.csv (full precision) "
-        "next to this page; report.md references the same PNG files.</p>"
+        '<p class="note">Files: conditions.csv, pooled.csv, comparisons.csv, claims.csv, '
+        "steady.csv, survival.csv, trend.csv (where a trend is shown) and trials.csv (full "
+        "precision) next to this page; report.md references the same PNG files.</p>"
     )
     parts.append("</body></html>\n")
     return "\n".join(parts)

@@ -21,6 +21,7 @@ from rig.report.csvfiles import (
     NOT_IDENTIFIABLE,
     comparison_records,
     condition_records,
+    pooled_records,
     trend_fits,
     trend_records,
 )
@@ -166,6 +167,54 @@ def model_verdict_table(report: Report) -> Table:
     )
     return Table("vs_model", "Rig against model: difference, equivalence, power", cols,
                  page_rows(report), note, csv_cells=True)  # fmt: skip
+
+
+def pooled_table(report: Report) -> Table:
+    """The rig against the model over every condition at once (pooled.csv): a bias shared
+    by the conditions, each too few trials to show it alone, shows here."""
+    cols = [
+        Column("conditions_pooled", "conditions"),
+        Column("rig_trials", "rig trials"),
+        Column("conditions_rig_below_model", "rig below model"),
+        Column("conditions_rig_above_model", "rig above"),
+        Column("conditions_rig_equal_model", "equal"),
+        Column("sign_test_p", "sign test p"),
+        Column("mh_odds_ratio_rig_over_model", "MH odds ratio, rig / model"),
+        Column("mh_odds_ratio_ci_low", "CI low"),
+        Column("mh_odds_ratio_ci_high", "CI high"),
+        Column("cmh_chi2_1df", "CMH χ² (1 df)"),
+        Column("cmh_p", "CMH p"),
+        Column("breslow_day_tarone_chi2", "Breslow-Day χ²"),
+        Column("breslow_day_df", "df"),
+        Column("breslow_day_p", "Breslow-Day p"),
+    ]
+    pc = report.pooled
+    note = (
+        "Every condition with a prediction at once, the condition as the stratum: does the "
+        "rig sit off the model overall? MH odds ratio: the Mantel-Haenszel common odds of a "
+        "walk on the rig over the model's (below 1: the rig walks less), Robins-Breslow-"
+        "Greenland 95 % interval. CMH p: the Cochran-Mantel-Haenszel test of a common odds "
+        "ratio of 1, without continuity correction (at 9 conditions of 20 trials it rejects "
+        "4.6-5.1 % of sessions drawn from the model at 5 %; corrected, 2.7-4.1 %). "
+        "Breslow-Day (Tarone-adjusted): one odds ratio for every condition, rough with "
+        "few trials per condition. Sign test: the conditions where the rig is below the "
+        "model among those where it is not equal to it, two-sided exact binomial at 1/2 "
+        "(only roughly 1/2 under the null for 20 trials at rates near 0 or 1). Not "
+        "Holm-corrected with the rows above, and a small p says the rig is off the model "
+        "on the whole, not in which condition: the rows say that, or cannot."
+    )
+    if pc is not None and pc.informative < pc.conditions:
+        note += (
+            f" {pc.conditions - pc.informative} of the {pc.conditions} conditions have no "
+            "success or no failure on either side and add nothing to MH, CMH or Breslow-Day."
+        )
+    if pc is not None and pc.or_ci_corrected:
+        note += (
+            " Every condition's table has its empty cell on the same side, so the odds ratio "
+            "is 0 or ∞; the interval's finite end adds 0.5 to each cell of those tables."
+        )
+    return Table("pooled", "Rig against the model, all conditions pooled", cols,
+                 pooled_records(report), note, csv_cells=True)  # fmt: skip
 
 
 def comparisons_table(report: Report) -> Table:
@@ -602,6 +651,7 @@ def page_tables(report: Report) -> list[Table]:
     return [
         conditions_table(report),
         *([model_verdict_table(report)] if with_model else []),
+        *([pooled_table(report)] if with_model and report.pooled else []),
         *([comparisons_table(report)] if report.comparisons else []),
         *([claims_table(report)] if report.claims and report.claims.rows else []),
         *extra,

@@ -646,6 +646,13 @@ def test_display_writes_no_python_value(column):
         assert display(column, math.inf) == "∞" and display(column, -math.inf) == "-∞"
 
 
+def test_steps_show_three_significant_digits_above_100():
+    """A walking MFPT's interval end of 6595.6 steps is not known to 0.1 step."""
+    shown = [display("walking_mfpt_ci_high", v) for v in (8.25, 56.5, 191.3, 6595.6, 12345.0)]
+    assert shown == ["8.2", "56.5", "191", "6.60e+03", "1.23e+04"]
+    assert display("mfpt_steps", -7543.6) == "-7.54e+03"
+
+
 @pytest.fixture
 def figure_texts(monkeypatch):
     """PNG file name -> every visible text drawn in it (titles, labels, ticks, legend)."""

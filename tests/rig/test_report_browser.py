@@ -20,6 +20,7 @@ import pytest
 
 from rig.protocol import parse_protocol
 from rig.report import CONDITION_COLUMNS, ReportOptions, make_report
+from rig.report.fmt import display
 from tests.rig.report_fixtures import MIXED, TrialSpec, make_session
 
 CHROMIUM = shutil.which("chromium")
@@ -50,6 +51,13 @@ CELLS_JS = """(ids) => Object.fromEntries(ids.map(id => {
         Array.from(tr.querySelectorAll('td')).map(td =>
             [td.dataset.col ?? null, td.dataset.value ?? null, td.textContent, td.title]))];
 }))"""
+#: {column header: its rendered width in px, the em in px} of a table.
+WIDTHS_JS = """(id) => {
+    const t = document.getElementById(id);
+    const em = parseFloat(getComputedStyle(t.querySelector('td')).fontSize);
+    return {em: em, cols: Array.from(t.querySelectorAll('thead th')).map(th =>
+        [th.textContent, th.getBoundingClientRect().width])};
+}"""
 IMAGES_JS = """() => Array.from(document.images).map(i =>
     ({complete: i.complete, width: i.naturalWidth, height: i.naturalHeight,
       src: i.src.slice(0, 22)}))"""
@@ -117,6 +125,8 @@ def test_shown_number_parser():
     assert shown_number("1.23e+03") == (1230.0, pytest.approx(10.0))
     assert shown_number("∞") == (math.inf, 0.0)
     check_shown("p_value", "<0.001", "0.0002")
+    for steps in (191.3, 6595.6, 7543.6):  # the page's format of large step counts parses
+        check_shown("walking_mfpt_ci_high", display("walking_mfpt_ci_high", steps), repr(steps))
     check_shown("x", DASH, "nan")
     with pytest.raises(AssertionError):
         check_shown("success_rate", "0.667", "0.6680001")
@@ -140,6 +150,7 @@ NOT_IDENTIFIABLE = ("empty", "single_value", "rank_deficient")
 CSV_TABLES = (
     CsvTable("conditions", "conditions.csv"),
     CsvTable("vs_model", "conditions.csv"),
+    CsvTable("pooled", "pooled.csv"),
     CsvTable("comparisons", "comparisons.csv"),
     CsvTable("claims", "claims.csv"),
     CsvTable("survival", "conditions.csv"),
@@ -342,6 +353,7 @@ def page_data(tmp_path_factory):
             page.wait_for_function("() => Array.from(document.images).every(i => i.complete)")
             images = page.evaluate(IMAGES_JS)
             cells = page.evaluate(CELLS_JS, [t.id for t in CSV_TABLES])
+            widths = page.evaluate(WIDTHS_JS, "claims")
             title = page.title()
         finally:
             browser.close()
@@ -349,7 +361,7 @@ def page_data(tmp_path_factory):
     for name in {t.csv for t in CSV_TABLES}:
         with (files.out / name).open(newline="", encoding="utf-8") as f:
             rows[name] = list(csv.DictReader(f))
-    return files, images, cells, rows, external, title
+    return files, images, cells, rows, widths, external, title
 
 
 def test_every_image_loads(page_data):
@@ -402,6 +414,15 @@ def test_a_wrong_number_is_caught(page_data):
         cell[2] = f"{value + unit:.{decimals}f}" if "e" not in cell[2] else cell[2] + "1"
         with pytest.raises(AssertionError):
             check_table(spec, page, rows[spec.csv], _labels(files))
+
+
+def test_the_claim_column_is_not_one_word_a_line(page_data):
+    """The claims table is wider than the page: its claim column, the one the eye reads,
+    keeps a readable width instead of wrapping word by word (html.CSS)."""
+    *_, widths, _, _ = page_data
+    (header, width), *_ = widths["cols"]
+    assert header == "claim"
+    assert width >= 15 * widths["em"], widths
 
 
 def test_trend_csv_holds_what_the_page_leaves_out(page_data):
