@@ -479,7 +479,8 @@ def trials_table(report: Report) -> Table:
         Column("energy_per_step_j", "energy [J/step]"),
         Column("mcap_data", "MCAP"),
     ]
-    return Table("trials", "Trials", cols, rows, "Every finished trial attempt (trials.csv).")
+    return Table("trials", "Trials", cols, rows, "Every finished trial attempt (trials.csv).",
+                 csv_cells=True)  # fmt: skip
 
 
 def outcomes_table(report: Report) -> Table:
@@ -494,7 +495,7 @@ def outcomes_table(report: Report) -> Table:
         Column("abort_reasons", "aborts by reason"),
     ]
     note = "Aborted trials (rig faults, the operator) are not walks: they enter no rate."
-    return Table("outcomes", "Outcomes", cols, page_rows(report), note)
+    return Table("outcomes", "Outcomes", cols, page_rows(report), note, csv_cells=True)
 
 
 def calibration_table(report: Report) -> Table:

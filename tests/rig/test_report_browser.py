@@ -158,6 +158,8 @@ CSV_TABLES = (
     CsvTable("trend", "trend.csv",
              lambda r: r["term"] != "intercept" and r["status"] not in NOT_IDENTIFIABLE),
     CsvTable("gait", "steady.csv"),
+    CsvTable("outcomes", "conditions.csv"),
+    CsvTable("trials", "trials.csv"),
 )  # fmt: skip
 NO_ARM = "no counterweight (m_c = 0)"
 ALTERNATIVE = {"two-sided": "a ≠ b", "greater": "a > b", "less": "a < b"}
@@ -406,9 +408,10 @@ def test_a_wrong_number_is_caught(page_data):
     for spec in CSV_TABLES:
         page = [list(map(list, r)) for r in cells[spec.id]]
         shown = [r for r in rows[spec.csv] if spec.on_page(r)]
-        cell = next(c for r, row in zip(page, shown, strict=True) for c in r
-                    if (spec.id, c[0]) not in DEPARTURES and (None, c[0]) not in DEPARTURES
-                    and NUMBER.match(c[2]) and "." in c[2])  # fmt: skip
+        numeric = [c for r, row in zip(page, shown, strict=True) for c in r
+                   if (spec.id, c[0]) not in DEPARTURES and (None, c[0]) not in DEPARTURES
+                   and NUMBER.match(c[2])]  # fmt: skip
+        cell = next((c for c in numeric if "." in c[2]), numeric[0])  # a count if no decimal
         value, unit = shown_number(cell[2])
         decimals = len(cell[2].partition(".")[2].partition("e")[0])
         cell[2] = f"{value + unit:.{decimals}f}" if "e" not in cell[2] else cell[2] + "1"
