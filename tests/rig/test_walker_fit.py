@@ -235,7 +235,7 @@ def test_rig_calibrate_fit_r_in_json_and_a_bad_name_is_one_line(radius_session, 
     assert doc["walker"] == {"R_m": r["estimate"]} and doc["n_strikes"] >= 40
     assert main(["calibrate", str(radius_session), "--fit", "R,foot"]) == 2
     err = capsys.readouterr().err
-    assert "--fit foot: not estimable yet; choose from launch, disturbance, R," in err
+    assert "--fit foot: not estimable yet; choose from launch, disturbance, actuator, R," in err
     assert err.count("\n") == 1, err
 
 
