@@ -118,13 +118,20 @@ def host_time_at_trial_starts(path: Path, entity: str) -> tuple[np.ndarray, np.n
 
 def component_rows(path: Path, entity: str, column: str) -> list:
     """Every temporal row's value of the component column ending with ``column`` (e.g.
-    "Boxes2D:colors", "TextDocument:text") on ``entity``, in the order sent."""
-    out: list = []
+    "Boxes2D:colors", "TextDocument:text") on ``entity``, in the order sent: by host_time
+    (the dashboard's clock, which each row carries), chunk order among equal times; the
+    recording's chunks need not come in the order their rows were sent."""
+    rows: list = []
     for chunk in RrdReader(path).stream():
         if str(chunk.entity_path) != entity or chunk.is_static:
             continue
         rb = chunk.to_record_batch()
         names = [n for n in rb.schema.names if n.endswith(column)]
         if names:
-            out.extend(rb.column(rb.schema.names.index(names[0])).to_pylist())
-    return out
+            values = rb.column(rb.schema.names.index(names[0])).to_pylist()
+            times = (rb.column(rb.schema.names.index("host_time")).to_pylist()
+                     if "host_time" in rb.schema.names else [None] * len(values))  # fmt: skip
+            rows.extend(zip(times, range(len(rows), len(rows) + len(values)), values, strict=True))
+    if all(t is not None for t, _, _ in rows):
+        rows.sort(key=lambda r: (r[0], r[1]))
+    return [v for _, _, v in rows]
