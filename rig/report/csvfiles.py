@@ -342,20 +342,22 @@ def csv_string(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> Path:
+    """One report CSV (``csv_string``) written to ``path``; the path back."""
+    path.write_text(csv_string(columns, rows), encoding="utf-8")
+    return path
+
+
 def write_comparisons_csv(report: Report, out: Path) -> Path:
     """comparisons.csv in ``out`` (its header alone when nothing is compared)."""
-    path = out / "comparisons.csv"
-    path.write_text(csv_string(COMPARISON_COLUMNS, comparison_records(report)), encoding="utf-8")
-    return path
+    return write_csv(out / "comparisons.csv", COMPARISON_COLUMNS, comparison_records(report))
 
 
 def write_claims_csv(report: Report, out: Path) -> Path:
     """claims.csv in ``out``: the page's claims table (its header alone without claims)."""
     from rig.report.claims import CLAIM_COLUMNS, claim_records
 
-    path = out / "claims.csv"
-    path.write_text(csv_string(CLAIM_COLUMNS, claim_records(report.claims)), encoding="utf-8")
-    return path
+    return write_csv(out / "claims.csv", CLAIM_COLUMNS, claim_records(report.claims))
 
 
 def write_steady_csv(report: Report, out: Path) -> Path:
@@ -363,9 +365,7 @@ def write_steady_csv(report: Report, out: Path) -> Path:
     per condition (``rig.report.steady``: STEADY_COLUMNS, units in the names)."""
     from rig.report.steady import STEADY_COLUMNS, steady_records
 
-    path = out / "steady.csv"
-    path.write_text(csv_string(STEADY_COLUMNS, steady_records(report)), encoding="utf-8")
-    return path
+    return write_csv(out / "steady.csv", STEADY_COLUMNS, steady_records(report))
 
 
 #: pooled.csv: the rig against the model over every condition with a prediction, one row
@@ -424,9 +424,7 @@ def pooled_records(report: Report) -> list[dict[str, Any]]:
 
 def write_pooled_csv(report: Report, out: Path) -> Path:
     """pooled.csv in ``out``: the page's pooled table (its header alone without one)."""
-    path = out / "pooled.csv"
-    path.write_text(csv_string(POOLED_COLUMNS, pooled_records(report)), encoding="utf-8")
-    return path
+    return write_csv(out / "pooled.csv", POOLED_COLUMNS, pooled_records(report))
 
 
 #: survival.csv: the Kaplan-Meier curve of the steps reached, one row per condition and whole
@@ -488,9 +486,7 @@ def survival_records(report: Report) -> list[dict[str, Any]]:
 
 def write_survival_csv(report: Report, out: Path) -> Path:
     """survival.csv in ``out`` (its header alone where no condition has a finished trial)."""
-    path = out / "survival.csv"
-    path.write_text(csv_string(SURVIVAL_COLUMNS, survival_records(report)), encoding="utf-8")
-    return path
+    return write_csv(out / "survival.csv", SURVIVAL_COLUMNS, survival_records(report))
 
 
 #: trend.csv: every coefficient of every trend fit (rig.stats.logistic_trend), the intercepts
@@ -599,22 +595,15 @@ def write_trend_csv(report: Report, out: Path) -> Path | None:
     if not trend_shown(records):
         path.unlink(missing_ok=True)
         return None
-    path.write_text(csv_string(TREND_COLUMNS, records), encoding="utf-8")
-    return path
+    return write_csv(path, TREND_COLUMNS, records)
 
 
 def write_csvs(report: Report, out: Path) -> tuple[Path, Path]:
     """conditions.csv, trials.csv, claims.csv, pooled.csv, steady.csv, survival.csv and
     trend.csv (where the page shows a trend table) in ``out`` (the first two returned)."""
-    cond = out / "conditions.csv"
-    cond.write_text(
-        csv_string(CONDITION_COLUMNS + CONDITION_EXTRAS, condition_records(report)),
-        encoding="utf-8",
-    )
-    trials = out / "trials.csv"
-    trials.write_text(
-        csv_string(TRIAL_COLUMNS + TRIAL_EXTRAS, trial_records(report)), encoding="utf-8"
-    )
+    cond = write_csv(out / "conditions.csv", CONDITION_COLUMNS + CONDITION_EXTRAS,
+                     condition_records(report))  # fmt: skip
+    trials = write_csv(out / "trials.csv", TRIAL_COLUMNS + TRIAL_EXTRAS, trial_records(report))
     write_claims_csv(report, out)
     write_pooled_csv(report, out)
     write_steady_csv(report, out)
