@@ -21,23 +21,34 @@ So the lag is estimated by bias-compensated least squares (``solve_alpha``). In
     y[k] = u[k+1] - u[k] = a (c_hat[k] - u[k]) + e[k]
 
 the host's error h = c_hat - c (the lengths' rounding through dc/dl, the derivative's
-error through dc/dl') adds to the regressor's sum of squares, and is correlated with the
-delivered force, which lags the board's command at the lengths' noise; the force's 2 N
-rounding enters both sides. Those shares are simulated from the lengths' own noise (its
-variance from their second differences; the rounding steps from the DBC) through the
-same rebuild, linearised (``_noise_moments``), and subtracted. The board's own rate
-noise, which it never reports, is in y only (a process noise) and needs nothing. Exact
-data (no noise, no rounding) give the lag to rounding error; the lag is a ratio of
-sums, so an actuator without lag gives a = 1 to within its noise. Instrumental
-variables (the setpoints, or the regressor lagged beyond the derivative's window) were
-tried first: the lagged values barely predict the command-to-delivered gap (correlation
-0.01), too weak to use. The HOST_CMD-to-board delay is found by the least residual.
+error through dc/dl') adds to the regressor's sum of squares, and is correlated with
+it, because the board's loop closes on its sensors' noise: the delivered force follows
+the board's noisy command, the legs move under it, and both the board's next commands
+and the host's non-causal rate filter see that motion. The force's 2 N rounding enters
+both sides. Those shares are simulated (``_noise_moments``) through the same rebuild,
+linearised, with the loop closed (``_closed_loop``): the lengths' noise from their
+second differences, the rounding steps from the DBC, and the board's own rate noise,
+which it never reports, from the lag equation's residual (``rate_noise_of``); they are
+subtracted. Measured against the board's own commands on a default virtual robot
+(80 Hz), the force's response alone over-corrected (83 Hz), the loop without the
+board's rate noise under-corrected (77.6 Hz); with both, the simulated share is still
+11-15 % below the realized one (77.0-78.8 Hz on 4-trial sessions, 78.4 on the lab's 54
+trials), where the realized share gives 80.2. That remainder, which every trial shares,
+is carried into the interval (``SHARE_SYSTEMATIC``). Exact data (no noise, no rounding)
+give the lag to rounding error; the lag is a ratio of sums, so an actuator without lag
+gives a = 1 to within its noise. Instrumental variables (the setpoints, or the
+regressor lagged beyond the derivative's window) were tried first: the lagged values
+barely predict the command-to-delivered gap (correlation 0.01), too weak to use. The
+HOST_CMD-to-board delay is found by the least residual. A length sensor without noise
+cannot be fitted this way (``_undithered``): its rounding is a staircase, not a random
+error, and the fit says so.
 
 The interval is a bootstrap over trials (trials are independent: a fresh virtual robot,
 or a fresh launch by the operator, each): the trials are resampled with replacement and
-the estimate recomputed. The bandwidth is pinned when the interval of ``a`` lies inside
-(0, 1) away from 1; otherwise (an ideal actuator, or too little data) it is reported as
-a one-sided bound, "above ``ci_low`` Hz".
+the estimate recomputed; the share's systematic uncertainty is added in quadrature. The
+bandwidth is pinned when the interval of ``a`` lies inside (0, 1) away from 1;
+otherwise (an ideal actuator, or too little data) it is reported as a one-sided bound,
+"above ``ci_low`` Hz".
 
 The force limit shows only where the lagged command exceeded it: the delivered force
 then sits at the limit while the lag predicts more. Otherwise it is "not reached", with
@@ -53,7 +64,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_model._jit import jit
-from sim_model.dynamics import N_Q, board_force
+from sim_model.dynamics import N_Q, board_force, length_accel_per_force
 from sim_model.params import P_UMAX, WalkerParams
 
 #: Half window and degree of the lengths' Savitzky-Golay derivative (samples: 71 at
@@ -111,8 +122,14 @@ class ActuatorFit:
     method: str
     rms_residual_n: float
     """Rms of the one-step equation's residual at the estimate."""
+    rate_noise_m_s: float = 0.0
+    """The board's own telescopic-rate noise (1 sigma) the residual shows."""
+    reason: str = ""
+    """Why the bandwidth is not pinned, when that is not just the interval's width."""
 
     def describe(self) -> str:
+        if self.reason:
+            return f"not pinned: {self.reason}"
         if self.pinned:
             return (
                 f"{self.bandwidth_hz:.1f} Hz ({self.ci_low_hz:.1f}-{self.ci_high_hz:.1f}, "
@@ -158,12 +175,15 @@ _DX = 1e-5
 
 @jit
 def _commands(l, ld, th, w, plant_stance, sp_l, sp_v, sp_a, p):
-    """Eqs. 14-20 per sample (physical legs in columns): what the board commanded, and
-    its sensitivity to the telescopic rates, dc/dl' (n x 2 x 2: force leg, rate leg)."""
+    """Eqs. 14-20 per sample (physical legs in columns): what the board commanded, its
+    sensitivities to the telescopic rates and lengths, dc/dl' and dc/dl (n x 2 x 2:
+    force leg, rate leg), and eq. 16's F, the legs' l'' per unit force (n x 2 x 2:
+    length leg, force leg)."""
     n = l.shape[0]
     out = np.empty((n, 2))
     sens = np.empty((n, 2, 2))
     sens_l = np.empty((n, 2, 2))
+    accel = np.empty((n, 2, 2))
     q = np.zeros(N_Q)
     qd = np.zeros(N_Q)
     sp = np.empty(6)
@@ -182,6 +202,11 @@ def _commands(l, ld, th, w, plant_stance, sp_l, sp_v, sp_a, p):
         u = board_force(q, qd, p, sp)
         out[k, st] = u[0]
         out[k, 1 - st] = u[1]
+        F = length_accel_per_force(q, qd, p)
+        for i in range(2):
+            pi = st if i == 0 else 1 - st
+            for j in range(2):
+                accel[k, pi, st if j == 0 else 1 - st] = F[i, j]
         for model_leg in range(2):
             phys = st if model_leg == 0 else 1 - st
             o = 4 * model_leg
@@ -195,7 +220,7 @@ def _commands(l, ld, th, w, plant_stance, sp_l, sp_v, sp_a, p):
             q[o + 3] -= _DX
             sens_l[k, st, phys] = (du[0] - u[0]) / _DX
             sens_l[k, 1 - st, phys] = (du[1] - u[1]) / _DX
-    return out, sens, sens_l
+    return out, sens, sens_l, accel
 
 
 def _quantize(x: np.ndarray, step: float) -> np.ndarray:
@@ -218,6 +243,9 @@ class Rebuilt:
     """dc/dl' per sample (force leg, rate leg)."""
     sens_l: np.ndarray
     """dc/dl per sample."""
+    accel: np.ndarray
+    """Eq. 16's F per sample: the legs' l'' per unit force (m/s^2/N; length leg, force
+    leg)."""
     l_m: np.ndarray
     cuts: np.ndarray
     usable: np.ndarray
@@ -300,13 +328,13 @@ def rebuild_commands(log, params: WalkerParams, delay: int = 3) -> Rebuilt | Non
     sp_l, sp_v, sp_a, track = _setpoints(log, t, delay, dt)
     p = params.to_array()
     p[P_UMAX] = 1e300
-    c, sens, sens_l = _commands(l, ld, th, w, plant_stance, sp_l, sp_v, sp_a, p)
+    c, sens, sens_l, accel = _commands(l, ld, th, w, plant_stance, sp_l, sp_v, sp_a, p)
     usable = track & (t > launch) & (np.abs(np.diff(t, append=np.inf) - dt) < 0.25 * dt)
     for i in cuts:
         usable[max(i - EDGE_SAMPLES, 0) : i + EDGE_SAMPLES + 1] = False
     end = _end_of_walk(log, t, u, launch)
     usable &= t < end
-    return Rebuilt(t, u, c, sp_l, sp_v, sp_a, sens, sens_l, l, cuts, usable, dt)
+    return Rebuilt(t, u, c, sp_l, sp_v, sp_a, sens, sens_l, accel, l, cuts, usable, dt)
 
 
 def _end_of_walk(log, t: np.ndarray, u: np.ndarray, launch: float) -> float:
@@ -353,6 +381,10 @@ class Moments:
     """The sensor noise's share of sxy and sxx (expected values, simulated)."""
     n: int
     syy: float
+    chh: float = 0.0
+    """The host's own error's simulated sum of squares (without the board's rate noise)."""
+    sens_sq: float = 0.0
+    """Sum of |dc/dl'|^2 over the rows (N^2 s^2/m^2)."""
 
 
 def _rows(rb: Rebuilt, limit_n: float) -> np.ndarray:
@@ -374,45 +406,127 @@ def _length_noise_var(rb: Rebuilt) -> np.ndarray:
     return np.mean(d2**2, axis=0) / 6.0
 
 
-def _noise_moments(rb: Rebuilt, k: np.ndarray, alpha: float, seed: int) -> tuple[float, float]:
+@jit
+def _closed_loop(sens_l, sens, accel, nz, nr, alpha, dt, reset):
+    """The board's loop driven by its sensors' noise alone (lengths ``nz``, rates
+    ``nr``), linearised about the walk: the command's response
+    dc = dc/dl (n + dl) + dc/dl' (dl' + nr), the lag's delivered
+    force du, and the legs' motion under it (dl'' = F du, held over each period, as the
+    plant is). Returns (dl, dv, dx): the legs' length and rate response, and the lag
+    equation's regressor response dx = dc - du at each sample. ``reset``: where a heel strike or
+    the launch starts a new segment (the response restarts from rest)."""
+    n = nz.shape[0]
+    dl_out = np.zeros((n, 2))
+    dv_out = np.zeros((n, 2))
+    dx = np.zeros((n, 2))
+    dl = np.zeros(2)
+    dv = np.zeros(2)
+    du = np.zeros(2)
+    dc = np.zeros(2)
+    for k in range(n):
+        if reset[k]:
+            dl[:] = 0.0
+            dv[:] = 0.0
+            du[:] = 0.0
+        for i in range(2):
+            dc[i] = 0.0
+            for j in range(2):
+                dc[i] += sens_l[k, i, j] * (nz[k, j] + dl[j]) + sens[k, i, j] * (dv[j] + nr[k, j])
+        dl_out[k] = dl
+        dv_out[k] = dv
+        dx[k] = dc - du
+        for i in range(2):
+            du[i] += alpha * (dc[i] - du[i])
+        for i in range(2):
+            acc = accel[k, i, 0] * du[0] + accel[k, i, 1] * du[1]
+            dl[i] += dt * dv[i] + 0.5 * dt * dt * acc
+            dv[i] += dt * acc
+    return dl_out, dv_out, dx
+
+
+def _smooth_lengths(rb: Rebuilt) -> np.ndarray:
+    """The lengths with the noise filtered out (the rate filter's own fit, zeroth
+    derivative): the signal the simulated noise and rounding are laid on."""
+    from scipy.signal import savgol_filter
+
+    out = rb.l_m.copy()
+    bounds = [0, *rb.cuts.tolist(), len(out)]
+    win = 2 * SG_HALF + 1
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if b - a >= win:
+            out[a:b] = savgol_filter(rb.l_m[a:b], win, SG_ORDER, axis=0)
+    return out
+
+
+def _noise_moments(
+    rb: Rebuilt, k: np.ndarray, alpha: float, rate_noise_m_s: float, seed: int
+) -> tuple[float, float, float]:
     """The host's errors' share of sum xy and sum xx, by simulation.
 
-    With x = x' + h - q_u[k] and y = a x' + (board noise) + q_u[k+1] - q_u[k], where x'
-    is what the board's own command gives and h = c_hat - c: sum xy = a (X + E[h x']) +
-    N var(q_u) and sum xx = X + 2 E[h x'] + E[h^2] + N var(q_u). The host's error h is the
-    rounding q of the lengths through dc/dl and the derivative's error SG(n + q) through
-    dc/dl'; it is correlated with x' through the delivered force, which follows the
-    board's command at the lengths' noise n (dc/dl n, lagged): E[h x'] = -E[h du].
-    Returned: (N var(q_u), -E[h du] + E[h^2] + N var(q_u)), so that
-    a = (sum xy - first) / (sum xx - second). Linear in the noise: exact to first order.
+    With x = x' + h - q_u[k] and y = a x' + q_u[k+1] - q_u[k], where x' is what the
+    board's own command gives and h = c_hat - c: sum xy = a (X + E[h x']) + N var(q_u)
+    and sum xx = X + 2 E[h x'] + E[h^2] + N var(q_u). The host's error h is the lengths'
+    rounding q through dc/dl, and through dc/dl' its rate filter's error against the
+    board's rate, which carries the board's own rate noise. h is correlated with x'
+    because the board's loop closes on the noise: the delivered force follows the
+    board's command at its noisy lengths and rates, and the legs move under it, which
+    the board's next commands and the host's (non-causal) rate filter both see
+    (``_closed_loop``). On a default virtual robot (80 Hz) the share left without the
+    legs' motion over-corrected (83 Hz), and without the board's rate noise, which
+    moves the legs within the host filter's window, under-corrected (78 Hz). The
+    rounding is laid on the smoothed lengths with the simulated noise, not drawn as
+    independent uniform errors: at little noise it is a slow staircase.
+    Returned: (N var(q_u), E[h x'] + E[h^2] + N var(q_u), E[h_host^2]) with h_host the
+    host's error without the board's rate noise (for ``rate_noise_m_s``' estimate), so
+    that a = (sum xy - first) / (sum xx - second). Linear in the noise: exact to first
+    order.
     """
     rng = np.random.default_rng(seed)
     var_q = LENGTH_STEP_M**2 / 12.0
     var_n = np.maximum(_length_noise_var(rb) - var_q, 0.0)
     var_qu = FORCE_STEP_N**2 / 12.0
     n_s = len(rb.u_n)
-    cxx = 0.0
+    smooth = _smooth_lengths(rb)
+    reset = np.zeros(n_s, np.bool_)
+    reset[rb.cuts[rb.cuts < n_s]] = True
+    cxx = chh = 0.0
     for _ in range(NOISE_REPLICATES):
         nz = rng.standard_normal((n_s, 2)) * np.sqrt(var_n)
-        q = rng.uniform(-0.5, 0.5, (n_s, 2)) * LENGTH_STEP_M
-        du = lag(np.einsum("kij,kj->ki", rb.sens_l, nz)[:-1], np.zeros(2), alpha)
-        e = _length_rates(nz + q, rb.cuts, rb.dt_s)
-        h = np.einsum("kij,kj->ki", rb.sens_l, q) + np.einsum("kij,kj->ki", rb.sens, e)
-        cxx += float(np.sum(h[k] * h[k]) - np.sum(h[k] * du[k]))
+        nr = rng.standard_normal((n_s, 2)) * rate_noise_m_s
+        dl, dv, dx = _closed_loop(rb.sens_l, rb.sens, rb.accel, nz, nr, alpha, rb.dt_s, reset)
+        seen = smooth + dl + nz
+        q = _quantize(seen, LENGTH_STEP_M) - seen
+        # the host's rate error: its filter on what it sees (the future lengths within
+        # its window have moved under the noise's force) less the legs' true rate
+        e = _length_rates(dl + nz + q, rb.cuts, rb.dt_s) - dv
+        h_host = np.einsum("kij,kj->ki", rb.sens_l, q) + np.einsum("kij,kj->ki", rb.sens, e)
+        h = h_host - np.einsum("kij,kj->ki", rb.sens, nr)
+        cxx += float(np.sum(h[k] * h[k]) + np.sum(h[k] * dx[k]))
+        chh += float(np.sum(h_host[k] * h_host[k]))
     n = 2 * len(k)
-    return n * var_qu, cxx / NOISE_REPLICATES + n * var_qu
+    return n * var_qu, cxx / NOISE_REPLICATES + n * var_qu, chh / NOISE_REPLICATES
 
 
 def trial_moments(
-    rb: Rebuilt, alpha: float, limit_n: float = math.inf, seed: int = 0, noise: bool = True
+    rb: Rebuilt,
+    alpha: float,
+    limit_n: float = math.inf,
+    seed: int = 0,
+    noise: bool = True,
+    rate_noise_m_s: float = 0.0,
 ) -> Moments:
     """The sums of one trial's rows, with the sensor noise's share at the lag ``alpha``
-    (``noise`` False: none, for exact data)."""
+    and the board's rate noise ``rate_noise_m_s`` (``noise`` False: none, for exact
+    data)."""
     k = _rows(rb, limit_n)
     y = (rb.u_n[k + 1] - rb.u_n[k]).ravel()
     x = (rb.c_n[k] - rb.u_n[k]).ravel()
-    cxy, cxx = _noise_moments(rb, k, alpha, seed) if noise and len(k) else (0.0, 0.0)
-    return Moments(float(x @ y), float(x @ x), cxy, cxx, int(x.size), float(y @ y))
+    if noise and len(k):
+        cxy, cxx, chh = _noise_moments(rb, k, alpha, rate_noise_m_s, seed)
+    else:
+        cxy = cxx = chh = 0.0
+    ss = float(np.sum(rb.sens[k] ** 2))
+    return Moments(float(x @ y), float(x @ x), cxy, cxx, int(x.size), float(y @ y), chh, ss)
 
 
 def solve_alpha(ms: Sequence[Moments]) -> float:
@@ -422,17 +536,36 @@ def solve_alpha(ms: Sequence[Moments]) -> float:
     return num / den if den > 0 else math.nan
 
 
+def rate_noise_of(ms: Sequence[Moments], alpha: float) -> float:
+    """The board's own rate noise (m/s, 1 sigma), which it never reports, from what the
+    lag equation leaves unexplained: its residual y - a x is a (dc/dl' n_r - h_host)
+    plus the force's rounding, so a^2 |dc/dl'|^2 var(n_r) is the residual's sum of
+    squares less a^2 E[h_host^2] and the rounding's."""
+    n = sum(m.n for m in ms)
+    ssr = sum(m.syy - 2 * alpha * m.sxy + alpha * alpha * m.sxx for m in ms)
+    rounding = n * FORCE_STEP_N**2 / 12.0 * (1.0 + (1.0 - alpha) ** 2)
+    rest = ssr - alpha * alpha * sum(m.chh for m in ms) - rounding
+    gain = alpha * alpha * sum(m.sens_sq for m in ms)
+    return math.sqrt(rest / gain) if rest > 0 and gain > 0 else 0.0
+
+
 def _alpha_at(
     rbs: Sequence[Rebuilt], limit_n: float, seed: int, noise: bool = True
 ) -> tuple[float, list[Moments]]:
-    """The bias-compensated estimate, its noise share recomputed at the estimate (the
-    share depends on the lag only through the lengths' noise in the delivered force)."""
-    alpha = 0.5
+    """The bias-compensated estimate, its noise share recomputed at the estimate and at
+    the board's rate noise the residual then shows (the share depends on both through
+    the loop's response to the noise); three rounds settle both to < 0.1 %."""
+    alpha, rate_noise = 0.5, 0.0
     ms: list[Moments] = []
-    for _ in range(2):
-        ms = [trial_moments(rb, alpha, limit_n, seed + i, noise) for i, rb in enumerate(rbs)]
+    for _ in range(3):
+        ms = [
+            trial_moments(rb, alpha, limit_n, seed + i, noise, rate_noise)
+            for i, rb in enumerate(rbs)
+        ]
         a = solve_alpha(ms)
         alpha = min(max(a, 1e-3), 1.0) if math.isfinite(a) else 1.0
+        if noise:
+            rate_noise = rate_noise_of(ms, alpha)
     return solve_alpha(ms), ms
 
 
@@ -492,7 +625,11 @@ def fit_rebuilt(
     )
     boot = boot[np.isfinite(boot)]
     lo, hi = np.percentile(boot, [2.5, 97.5]) if len(boot) else (math.nan, math.nan)
+    if noise:
+        lo, hi = _with_share_systematic(ms, alpha, float(lo), float(hi))
     pinned = len(ms) >= 2 and lo > 0.0 and hi < 1.0 and alpha < 1.0
+    reason = _undithered(rbs) if noise else ""
+    pinned = pinned and not reason
     bw = bandwidth_of_alpha(alpha, dt)
     # not pinned: a one-sided bound; an interval wholly at or above a = 1 (no lag, the
     # estimate a few % high) bounds the lag by its own width: below 1 - width, told apart
@@ -511,10 +648,59 @@ def fit_rebuilt(
         force_limit=limit,
         method=(
             "bias-compensated least squares on the board's lag equation (the host's "
-            "rebuild noise simulated and removed); 95 % bootstrap over trials"
+            "rebuild noise simulated and removed); 95 % bootstrap over trials, with the "
+            f"simulated noise share's +-{SHARE_SYSTEMATIC:.0%} added in quadrature"
         ),
         rms_residual_n=rms,
+        rate_noise_m_s=rate_noise_of(ms, alpha) if noise else 0.0,
+        reason=reason,
     )
+
+
+def _undithered(rbs: Sequence[Rebuilt]) -> str:
+    """Why the lengths' errors cannot be simulated, or "": lengths that show less scatter
+    than their own rounding (a noise-free encoder) round to a slow staircase whose
+    errors, with the rate filter's own curvature error, are as large as the command's
+    gap to the delivered force, and neither is random enough to simulate. Measured on a
+    virtual robot without sensor noise: 80 Hz read 25-28 Hz with a bootstrap interval
+    that excluded 80."""
+    var = float(np.median([np.mean(_length_noise_var(rb)) for rb in rbs]))
+    if var < 2.0 * LENGTH_STEP_M**2 / 12.0:
+        return (
+            f"the leg lengths scatter by {math.sqrt(var) * 1e3:.3f} mm (1 sigma), no more "
+            f"than their {LENGTH_STEP_M * 1e3:.2f} mm rounding alone makes: the host's rate "
+            "estimate cannot be corrected; the fit needs a length sensor with some noise "
+            "(or dither)"
+        )
+    return ""
+
+
+#: Relative uncertainty (95 %) of the simulated noise share. The share is a linearised
+#: simulation of what the host's rebuild gets wrong; measured against the board's own
+#: commands on default virtual robots (tests/rig/test_actuator_fit.py), the realized
+#: share came out 11 % and 15 % above the simulated one (80 Hz read 77.0 and 77.6 Hz
+#: where the realized share gives 80.2 and 80.0), with about 4 % of realization
+#: scatter between sessions of 4 trials. The bootstrap over trials does not see a
+#: share wrong by the same factor in every trial; this does.
+SHARE_SYSTEMATIC = 0.25
+
+
+def _with_share_systematic(
+    ms: Sequence[Moments], alpha: float, lo: float, hi: float
+) -> tuple[float, float]:
+    """The bootstrap interval (lo, hi) of ``alpha`` widened, in quadrature, by the
+    estimate's shift when the simulated noise share is ``SHARE_SYSTEMATIC`` larger or
+    smaller."""
+
+    def at(scale: float) -> float:
+        num = sum(m.sxy - m.cxy for m in ms)
+        den = sum(m.sxx - m.cxy - scale * (m.cxx - m.cxy) for m in ms)
+        return num / den if den > 0 else math.inf
+
+    up, down = at(1.0 + SHARE_SYSTEMATIC) - alpha, alpha - at(1.0 - SHARE_SYSTEMATIC)
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return lo, hi
+    return alpha - math.hypot(alpha - lo, down), alpha + math.hypot(hi - alpha, up)
 
 
 def _rms(ms: Sequence[Moments], alpha: float) -> float:

@@ -424,6 +424,13 @@ def _control_input_into(t, q, qd, p, F, G0, G1, u):
 
 
 @jit
+def length_accel_per_force(q, qd, p):
+    """Eq. 17's F (2 x 2, stance leg then swing leg): the telescopic accelerations l''
+    per unit leg force, with the constraints' reactions included (eq. 16)."""
+    return _decoupling(q, qd, p)[4]
+
+
+@jit
 def board_force(q, qd, p, sp):
     """The virtual board's actuator loop: eqs. 14-20 at the measured state (q, qd) for
     the host's setpoints ``sp`` = [l, l', l''] of the stance leg then the swing leg."""

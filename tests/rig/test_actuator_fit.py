@@ -18,12 +18,17 @@ import numpy as np
 import pytest
 
 from rig.actuator_fit import (
+    LENGTH_STEP_M,
+    SHARE_SYSTEMATIC,
     Rebuilt,
+    _rows,
     alpha_of_bandwidth,
     bandwidth_of_alpha,
     fit_actuator,
     fit_rebuilt,
     lag,
+    rebuild_commands,
+    trial_moments,
 )
 from rig.session import load_session
 from tests.rig.report_fixtures import record_virtual_session
@@ -43,7 +48,7 @@ def _exact_trial(rng: np.random.Generator, alpha: float, limit_n: float = math.i
     u = lag(c[:-1], np.zeros(2), alpha, limit_n)
     z = np.zeros((n, 2))
     zz = np.zeros((n, 2, 2))
-    return Rebuilt(t, u, c, z, z, z, zz, zz, z, np.array([], int), np.ones(n, bool), DT)
+    return Rebuilt(t, u, c, z, z, z, zz, zz, zz, z, np.array([], int), np.ones(n, bool), DT)
 
 
 @pytest.mark.parametrize("bandwidth_hz", [40.0, 80.0, 250.0])
@@ -207,3 +212,77 @@ def test_falls_and_kicks_of_a_lab_session_keep_the_80_hz(tmp_path) -> None:
     assert fit.pinned and fit.ci_low_hz <= 80.0 <= fit.ci_high_hz, fit
     assert not fit.ci_low_hz <= 40.0 <= fit.ci_high_hz, fit
     assert fit.bandwidth_hz == pytest.approx(80.0, rel=0.1), fit
+
+
+def _board_commands(monkeypatch) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Record what the virtual board commanded each period, with the lengths it
+    measured: (measured rows (2 x 4), commanded force (2,)) per call."""
+    import drivers.virtual.board as board
+
+    seen: list[tuple[np.ndarray, np.ndarray]] = []
+    actuate = board.board_actuation
+
+    def recording(y, stance, meas, l_d, v_d, a_d, p, u, alpha, limit, passive):
+        u0 = u.copy()
+        actuate(y, stance, meas, l_d, v_d, a_d, p, u, alpha, limit, passive)
+        seen.append((meas.copy(), u0 + (u - u0) / alpha))
+
+    monkeypatch.setattr(board, "board_actuation", recording)
+    return seen
+
+
+def _aligned(rb: Rebuilt, meas_l: np.ndarray) -> int:
+    """The board call index of the trial's first usable sample: where 200 measured
+    lengths, rounded as BOARD_STATE rounds them, equal the trial's (noise makes the
+    match unique)."""
+    i0 = int(np.flatnonzero(rb.usable)[0])
+    rounded = np.round(meas_l / LENGTH_STEP_M) * LENGTH_STEP_M
+    for j in np.flatnonzero(np.all(np.abs(rounded - rb.l_m[i0]) < 1e-9, axis=1)):
+        if np.allclose(rounded[j : j + 200], rb.l_m[i0 : i0 + 200], atol=1e-9):
+            return int(j) - i0
+    raise AssertionError("the board's lengths do not match the trial's")
+
+
+def test_the_simulated_noise_share_is_the_one_the_boards_own_commands_show(
+    tmp_path, monkeypatch
+) -> None:
+    """The compensation's premise, checked against what the host never sees: the board's
+    own commands. The host's error h = c_hat - c and the board's gap x' = c - u give
+    the realized share sum(h^2 + h x') of the lag equation's sums; the host's simulation
+    of it (the closed loop on the sensors' noise, the board's rate noise from the
+    residual) must be within SHARE_SYSTEMATIC of it, and with the realized share the
+    estimate is the board's lag to 1 %."""
+    seen = _board_commands(monkeypatch)
+    s = load_session(record_virtual_session(PROTOCOL.format(bw="80"), tmp_path / "s"))
+    meas = np.array([m for m, _ in seen])
+    board_c = np.array([c for _, c in seen])
+    rbs = [rebuild_commands(s.read(r), s.read(r).params, 3) for r in s.trials]
+    limit = max(float(np.abs(rb.u_n).max()) for rb in rbs)
+    a_true = alpha_of_bandwidth(80.0, DT)
+    fit = fit_rebuilt(rbs, n_boot=50, delay=3)
+    realized = simulated = sxy = sxx = cxy = 0.0
+    for i, rb in enumerate(rbs):
+        off = _aligned(rb, meas[:, :, 0])
+        k = _rows(rb, limit)
+        c = board_c[k + off]
+        h = rb.c_n[k] - c
+        realized += float(np.sum(h * h + h * (c - rb.u_n[k])))
+        m = trial_moments(rb, a_true, limit, i, True, fit.rate_noise_m_s)
+        simulated += m.cxx - m.cxy
+        sxy, sxx, cxy = sxy + m.sxy, sxx + m.sxx, cxy + m.cxy
+    ratio = realized / simulated
+    assert 1.0 / (1.0 + SHARE_SYSTEMATIC) < ratio < 1.0 + SHARE_SYSTEMATIC, ratio
+    assert (sxy - cxy) / (sxx - cxy - realized) == pytest.approx(a_true, rel=0.01)
+    assert fit.rate_noise_m_s == pytest.approx(25 * 2e-4, rel=0.2), fit
+
+
+def test_a_noise_free_length_sensor_is_said_to_be_unfit_for_the_lag(tmp_path) -> None:
+    """Lengths that scatter less than their own rounding (a noise-free encoder) round to
+    a staircase whose rate errors cannot be simulated: 80 Hz read 25-28 Hz with an
+    interval excluding 80. The fit says so instead of pinning a wrong value."""
+    text = PROTOCOL.format(bw="80").replace("repetitions: 4", "repetitions: 2")
+    text += "  length_noise_m: 0.0\n"
+    s = load_session(record_virtual_session(text, tmp_path / "s"))
+    fit = fit_actuator([s.read(r) for r in s.trials], n_boot=50)
+    assert not fit.pinned and "rounding" in fit.reason, fit
+    assert fit.describe().startswith("not pinned: the leg lengths scatter by"), fit
