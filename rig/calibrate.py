@@ -25,8 +25,10 @@ the model otherwise assumes:
   how well each predicts the strikes (``Residuals.log_likelihood``), which with hundreds
   of strikes tells them apart where the success rates cannot.
 
-- ``R``, ``l_4``, ``l_5``, ``m_2`` (any of them, ``rig.walker_fit.RANGES``): the walker's
-  poorly measured parameters, from the same heel strikes: the rates at the first samples
+- ``R``, ``l_4``, ``l_5``, ``m_2``, ``theta_c_offset`` (any of them,
+  ``rig.walker_fit.RANGES``): the walker's poorly measured parameters (the last is the
+  counterweight arms' mounting error, added to every condition's theta_c), from the
+  same heel strikes: the rates at the first samples
   after each strike against the model's prediction from the state before it through the
   forces the board reported (``rig.strikes``). Intervals: 95 % profile likelihood within
   the parameter's range; one whose interval reaches its range's end is not pinned down.

@@ -46,6 +46,7 @@ RANGES: dict[str, tuple[str, tuple[float, float]]] = {
     "l_4": ("l_4_m", (0.20, 0.40)),
     "l_5": ("l_5_m", (0.0, 0.08)),
     "m_2": ("m_2_kg", (1.1, 1.6)),
+    "theta_c_offset": ("theta_c_offset_rad", (-0.3, 0.3)),
 }
 #: chi-square(1) at 95 %, halved: a profile's drop at the interval's ends.
 _HALF_CUT = 3.841458820694124 / 2

@@ -112,6 +112,13 @@ class WalkerParams:
         lo=-math.pi,
         hi=math.pi,
     )
+    theta_c_offset_rad: float = _param(
+        0.0,
+        "The counterweight arms' mounting error, added to every theta_c: what the lab set "
+        "is theta_c, what the robot has is theta_c + this (0 in the paper).",
+        lo=-0.5,
+        hi=0.5,
+    )
     R_m: float = _param(0.50, "R: radius of the semicircular feet.", **_POSITIVE)
     g_m_s2: float = _param(9.81, "g: gravity.", **_POSITIVE)
     # --- rod inertias about each body's own mass point (not in the paper) ---
@@ -221,7 +228,7 @@ class WalkerParams:
         a[P_L4] = self.l_4_m
         a[P_L5] = self.l_5_m
         a[P_L6] = self.l_6_m
-        a[P_THC] = self.theta_c_rad
+        a[P_THC] = self.theta_c_rad + self.theta_c_offset_rad
         a[P_R] = self.R_m
         a[P_G] = self.g_m_s2
         a[P_I1] = self.I_1_kg_m2
@@ -305,6 +312,7 @@ SYMBOLS: dict[str, str] = {
     "l_i6": "l_6_m",
     "l_6": "l_6_m",
     "theta_c": "theta_c_rad",
+    "theta_c_offset": "theta_c_offset_rad",
     "R": "R_m",
     "g": "g_m_s2",
     "A": "A_m",

@@ -149,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--fit",
         default="launch",
         help="what to estimate, comma-separated: launch, disturbance, actuator, R, l_4, l_5, "
-        "m_2 (default launch)",
+        "m_2, theta_c_offset (default launch)",
     )
     cal.add_argument(
         "--holdout", type=number(int, 1), action="append", metavar="CONDITION",

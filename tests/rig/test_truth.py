@@ -91,6 +91,20 @@ def test_the_plant_has_the_truth_and_the_firmware_the_nominal_walker() -> None:
     assert board.launch_distribution.mean_dtheta_1_rad_s == 0.05
 
 
+def test_a_counterweight_arm_offset_turns_every_conditions_arm() -> None:
+    """``theta_c_offset`` in a truth: the plant's arms sit at each condition's theta_c
+    plus the offset (what the compiled dynamics read), while the condition still says
+    the angle the lab set."""
+    from drivers.virtual.truth import VirtualTruth
+    from sim_model.params import MODEL2, P_THC
+
+    truth = VirtualTruth.from_doc({"theta_c_offset": 0.2})
+    plant = truth.apply(MODEL2)
+    assert plant.theta_c_rad == MODEL2.theta_c_rad
+    assert plant.to_array()[P_THC] == pytest.approx(MODEL2.theta_c_rad + 0.2)
+    assert MODEL2.to_array()[P_THC] == pytest.approx(1.18)
+
+
 def _run(tmp_path: Path, text: str, name: str) -> Path:
     protocol = parse_protocol(text, file="t.yaml")
     d = tmp_path / name

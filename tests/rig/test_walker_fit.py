@@ -215,6 +215,21 @@ def test_a_quantity_the_strikes_cannot_pin_is_said_so_and_kept_nominal(radius_se
     assert abs(cal.walker["R_m"] - r.estimate) < 0.01
 
 
+def test_the_counterweight_arms_angle_offset_is_fitted_and_said_not_pinned(radius_session):
+    """The arms' mounting offset (added to every condition's theta_c) from the strikes:
+    a counterweight of 0.05 kg moves the impact too little to pin it (on a robot with
+    0.2 kg arms and a true 0.2 rad offset, 48 strikes gave 0.08 (-0.26..0.3), likewise
+    not pinned). Said so; the calibrated model keeps the nominal 0."""
+    from rig.calibrate import calibrate
+
+    cal = calibrate([radius_session], ("theta_c_offset",))[0]
+    off = cal.parameters["theta_c_offset"]
+    lo, hi = RANGES["theta_c_offset"][1]
+    assert not off.pinned and off.nominal == 0.0 and lo <= off.estimate <= hi, off
+    assert off.ci_low == lo or off.ci_high == hi, off
+    assert cal.walker == {}
+
+
 def test_held_out_trials_are_not_used(radius_session):
     from rig.calibrate import CalibrationError, calibrate
 
