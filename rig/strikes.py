@@ -17,17 +17,21 @@ which jitter. The landing leg's telescopic rate is the host's
 last feed-forward swing rate (eq. 13), which the board's length control tracks: from the
 encoder alone, over a few samples, its noise would swamp the impact's dependence on it.
 
-The sensor noise left in each residual (the lines' intercepts, and the impact map's
-gain on the pre-impact rates) is subtracted from the residual's variance
-(``noise_floor``), so a robot without disturbances is estimated at about zero, not at
-the gyro's noise. The gyro's noise itself comes from the rates' second differences
-between strikes (``rate_noise_var``: 6 sigma^2 for white noise; the motion's own
-curvature over a millisecond is far below it), robustly (median absolute deviation).
+The sensor noise left in each residual (the mean of the samples after the impact, and
+the before-line's intercept through the impact map's gain on the pre-impact rates) is
+subtracted from the residual's variance (``noise_floor``), so a robot without
+disturbances is estimated at about zero, not at the gyro's noise. The gyro's noise
+itself comes from the rates' second differences between strikes (``rate_noise_var``: 6
+sigma^2 for white noise; the motion's own curvature over a millisecond is far below it),
+robustly (median absolute deviation).
 
-For the walker's parameters (``rig.walker_fit``) the rates after the impact are not read
-off a line: they bend within a sample or two of it by an amount that depends on the
-actuator (the board's new forces arrive through its lag), and that bias is as large as
-a foot radius's interval. Instead each strike keeps the first ``FIT_SAMPLES`` samples
+The rates after the impact are not read off a line (``residuals``, for the disturbance
+and the impact law, and ``rig.walker_fit``): they bend within a sample or two of it by an
+amount that depends on the actuator (the board's new forces arrive through its lag),
+and that bias is as large as a foot radius's interval, and showed as a mean kick (+0.008
+and +0.017 rad/s, both intervals excluding zero, on 286 strikes of a virtual robot whose
+kicks have none; predicted as below: +0.003 and -0.001, both covering it). Instead each
+strike keeps the first ``FIT_SAMPLES`` samples
 after the impact, their measured rates and the forces the board reported at them
 (BOARD_STATE's U1, U2: the delivered forces, which the board held over the period that
 ended at the sample: it reads and reports, then actuates), and the model predicts those
@@ -261,9 +265,11 @@ class Residuals:
 
 def residuals(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> Residuals:
     """The residuals of ``samples`` (at least one) against ``walkers`` (condition -> the
-    nominal walker, all under one impact law)."""
+    nominal walker, all under one impact law): the rates after each strike predicted
+    through the forces the board reported (``held_residual_matrix``), as the walker's fit
+    predicts them, so the actuator's lag does not read as a kick."""
     rule = walkers[samples[0].condition].impact_rule
-    r = residual_matrix(strike_arrays(samples), walkers)
+    r = held_residual_matrix(held_arrays(samples), walkers)
     return Residuals(rule, r, noise_floor(samples, walkers))
 
 
@@ -316,11 +322,13 @@ def held_residual_matrix(arrays: tuple[np.ndarray, ...], walkers) -> np.ndarray:
 
 
 def noise_floor(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) -> np.ndarray:
-    """The variance sensor noise alone adds to each residual column: the after-line's
-    intercept, plus the before-line's carried through the impact map's rate gain."""
+    """The variance sensor noise alone adds to each residual column of ``residuals``: the
+    mean of the samples after the strike, plus the before-line's carried through the
+    impact map's rate gain."""
     if not samples:
         return np.zeros(2)
     noise = float(np.mean([s.noise_var for s in samples]))
     mid = samples[len(samples) // 2]
     G = rate_gain(mid, walkers[mid.condition])
-    return noise * (AFTER_VARIANCE + BEFORE_VARIANCE * np.sum(G**2, axis=1))
+    after = 1.0 / max(len(mid.after_times_s), 1)
+    return noise * (after + BEFORE_VARIANCE * np.sum(G**2, axis=1))
