@@ -92,9 +92,14 @@ def stop_board(proc: subprocess.Popen, sig: int, tmp_path: Path) -> dict[str, st
 
 @contextmanager
 def host(path: str, **client_kw):
-    """python-can's real slcan interface on ``path``, with a BoardClient on it."""
+    """A BoardClient on the bus ``rig run --backend slcan --channel PATH`` opens: python-can's
+    slcan interface with the rig's host-side fixes (``rig.backends.SlcanBus``). python-can's
+    own counts a write that took longer than its timeout while the thread waited for the
+    GIL as failed: on a loaded machine that faulted this test's walk with a bus_error."""
+    from rig.backends import open_bus
+
     default_codec()  # load the DBC before the board's frames start to pile up
-    bus = can.Bus(interface="slcan", channel=path, bitrate=1_000_000, sleep_after_open=0)
+    bus = open_bus("slcan", path, 1_000_000)
     client = BoardClient(bus, RealClock(), stroke_m=(MODEL2.l_2min_m, MODEL2.l_2max_m), **client_kw)
     try:
         yield client
