@@ -288,18 +288,24 @@ def _setpoints(log, t: np.ndarray, delay: int, dt: float):
     return sp_l, sp_v, sp_a, track
 
 
-def _length_rates(l: np.ndarray, cuts: np.ndarray, dt: float) -> np.ndarray:
-    """Savitzky-Golay derivative of the lengths, segment by segment (``cuts``: indices
-    where a segment starts), so that no window spans a heel strike."""
+def _segmentwise(l: np.ndarray, cuts: np.ndarray, dt: float, deriv: int) -> np.ndarray:
+    """The lengths' Savitzky-Golay fit (``deriv`` 0) or derivative (1), segment by segment
+    (``cuts``: indices where a segment starts), so that no window spans a heel strike; a
+    segment shorter than the window keeps ``l`` (fit) or 0 (derivative)."""
     from scipy.signal import savgol_filter
 
-    out = np.zeros_like(l)
+    out = l.copy() if deriv == 0 else np.zeros_like(l)
     bounds = [0, *cuts.tolist(), len(l)]
     win = 2 * SG_HALF + 1
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         if b - a >= win:
-            out[a:b] = savgol_filter(l[a:b], win, SG_ORDER, deriv=1, delta=dt, axis=0)
+            out[a:b] = savgol_filter(l[a:b], win, SG_ORDER, deriv=deriv, delta=dt, axis=0)
     return out
+
+
+def _length_rates(l: np.ndarray, cuts: np.ndarray, dt: float) -> np.ndarray:
+    """The host's telescopic rates: the lengths' Savitzky-Golay derivative by segment."""
+    return _segmentwise(l, cuts, dt, 1)
 
 
 def rebuild_commands(log, params: WalkerParams, delay: int = 3) -> Rebuilt | None:
@@ -444,20 +450,6 @@ def _closed_loop(sens_l, sens, accel, nz, nr, alpha, dt, reset):
     return dl_out, dv_out, dx
 
 
-def _smooth_lengths(rb: Rebuilt) -> np.ndarray:
-    """The lengths with the noise filtered out (the rate filter's own fit, zeroth
-    derivative): the signal the simulated noise and rounding are laid on."""
-    from scipy.signal import savgol_filter
-
-    out = rb.l_m.copy()
-    bounds = [0, *rb.cuts.tolist(), len(out)]
-    win = 2 * SG_HALF + 1
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        if b - a >= win:
-            out[a:b] = savgol_filter(rb.l_m[a:b], win, SG_ORDER, axis=0)
-    return out
-
-
 def _noise_moments(
     rb: Rebuilt, k: np.ndarray, alpha: float, rate_noise_m_s: float, seed: int
 ) -> tuple[float, float, float]:
@@ -486,7 +478,8 @@ def _noise_moments(
     var_n = np.maximum(_length_noise_var(rb) - var_q, 0.0)
     var_qu = FORCE_STEP_N**2 / 12.0
     n_s = len(rb.u_n)
-    smooth = _smooth_lengths(rb)
+    # the signal the simulated noise and rounding are laid on: the filter's own fit
+    smooth = _segmentwise(rb.l_m, rb.cuts, rb.dt_s, 0)
     reset = np.zeros(n_s, np.bool_)
     reset[rb.cuts[rb.cuts < n_s]] = True
     cxx = chh = 0.0
@@ -551,10 +544,11 @@ def rate_noise_of(ms: Sequence[Moments], alpha: float) -> float:
 
 def _alpha_at(
     rbs: Sequence[Rebuilt], limit_n: float, seed: int, noise: bool = True
-) -> tuple[float, list[Moments]]:
+) -> tuple[float, list[Moments], float]:
     """The bias-compensated estimate, its noise share recomputed at the estimate and at
     the board's rate noise the residual then shows (the share depends on both through
-    the loop's response to the noise); three rounds settle both to < 0.1 %."""
+    the loop's response to the noise); three rounds settle both to < 0.1 %. Returned:
+    the estimate, its sums, and that rate noise (m/s; 0 without ``noise``)."""
     alpha, rate_noise = 0.5, 0.0
     ms: list[Moments] = []
     for _ in range(3):
@@ -566,7 +560,7 @@ def _alpha_at(
         alpha = min(max(a, 1e-3), 1.0) if math.isfinite(a) else 1.0
         if noise:
             rate_noise = rate_noise_of(ms, alpha)
-    return solve_alpha(ms), ms
+    return solve_alpha(ms), ms, rate_noise
 
 
 def _force_limit(rbs: Sequence[Rebuilt], alpha: float, rms_n: float) -> ForceLimit:
@@ -616,7 +610,7 @@ def fit_rebuilt(
     dt = float(np.median([rb.dt_s for rb in rbs]))
     # rows at the largest delivered force are left out: at a limit they do not obey the
     # linear equation, and without one they are a few
-    alpha, ms = _alpha_at(rbs, _peak(rbs), seed, noise)
+    alpha, ms, rate_noise = _alpha_at(rbs, _peak(rbs), seed, noise)
     rms = _rms(ms, alpha)
     limit = _force_limit(rbs, alpha, rms)
     rng = np.random.default_rng(seed)
@@ -652,7 +646,7 @@ def fit_rebuilt(
             f"simulated noise share's +-{SHARE_SYSTEMATIC:.0%} added in quadrature"
         ),
         rms_residual_n=rms,
-        rate_noise_m_s=rate_noise_of(ms, alpha) if noise else 0.0,
+        rate_noise_m_s=rate_noise,
         reason=reason,
     )
 

@@ -90,7 +90,6 @@ def _value_variance(x0: float) -> float:
 
 
 BEFORE_VARIANCE = _value_variance(BEFORE_X)
-AFTER_VARIANCE = _value_variance(AFTER_X)
 
 
 @dataclass(frozen=True)
@@ -271,24 +270,6 @@ def residuals(samples: Sequence[StrikeSample], walkers: Mapping[int, object]) ->
     rule = walkers[samples[0].condition].impact_rule
     r = held_residual_matrix(held_arrays(samples), walkers)
     return Residuals(rule, r, noise_floor(samples, walkers))
-
-
-def strike_arrays(samples: Sequence[StrikeSample]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(rows (n, 7), rates after (n, 2), conditions (n,)) of ``samples``: built once for
-    a fit that evaluates many walkers on the same strikes."""
-    rows = np.array([strike_row(s) for s in samples]).reshape(-1, 7)
-    after = np.array([s.rate_after_rad_s for s in samples]).reshape(-1, 2)
-    return rows, after, np.array([s.condition for s in samples])
-
-
-def residual_matrix(arrays: tuple[np.ndarray, np.ndarray, np.ndarray], walkers) -> np.ndarray:
-    """(n, 2): measured minus predicted rates after each strike of ``strike_arrays``."""
-    rows, after, cond = arrays
-    r = np.empty_like(after)
-    for c in np.unique(cond):
-        mine = cond == c
-        r[mine] = after[mine] - _rates_after(rows[mine], walkers[int(c)])
-    return r
 
 
 def held_arrays(samples: Sequence[StrikeSample]) -> tuple[np.ndarray, ...]:

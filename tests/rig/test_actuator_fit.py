@@ -256,7 +256,8 @@ def test_the_simulated_noise_share_is_the_one_the_boards_own_commands_show(
     s = load_session(record_virtual_session(PROTOCOL.format(bw="80"), tmp_path / "s"))
     meas = np.array([m for m, _ in seen])
     board_c = np.array([c for _, c in seen])
-    rbs = [rebuild_commands(s.read(r), s.read(r).params, 3) for r in s.trials]
+    logs = [s.read(r) for r in s.trials]
+    rbs = [rebuild_commands(g, g.params, 3) for g in logs]
     limit = max(float(np.abs(rb.u_n).max()) for rb in rbs)
     a_true = alpha_of_bandwidth(80.0, DT)
     fit = fit_rebuilt(rbs, n_boot=50, delay=3)
